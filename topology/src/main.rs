@@ -1,0 +1,214 @@
+//! `topology`: check a graph file and print what the swarm is, or draw its graph.
+//!
+//! Exit status: 0 when the file is valid, 1 when it is not (every problem is listed as
+//! `file:line:col: message`), 2 on a usage error.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use topology::{analysis, Protocol, Swarm};
+
+#[derive(Parser)]
+#[command(version, about = "Check a swarm's graph file, or draw its graph")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Validate FILE and print the swarm, L1 and its eigenvalues, mu2 and P(epsilon).
+    Check {
+        /// the graph file (TOML)
+        file: PathBuf,
+    },
+    /// Write the graph of FILE as Graphviz DOT to standard output.
+    Dot {
+        /// the graph file (TOML)
+        file: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let file = match &cli.cmd {
+        Cmd::Check { file } | Cmd::Dot { file } => file,
+    };
+    let swarm = match Swarm::load(file) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            eprintln!("{}: invalid graph file", file.display());
+            return ExitCode::from(1);
+        }
+    };
+    for w in &swarm.warnings {
+        eprintln!("warning: {w}");
+    }
+    match cli.cmd {
+        Cmd::Check { .. } => check(&swarm),
+        Cmd::Dot { .. } => {
+            print!("{}", dot(&swarm));
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+fn fmt_matrix(m: &nalgebra::DMatrix<f64>, digits: usize) -> String {
+    let mut s = String::new();
+    for r in 0..m.nrows() {
+        s.push_str("    [");
+        for c in 0..m.ncols() {
+            if c > 0 {
+                s.push_str(", ");
+            }
+            let x = m[(r, c)];
+            // print rounding noise of an exact zero as 0, not -0.0000
+            let x = if x.abs() < 0.5 * 10f64.powi(-(digits as i32)) {
+                0.0
+            } else {
+                x
+            };
+            s.push_str(&format!("{:>w$.digits$}", x, w = digits + 4));
+        }
+        s.push_str("]\n");
+    }
+    s
+}
+
+fn check(swarm: &Swarm) -> ExitCode {
+    let g = &swarm.graph;
+    println!("swarm {:?} ({})", swarm.name, swarm.path.display());
+    println!(
+        "  protocol {}, model {}, dim {}, epsilon {}, dt {} s, duration {} s ({} ticks)",
+        swarm.protocol,
+        swarm.model,
+        swarm.dim,
+        swarm.epsilon,
+        swarm.dt,
+        swarm.duration,
+        swarm.ticks()
+    );
+    println!(
+        "  agents: leader 0 (gamma = {}), followers 1..={} (Delta = {})",
+        swarm.leader.gamma,
+        swarm.n(),
+        swarm.delta
+    );
+    let edges: Vec<String> = g
+        .edges()
+        .iter()
+        .map(|e| format!("{}->{}", e.from, e.to))
+        .collect();
+    println!("  edges ({} directed): {}", edges.len(), edges.join(", "));
+    println!("assumptions");
+    println!(
+        "  2 (gamma < Delta): {}",
+        yes(swarm.leader.gamma < swarm.delta)
+    );
+    let reach = g.unreachable_followers().is_empty();
+    println!(
+        "  3 (reachable, undirected followers; static): {}",
+        yes(reach && g.followers_undirected())
+    );
+    println!(
+        "  4 (reachable, directed allowed; adaptive): {}",
+        yes(reach)
+    );
+    println!("L1 =\n{}", fmt_matrix(&g.l1(), 0));
+    let ev: Vec<String> = g
+        .l1_eigenvalues()
+        .iter()
+        .map(|l| {
+            if l.im.abs() < 1e-12 {
+                format!("{:.6}", l.re)
+            } else {
+                format!("{:.6}{:+.6}i", l.re, l.im)
+            }
+        })
+        .collect();
+    println!("eigenvalues of L1: {}", ev.join(", "));
+    match g.lambda_min_l1() {
+        Some(l) => println!("lambda_min(L1) = {l:.6}"),
+        None => println!("lambda_min(L1): not defined (directed follower graph)"),
+    }
+    if let Some((d, min)) = g.lemma2_d() {
+        let d: Vec<String> = d.iter().map(|x| format!("{x:.4}")).collect();
+        println!(
+            "Lemma 2: D = diag({}), lambda_min(D L1 + L1' D) = {min:.6}",
+            d.join(", ")
+        );
+    }
+    match swarm.mu2_value() {
+        Some(m) => println!(
+            "mu2 = {m:.6}{}",
+            if swarm.mu2 == topology::Mu2::Auto {
+                " (auto: 1 / (2 lambda_min(L1)))"
+            } else {
+                ""
+            }
+        ),
+        None if swarm.protocol == Protocol::Static => println!("mu2: undefined"),
+        None => println!("mu2: not used (adaptive protocol)"),
+    }
+    let p = match analysis::riccati_p(swarm, swarm.epsilon) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("{}: {e}", swarm.path.display());
+            return ExitCode::from(1);
+        }
+    };
+    println!("P(epsilon = {}) =\n{}", swarm.epsilon, fmt_matrix(&p, 4));
+    let room = swarm.delta - swarm.leader.gamma;
+    match analysis::initial_feedback(swarm, swarm.epsilon) {
+        Ok(fb) if fb <= room => println!(
+            "semi-global check: feedback at t = 0 is {fb:.4} <= Delta - gamma = {room}: epsilon is small enough for these initial states"
+        ),
+        Ok(fb) => {
+            let hint = match analysis::largest_admissible_epsilon(swarm) {
+                Ok(Some(e)) => format!("epsilon <= {e:.3e} would fit"),
+                _ => "no epsilon >= 1e-12 fits: bring the initial states closer".into(),
+            };
+            println!(
+                "semi-global check: feedback at t = 0 is {fb:.4} > Delta - gamma = {room}: the followers will saturate at first; {hint}"
+            );
+        }
+        Err(e) => println!("semi-global check: {e}"),
+    }
+    println!("valid");
+    ExitCode::SUCCESS
+}
+
+fn yes(b: bool) -> &'static str {
+    if b {
+        "holds"
+    } else {
+        "does not hold"
+    }
+}
+
+/// Graphviz DOT: undirected follower pairs as one edge without arrows.
+fn dot(swarm: &Swarm) -> String {
+    let g = &swarm.graph;
+    let mut s = format!("digraph \"{}\" {{\n  rankdir=LR;\n", swarm.name);
+    s.push_str("  0 [label=\"0 (leader)\", shape=doublecircle];\n");
+    for f in &swarm.followers {
+        s.push_str(&format!("  {} [shape=circle];\n", f.id));
+    }
+    for e in g.edges() {
+        let reverse = topology::Edge {
+            from: e.to,
+            to: e.from,
+        };
+        if g.edges().contains(&reverse) {
+            if e.from < e.to {
+                s.push_str(&format!("  {} -> {} [dir=none];\n", e.from, e.to));
+            }
+        } else {
+            s.push_str(&format!("  {} -> {};\n", e.from, e.to));
+        }
+    }
+    s.push_str("}\n");
+    s
+}
