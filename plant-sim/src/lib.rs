@@ -1,1 +1,10 @@
-//! placeholder
+//! The plant simulator: the exact zero-order-hold integration of every agent under its
+//! own saturation ([`plant`]), the run directory every mode writes ([`record`]), and the
+//! single-process reference run ([`reference`]).
+
+pub mod plant;
+pub mod record;
+pub mod reference;
+
+pub use record::{describe, Summary};
+pub use reference::{run_in_process, RunError};

@@ -15,3 +15,34 @@ pub mod wire;
 
 pub use config::{ConfigError, Diagnostic, FollowerSpec, LeaderInput, Model, Mu2, Protocol, Swarm};
 pub use graph::{Edge, Graph};
+
+/// Runs `$body` with `const D` (inputs) and `const N` (states) bound to the sizes of
+/// `$model` and `$dim`, so that the control code can use statically sized nalgebra types
+/// while the graph file picks the sizes at run time. `$dim` must be validated (2 or 3).
+#[macro_export]
+macro_rules! with_dims {
+    ($model:expr, $dim:expr, |$d:ident, $n:ident| $body:expr) => {
+        match ($model, $dim) {
+            ($crate::Model::DoubleIntegrator, 2) => {
+                const $d: usize = 2;
+                const $n: usize = 4;
+                $body
+            }
+            ($crate::Model::DoubleIntegrator, _) => {
+                const $d: usize = 3;
+                const $n: usize = 6;
+                $body
+            }
+            ($crate::Model::SingleIntegrator, 2) => {
+                const $d: usize = 2;
+                const $n: usize = 2;
+                $body
+            }
+            ($crate::Model::SingleIntegrator, _) => {
+                const $d: usize = 3;
+                const $n: usize = 3;
+                $body
+            }
+        }
+    };
+}

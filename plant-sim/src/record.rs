@@ -1,0 +1,316 @@
+//! The run directory: `trajectory.csv` and `summary.json`, the output contract of every
+//! mode. The plant is the one place that sees every state, so it keeps the record; the
+//! agents report `gamma_hat_i` and `alpha_i` with their commands for it.
+
+use std::fmt::Write as _;
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use nalgebra::SVector;
+use serde::Serialize;
+use topology::{Model, Protocol, Swarm};
+
+/// Tolerance of "gamma converged" in `summary.json`.
+pub const GAMMA_TOL: f64 = 1e-3;
+
+/// One follower's line of the summary.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FollowerSummary {
+    /// agent id
+    pub id: usize,
+    /// `|e_i|` at the last tick
+    pub final_error: f64,
+    /// largest `|u|` component commanded, before saturation
+    pub max_abs_input: f64,
+    /// true if any commanded component was clipped at Delta
+    pub saturated: bool,
+    /// `alpha_i` at the end (null for the static protocol)
+    pub final_alpha: Option<f64>,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+#[allow(non_snake_case)]
+pub struct Summary {
+    /// swarm name
+    pub name: String,
+    /// "in-process" or "lockstep"
+    pub mode: String,
+    /// "static" or "adaptive"
+    pub protocol: String,
+    /// number of followers
+    pub n: usize,
+    /// low-gain parameter
+    pub epsilon: f64,
+    /// control period, s
+    pub dt: f64,
+    /// simulated time, s
+    pub duration: f64,
+    /// plant steps
+    pub ticks: u64,
+    /// `P(epsilon)` as rows
+    pub P: Vec<Vec<f64>>,
+    /// `lambda_min(L1)`, null for a directed follower graph
+    pub lambda_min_L1: Option<f64>,
+    /// `mu2` in force, null for the adaptive protocol
+    pub mu2: Option<f64>,
+    /// first t after which `max_i |gamma_hat_i - gamma| < 1e-3` to the end
+    pub gamma_converged_at: Option<f64>,
+    /// first t after which `max_i |e_i| < 0.1` to the end
+    pub settled_0_1_at: Option<f64>,
+    /// first t after which `max_i |e_i| < 0.01` to the end
+    pub settled_0_01_at: Option<f64>,
+    /// `max_i |e_i|` at the last tick
+    pub final_max_error: f64,
+    /// per follower
+    pub followers: Vec<FollowerSummary>,
+    /// wall-clock time of the run, s
+    pub wall_seconds: f64,
+    /// simulated ticks per wall-clock second
+    pub ticks_per_second: f64,
+    /// samples a receiver rejected (wrong sender, stale tick, non-finite): 0 in-process
+    pub rejected_samples: u64,
+}
+
+/// "Stays below `tol` from some tick to the end": remembers the last tick at or above it.
+#[derive(Debug, Clone, Copy, Default)]
+struct Settle {
+    last_bad: Option<u64>,
+}
+
+impl Settle {
+    fn observe(&mut self, k: u64, value: f64, tol: f64) {
+        if !(value < tol) {
+            self.last_bad = Some(k);
+        }
+    }
+
+    fn at(&self, last_tick: u64, dt: f64) -> Option<f64> {
+        match self.last_bad {
+            None => Some(0.0),
+            Some(k) if k >= last_tick => None,
+            Some(k) => Some((k + 1) as f64 * dt),
+        }
+    }
+}
+
+/// The values of one tick that the record needs, index = agent id (0 = leader).
+pub struct TickView<'a, const D: usize, const N: usize> {
+    /// tick k
+    pub k: u64,
+    /// `x_i(k)`
+    pub x: &'a [SVector<f64, N>],
+    /// `u_i(k)` as commanded
+    pub commanded: &'a [SVector<f64, D>],
+    /// `sat(u_i(k))` as applied
+    pub applied: &'a [SVector<f64, D>],
+    /// `gamma_hat_i(k)` (gamma for the leader)
+    pub gamma_hat: &'a [f64],
+    /// `alpha_i(k)`, None for the leader and the static protocol
+    pub alpha: &'a [Option<f64>],
+}
+
+/// Writes `trajectory.csv` as the run goes and folds every tick into the summary.
+pub struct Recorder<const D: usize, const N: usize> {
+    dir: PathBuf,
+    csv: BufWriter<File>,
+    line: String,
+    dt: f64,
+    last_tick: u64,
+    record_every: u64,
+    gamma: f64,
+    delta: f64,
+    offsets: Vec<SVector<f64, D>>,
+    settle_01: Settle,
+    settle_001: Settle,
+    settle_gamma: Settle,
+    final_errors: Vec<f64>,
+    max_abs_input: Vec<f64>,
+    saturated: Vec<bool>,
+    final_alpha: Vec<Option<f64>>,
+}
+
+impl<const D: usize, const N: usize> Recorder<D, N> {
+    /// Creates `dir` (if needed) and `dir/trajectory.csv` with its header.
+    pub fn create(dir: &Path, swarm: &Swarm) -> io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        let mut csv = BufWriter::new(File::create(dir.join("trajectory.csv"))?);
+        let axes = ["x", "y", "z"];
+        let mut header = String::from("t,agent");
+        for a in &axes[..D] {
+            write!(header, ",p{a}").ok();
+        }
+        if swarm.model == Model::DoubleIntegrator {
+            for a in &axes[..D] {
+                write!(header, ",v{a}").ok();
+            }
+        }
+        for a in &axes[..D] {
+            write!(header, ",u{a}").ok();
+        }
+        header.push_str(",gamma_hat,alpha\n");
+        csv.write_all(header.as_bytes())?;
+        let n = swarm.n();
+        let mut offsets = vec![SVector::zeros(); n + 1];
+        for f in &swarm.followers {
+            offsets[f.id] = SVector::from_fn(|k, _| f.offset[k]);
+        }
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            csv,
+            line: String::with_capacity(256),
+            dt: swarm.dt,
+            last_tick: swarm.ticks(),
+            record_every: swarm.record_every,
+            gamma: swarm.leader.gamma,
+            delta: swarm.delta,
+            offsets,
+            settle_01: Settle::default(),
+            settle_001: Settle::default(),
+            settle_gamma: Settle::default(),
+            final_errors: vec![0.0; n + 1],
+            max_abs_input: vec![0.0; n + 1],
+            saturated: vec![false; n + 1],
+            final_alpha: vec![None; n + 1],
+        })
+    }
+
+    /// Replaces the formation offsets used for `e_i` (a new graph epoch).
+    pub fn set_offsets(&mut self, offsets: Vec<SVector<f64, D>>) {
+        self.offsets = offsets;
+    }
+
+    /// Folds tick `k` into the summary and writes its rows when it is a recorded tick.
+    pub fn tick(&mut self, v: &TickView<'_, D, N>) -> io::Result<()> {
+        let x0 = v.x[0];
+        let mut max_e: f64 = 0.0;
+        let mut max_g: f64 = 0.0;
+        for i in 1..v.x.len() {
+            let xb = agent::laws::xbar(&v.x[i], &self.offsets[i]);
+            let e = (xb - x0).norm();
+            self.final_errors[i] = e;
+            max_e = max_e.max(e);
+            max_g = max_g.max((v.gamma_hat[i] - self.gamma).abs());
+            let amax = v.commanded[i].amax();
+            if amax > self.max_abs_input[i] || amax.is_nan() {
+                self.max_abs_input[i] = amax;
+            }
+            if amax > self.delta {
+                self.saturated[i] = true;
+            }
+            self.final_alpha[i] = v.alpha[i];
+        }
+        self.settle_01.observe(v.k, max_e, 0.1);
+        self.settle_001.observe(v.k, max_e, 0.01);
+        self.settle_gamma.observe(v.k, max_g, GAMMA_TOL);
+        if v.k % self.record_every == 0 || v.k == self.last_tick {
+            let t = v.k as f64 * self.dt;
+            for i in 0..v.x.len() {
+                self.line.clear();
+                write!(self.line, "{t},{i}").ok();
+                for c in v.x[i].iter() {
+                    write!(self.line, ",{c}").ok();
+                }
+                for c in v.applied[i].iter() {
+                    write!(self.line, ",{c}").ok();
+                }
+                write!(self.line, ",{}", v.gamma_hat[i]).ok();
+                match v.alpha[i] {
+                    Some(a) => write!(self.line, ",{a}\n").ok(),
+                    None => write!(self.line, ",\n").ok(),
+                };
+                self.csv.write_all(self.line.as_bytes())?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Flushes the trajectory and writes `summary.json`.
+    pub fn finish(
+        mut self,
+        swarm: &Swarm,
+        mode: &str,
+        wall_seconds: f64,
+        rejected_samples: u64,
+    ) -> io::Result<Summary> {
+        self.csv.flush()?;
+        let p = topology::analysis::riccati_p(swarm, swarm.epsilon)
+            .map_err(|e| io::Error::other(e.to_string()))?;
+        let followers: Vec<FollowerSummary> = (1..=swarm.n())
+            .map(|i| FollowerSummary {
+                id: i,
+                final_error: self.final_errors[i],
+                max_abs_input: self.max_abs_input[i],
+                saturated: self.saturated[i],
+                final_alpha: self.final_alpha[i],
+            })
+            .collect();
+        let ticks = swarm.ticks();
+        let summary = Summary {
+            name: swarm.name.clone(),
+            mode: mode.to_string(),
+            protocol: swarm.protocol.to_string(),
+            n: swarm.n(),
+            epsilon: swarm.epsilon,
+            dt: swarm.dt,
+            duration: swarm.duration,
+            ticks,
+            P: (0..p.nrows())
+                .map(|r| p.row(r).iter().copied().collect())
+                .collect(),
+            lambda_min_L1: swarm.graph.lambda_min_l1(),
+            mu2: match swarm.protocol {
+                Protocol::Static => swarm.mu2_value(),
+                Protocol::Adaptive => None,
+            },
+            gamma_converged_at: self.settle_gamma.at(self.last_tick, self.dt),
+            settled_0_1_at: self.settle_01.at(self.last_tick, self.dt),
+            settled_0_01_at: self.settle_001.at(self.last_tick, self.dt),
+            final_max_error: followers.iter().map(|f| f.final_error).fold(0.0, f64::max),
+            followers,
+            wall_seconds,
+            ticks_per_second: if wall_seconds > 0.0 {
+                ticks as f64 / wall_seconds
+            } else {
+                0.0
+            },
+            rejected_samples,
+        };
+        let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
+        std::fs::write(self.dir.join("summary.json"), json + "\n")?;
+        Ok(summary)
+    }
+}
+
+/// A short human summary of a run, as the scripts print it at the end.
+pub fn describe(s: &Summary) -> String {
+    let t = |x: Option<f64>| x.map_or("never".to_string(), |t| format!("{t:.3} s"));
+    let mut out = format!(
+        "{} ({}, {}, N = {}): {} ticks in {:.2} s wall ({:.0} ticks/s)\n",
+        s.name, s.mode, s.protocol, s.n, s.ticks, s.wall_seconds, s.ticks_per_second
+    );
+    writeln!(
+        out,
+        "  gamma_hat within 1e-3 of gamma from {}; max error < 0.1 from {}, < 0.01 from {}; final max error {:.3e}",
+        t(s.gamma_converged_at),
+        t(s.settled_0_1_at),
+        t(s.settled_0_01_at),
+        s.final_max_error
+    )
+    .ok();
+    for f in &s.followers {
+        writeln!(
+            out,
+            "  follower {}: final error {:.3e}, max |u| {:.3}{}{}",
+            f.id,
+            f.final_error,
+            f.max_abs_input,
+            if f.saturated { " (saturated)" } else { "" },
+            f.final_alpha
+                .map_or(String::new(), |a| format!(", alpha {a:.4}"))
+        )
+        .ok();
+    }
+    out
+}

@@ -1,0 +1,114 @@
+//! The single-process reference run: the same laws, plant and order of evaluation as the
+//! swarm of processes (SPEC.md "Discrete time"), with no IPC. Every other mode is checked
+//! and benchmarked against it.
+
+use std::path::Path;
+use std::time::Instant;
+
+use agent::{Follower, Neighbour};
+use leader::Profile;
+use nalgebra::SVector;
+use topology::Swarm;
+
+use crate::plant::{split_pv, Plant};
+use crate::record::{Recorder, Summary, TickView};
+
+/// Why a run could not be completed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The swarm's Riccati equation has no usable solution.
+    #[error("{0}")]
+    Riccati(#[from] topology::riccati::RiccatiError),
+    /// The run directory could not be written.
+    #[error("cannot write the run directory {path}: {source}")]
+    Io {
+        /// the directory
+        path: String,
+        /// the OS error
+        source: std::io::Error,
+    },
+}
+
+/// Runs the whole swarm in this process and writes the run directory `out`.
+pub fn run_in_process(swarm: &Swarm, out: &Path) -> Result<Summary, RunError> {
+    topology::with_dims!(swarm.model, swarm.dim, |D, N| run::<D, N>(swarm, out))
+}
+
+/// [`run_in_process`] at static sizes; also the core of the benchmark's reference figure.
+pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<Summary, RunError> {
+    let io = |source| RunError::Io {
+        path: out.display().to_string(),
+        source,
+    };
+    let p = topology::analysis::riccati_p(swarm, swarm.epsilon)?;
+    let n = swarm.n();
+    let mut plant = Plant::<D, N>::from_swarm(swarm);
+    let mut followers: Vec<Follower<D, N>> = (1..=n)
+        .map(|i| Follower::from_swarm(swarm, i, &p))
+        .collect();
+    let mut profile = Profile::<D>::new(&swarm.leader.input, swarm.leader.gamma, &swarm.leader.p);
+    let parents: Vec<Vec<usize>> = (0..=n).map(|i| swarm.graph.in_neighbours(i)).collect();
+    let mut rec = Recorder::<D, N>::create(out, swarm).map_err(io)?;
+
+    let gamma = swarm.leader.gamma;
+    let mut msgs = vec![
+        Neighbour {
+            id: 0,
+            xbar: SVector::<f64, N>::zeros(),
+            gamma
+        };
+        n + 1
+    ];
+    let mut commanded = vec![SVector::<f64, D>::zeros(); n + 1];
+    let mut applied = commanded.clone();
+    let mut gamma_hat = vec![gamma; n + 1];
+    let mut alpha = vec![None; n + 1];
+    let mut inbox: Vec<Neighbour<N>> = Vec::with_capacity(n + 1);
+    let ticks = swarm.ticks();
+    let start = Instant::now();
+    for k in 0..=ticks {
+        let t = k as f64 * swarm.dt;
+        // 1. everyone publishes xbar_i(k), gamma_i(k); the leader x_0(k) and gamma
+        msgs[0].xbar = plant.x[0];
+        for f in &followers {
+            msgs[f.id] = Neighbour {
+                id: f.id,
+                xbar: f.xbar(&plant.x[f.id]),
+                gamma: f.gamma_hat(),
+            };
+        }
+        // 2. every agent computes its input from tick-k values
+        let (p0, v0) = split_pv::<D, N>(&plant.x[0]);
+        commanded[0] = profile.input(t, &p0, &v0);
+        for f in followers.iter_mut() {
+            let i = f.id;
+            inbox.clear();
+            inbox.extend(parents[i].iter().map(|&j| msgs[j]));
+            gamma_hat[i] = f.gamma_hat();
+            alpha[i] = f.alpha();
+            commanded[i] = f.command(&plant.x[i], &inbox);
+        }
+        for i in 0..=n {
+            applied[i] = plant.saturate(i, &commanded[i]);
+        }
+        rec.tick(&TickView {
+            k,
+            x: &plant.x,
+            commanded: &commanded,
+            applied: &applied,
+            gamma_hat: &gamma_hat,
+            alpha: &alpha,
+        })
+        .map_err(io)?;
+        if k == ticks {
+            break;
+        }
+        // 3. the plant steps; 4. followers advance their internal states
+        plant.step(&applied, swarm.dt);
+        for f in followers.iter_mut() {
+            f.advance(swarm.dt);
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    rec.finish(swarm, "in-process", wall, 0).map_err(io)
+}
