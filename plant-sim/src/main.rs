@@ -15,6 +15,32 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Remove the shared memory that dead processes of this swarm left behind (and all of
+    /// it, when none of the swarm's processes is alive).
+    Clean {
+        /// the graph file
+        graph: PathBuf,
+    },
+    /// Run the plant of a swarm whose leader and agents run as their own processes.
+    Run {
+        /// the graph file
+        graph: PathBuf,
+        /// the run directory to write
+        #[arg(long, default_value = "runs/latest")]
+        out: PathBuf,
+        /// busy-poll instead of blocking on events (latency runs only)
+        #[arg(long)]
+        spin: bool,
+        /// seconds to wait for every process to join
+        #[arg(long, default_value_t = 30.0)]
+        startup_timeout: f64,
+        /// no progress bar
+        #[arg(long)]
+        no_progress: bool,
+        /// write the log here instead of stderr
+        #[arg(long)]
+        log: Option<PathBuf>,
+    },
     /// Run the whole swarm in this process (the reference every mode is checked against).
     InProcess {
         /// the graph file
@@ -38,6 +64,50 @@ fn main() -> std::process::ExitCode {
 fn real_main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
+        Cmd::Clean { graph } => {
+            let swarm = Swarm::load(&graph)?;
+            let config = topology::wire::config(&swarm.name)?;
+            let cleaned = topology::wire::cleanup_dead_nodes(&config)?;
+            if cleaned > 0 {
+                println!("removed the resources of {cleaned} dead process(es) of swarm {:?}", swarm.name);
+            }
+            if !topology::wire::release_swarm(&config)? {
+                let alive = topology::wire::alive_nodes(&config)?;
+                let who: Vec<String> = alive.iter().map(|(n, p)| format!("{n} (pid {p})")).collect();
+                println!("swarm {:?} is running: {}", swarm.name, who.join(", "));
+            }
+        }
+        Cmd::Run {
+            graph,
+            out,
+            spin,
+            startup_timeout,
+            no_progress,
+            log,
+        } => {
+            topology::wire::init_logging(log.as_deref()).context("opening the log file")?;
+            let swarm = Swarm::load(&graph)?;
+            for w in &swarm.warnings {
+                tracing::warn!("{w}");
+                eprintln!("warning: {w}");
+            }
+            raise_fd_limit();
+            let opts = plant_sim::lockstep::LockstepOptions {
+                mode: if spin {
+                    topology::wire::WaitMode::Spin
+                } else {
+                    topology::wire::WaitMode::Blocking
+                },
+                startup_timeout: std::time::Duration::from_secs_f64(startup_timeout),
+                progress: !no_progress,
+            };
+            let summary = plant_sim::lockstep::run_plant(&swarm, &out, &opts)
+                .inspect_err(|e| tracing::error!("{e:#}"))
+                .with_context(|| format!("lockstep run of {}", graph.display()))?;
+            tracing::info!("run finished");
+            print!("{}", plant_sim::describe(&summary));
+            println!("  run directory: {}", out.display());
+        }
         Cmd::InProcess { graph, out } => {
             let swarm = Swarm::load(&graph)?;
             for w in &swarm.warnings {
@@ -50,4 +120,20 @@ fn real_main() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// Each port costs a few file descriptors and the plant has two per agent: lift the soft
+/// limit to the hard one so that 128 agents fit.
+fn raise_fd_limit() {
+    // SAFETY: getrlimit/setrlimit only read and write the struct we pass.
+    unsafe {
+        let mut lim = libc::rlimit {
+            rlim_cur: 0,
+            rlim_max: 0,
+        };
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
+            lim.rlim_cur = lim.rlim_max;
+            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
+        }
+    }
 }

@@ -23,6 +23,16 @@ enum Cmd {
         /// the graph file (TOML)
         file: PathBuf,
     },
+    /// Print the swarm's name (for scripts).
+    Name {
+        /// the graph file (TOML)
+        file: PathBuf,
+    },
+    /// Print the follower ids, one per line (for scripts).
+    Followers {
+        /// the graph file (TOML)
+        file: PathBuf,
+    },
     /// Write the graph of FILE as Graphviz DOT to standard output.
     Dot {
         /// the graph file (TOML)
@@ -33,7 +43,7 @@ enum Cmd {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let file = match &cli.cmd {
-        Cmd::Check { file } | Cmd::Dot { file } => file,
+        Cmd::Check { file } | Cmd::Dot { file } | Cmd::Name { file } | Cmd::Followers { file } => file,
     };
     let swarm = match Swarm::load(file) {
         Ok(s) => s,
@@ -43,11 +53,23 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    for w in &swarm.warnings {
-        eprintln!("warning: {w}");
+    if matches!(cli.cmd, Cmd::Check { .. } | Cmd::Dot { .. }) {
+        for w in &swarm.warnings {
+            eprintln!("warning: {w}");
+        }
     }
     match cli.cmd {
         Cmd::Check { .. } => check(&swarm),
+        Cmd::Name { .. } => {
+            println!("{}", swarm.name);
+            ExitCode::SUCCESS
+        }
+        Cmd::Followers { .. } => {
+            for f in &swarm.followers {
+                println!("{}", f.id);
+            }
+            ExitCode::SUCCESS
+        }
         Cmd::Dot { .. } => {
             print!("{}", dot(&swarm));
             ExitCode::SUCCESS

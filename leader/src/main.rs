@@ -1,0 +1,104 @@
+//! `leader --graph FILE`: the leader (agent 0) as its own process. It flies its input
+//! profile from its own state and tells its children `x_0` and `gamma`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Parser;
+use leader::Profile;
+use nalgebra::SVector;
+use topology::wire::{self, CommandMsg, LockstepAgent, NeighbourMsg, Tick, WaitMode, MAX_INPUT, MAX_STATE};
+use topology::Swarm;
+
+#[derive(Parser)]
+#[command(version, about = "The leader of a formation swarm, as its own process")]
+struct Cli {
+    /// the swarm's graph file
+    #[arg(long)]
+    graph: PathBuf,
+    /// busy-poll instead of blocking on events (latency runs only: burns a core)
+    #[arg(long)]
+    spin: bool,
+    /// write the log here instead of stderr
+    #[arg(long)]
+    log: Option<PathBuf>,
+}
+
+struct Wired<const D: usize, const N: usize> {
+    profile: Profile<D>,
+    gamma: f64,
+    dt: f64,
+}
+
+impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
+    fn publish(&mut self, k: u64, x: &[f64; MAX_STATE]) -> NeighbourMsg {
+        NeighbourMsg {
+            tick: k,
+            sender: 0,
+            flags: 0,
+            xbar: *x,
+            gamma: self.gamma,
+        }
+    }
+
+    fn command(&mut self, t: &Tick<'_>) -> CommandMsg {
+        let p = SVector::<f64, D>::from_fn(|k, _| t.x[k]);
+        let v = if N == 2 * D {
+            SVector::<f64, D>::from_fn(|k, _| t.x[D + k])
+        } else {
+            SVector::zeros()
+        };
+        let u = self.profile.input(t.k as f64 * self.dt, &p, &v);
+        let mut uu = [0.0; MAX_INPUT];
+        uu[..D].copy_from_slice(u.as_slice());
+        CommandMsg {
+            tick: t.k,
+            sender: 0,
+            flags: 0,
+            u: uu,
+            gamma_hat: self.gamma,
+            alpha: 0.0,
+        }
+    }
+}
+
+fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Result<()> {
+    let config = wire::config(&swarm.name)?;
+    wire::claim_member(&config, "leader")?;
+    let node = wire::node(&config, "leader")?;
+    let mut ports = wire::MemberPorts::open(&node, swarm, 0)?;
+    let mut me = Wired::<D, N> {
+        profile: Profile::new(&swarm.leader.input, swarm.leader.gamma, &swarm.leader.p),
+        gamma: swarm.leader.gamma,
+        dt: swarm.dt,
+    };
+    tracing::info!(children = ?swarm.graph.children(0), "leader joined swarm {:?}", swarm.name);
+    let mode = if cli.spin { WaitMode::Spin } else { WaitMode::Blocking };
+    let ticks = ports.run_lockstep(&node, &config, mode, Duration::from_secs(2), &mut me)?;
+    tracing::info!(ticks, rejected = ports.rejected, "run finished");
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Err(e) = wire::init_logging(cli.log.as_deref()) {
+        eprintln!("leader: cannot open the log file: {e}");
+        return ExitCode::from(1);
+    }
+    let result = Swarm::load(&cli.graph)
+        .map_err(anyhow::Error::from)
+        .and_then(|swarm| {
+            topology::with_dims!(swarm.model, swarm.dim, |D, N| run::<D, N>(&swarm, &cli))
+                .with_context(|| format!("leader of swarm {:?}", swarm.name))
+        });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("leader: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

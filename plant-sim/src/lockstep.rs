@@ -1,0 +1,129 @@
+//! The plant process in lockstep: publish tick k to every agent, wait for every command of
+//! tick k, record, step. Deterministic, so its record equals the in-process reference's
+//! byte for byte (only `wall_seconds` and `mode` differ in the summary).
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::SVector;
+use topology::wire::{self, CommandMsg, WaitMode, WireError, MAX_STATE};
+use topology::Swarm;
+
+use crate::plant::Plant;
+use crate::record::{Recorder, Summary, TickView};
+
+/// Options of a lockstep run.
+#[derive(Debug, Clone)]
+pub struct LockstepOptions {
+    /// how the plant waits for commands
+    pub mode: WaitMode,
+    /// how long to wait for every process to join
+    pub startup_timeout: Duration,
+    /// show a progress bar on stderr (hidden anyway when stderr is not a terminal)
+    pub progress: bool,
+}
+
+/// Runs the plant of `swarm` in lockstep and writes the run directory `out`.
+pub fn run_plant(swarm: &Swarm, out: &Path, opts: &LockstepOptions) -> anyhow::Result<Summary> {
+    topology::with_dims!(swarm.model, swarm.dim, |D, N| run::<D, N>(swarm, out, opts))
+}
+
+fn pad<const N: usize>(x: &SVector<f64, N>) -> [f64; MAX_STATE] {
+    let mut a = [0.0; MAX_STATE];
+    a[..N].copy_from_slice(x.as_slice());
+    a
+}
+
+fn run<const D: usize, const N: usize>(
+    swarm: &Swarm,
+    out: &Path,
+    opts: &LockstepOptions,
+) -> anyhow::Result<Summary> {
+    let config = wire::config(&swarm.name)?;
+    let cleaned = wire::claim_swarm(&config, &swarm.name)?;
+    if cleaned > 0 {
+        tracing::warn!(cleaned, "removed resources of dead processes of an earlier run");
+    }
+    let node = wire::node(&config, "plant-sim")?;
+    let mut ports = wire::PlantPorts::open(&node, swarm)?;
+    tracing::info!(n = swarm.n(), "plant up, waiting for the leader and {} followers", swarm.n());
+    ports.await_hellos(&node, opts.startup_timeout)?;
+    tracing::info!("every agent joined; starting");
+
+    let n = swarm.n();
+    let mut plant = Plant::<D, N>::from_swarm(swarm);
+    let mut rec = Recorder::<D, N>::create(out, swarm)?;
+    let mut cmds: Vec<Option<CommandMsg>> = vec![None; n + 1];
+    let mut commanded = vec![SVector::<f64, D>::zeros(); n + 1];
+    let mut applied = commanded.clone();
+    let mut gamma_hat = vec![0.0; n + 1];
+    let mut alpha = vec![None; n + 1];
+    let ticks = swarm.ticks();
+    let bar = if opts.progress {
+        ProgressBar::new(ticks + 1)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} t = {msg} ({per_sec}, eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let start = Instant::now();
+    for k in 0..=ticks {
+        for i in 0..=n {
+            ports.send_state(i, k, &pad(&plant.x[i]), 0)?;
+        }
+        ports.collect_commands(&node, k, opts.mode, &mut cmds, Duration::from_secs(2), |missing| {
+            let alive = wire::alive_nodes(&config)?;
+            let name = |i: usize| if i == 0 { "leader".to_string() } else { format!("agent-{i}") };
+            let dead: Vec<String> = missing
+                .iter()
+                .map(|&i| name(i))
+                .filter(|nm| !alive.iter().any(|(a, _)| a == nm))
+                .collect();
+            if dead.is_empty() {
+                tracing::warn!(tick = k, ?missing, "still waiting for commands");
+                Ok(())
+            } else {
+                Err(WireError::PeerLost(format!(
+                    "{} not running at tick {k} (t = {:.3} s): lockstep cannot go on without it",
+                    dead.join(", "),
+                    k as f64 * swarm.dt
+                )))
+            }
+        })?;
+        for i in 0..=n {
+            let c = cmds[i].expect("collect_commands fills every slot");
+            commanded[i] = SVector::from_fn(|r, _| c.u[r]);
+            applied[i] = plant.saturate(i, &commanded[i]);
+            gamma_hat[i] = c.gamma_hat;
+            alpha[i] = (c.flags & wire::FLAG_HAS_ALPHA != 0).then_some(c.alpha);
+        }
+        rec.tick(&TickView {
+            k,
+            x: &plant.x,
+            commanded: &commanded,
+            applied: &applied,
+            gamma_hat: &gamma_hat,
+            alpha: &alpha,
+        })?;
+        if k % 256 == 0 || k == ticks {
+            bar.set_position(k + 1);
+            bar.set_message(format!("{:.2} s / {} s", k as f64 * swarm.dt, swarm.duration));
+        }
+        if k == ticks {
+            break;
+        }
+        plant.step(&applied, swarm.dt);
+    }
+    let wall = start.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    for i in 0..=n {
+        ports.send_state(i, ticks + 1, &[0.0; MAX_STATE], wire::FLAG_STOP)?;
+    }
+    let summary = rec.finish(swarm, "lockstep", wall, ports.rejected)?;
+    Ok(summary)
+}

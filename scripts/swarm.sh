@@ -1,0 +1,91 @@
+#!/usr/bin/env bash
+# Spawn a local formation swarm: one plant-sim, one leader and one agent process per
+# follower, talking over iceoryx2 as the graph file says.
+#
+#   scripts/swarm.sh [--in-process] GRAPH [--out DIR] [--no-plots]
+#
+# --in-process runs the single-process reference instead (same laws, same order, no IPC).
+# The run directory (default runs/<name>-<time>) gets trajectory.csv, summary.json and a
+# log per process. Ctrl-C stops every process this script started and frees the swarm's
+# shared memory.
+set -euo pipefail
+
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+usage() { echo "usage: scripts/swarm.sh [--in-process] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
+
+in_process=0 graph="" out="" plots=1
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --in-process) in_process=1 ;;
+    --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
+    --no-plots) plots=0 ;;
+    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    -*) echo "swarm.sh: unknown option $1" >&2; usage ;;
+    *) [ -z "$graph" ] || usage; graph=$1 ;;
+  esac
+  shift
+done
+[ -n "$graph" ] || usage
+[ -f "$graph" ] || { echo "swarm.sh: $graph: no such graph file" >&2; exit 2; }
+
+# Build (cargo does nothing when the binaries are up to date).
+"$here/scripts/setup.sh" >&2
+(cd "$here" && cargo build --release --quiet --bins)
+bin="$here/target/release"
+
+# Validate first: a bad file is reported with file:line:col before anything starts.
+"$bin/topology" check "$graph" > /dev/null
+name=$("$bin/topology" name "$graph")
+[ -n "$out" ] || out="$here/runs/$name-$(date +%Y%m%d-%H%M%S)"
+mkdir -p "$out"
+
+if [ "$in_process" = 1 ]; then
+  "$bin/plant-sim" in-process "$graph" --out "$out"
+  exit 0
+fi
+
+# Every port costs file descriptors; a 128-agent plant passes the usual 1024.
+ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
+
+pids=()
+cleanup() {
+  trap - EXIT INT TERM
+  # Stop only what this script started, by pid; SIGTERM lets iceoryx2 release its ports.
+  for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+  for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
+  "$bin/plant-sim" clean "$graph" > /dev/null 2>&1 || true
+}
+trap cleanup EXIT
+trap 'echo "swarm.sh: interrupted, stopping the swarm" >&2; exit 130' INT TERM
+
+# Remove what a crashed run of this swarm left behind (refuses nothing: live swarms stay).
+"$bin/plant-sim" clean "$graph"
+
+progress=()
+[ -t 2 ] || progress=(--no-progress)
+"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" "${progress[@]}" > "$out/plant-sim.out" &
+plant=$!
+pids+=("$plant")
+"$bin/leader" --graph "$graph" --log "$out/leader.log" 2> "$out/leader.err" &
+pids+=("$!")
+for id in $("$bin/topology" followers "$graph"); do
+  "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" 2> "$out/agent-$id.err" &
+  pids+=("$!")
+done
+echo "swarm $name: plant-sim (pid $plant), leader and $(( ${#pids[@]} - 2 )) agents; run directory $out" >&2
+
+status=0
+wait "$plant" || status=$?
+if [ "$status" -ne 0 ]; then
+  echo "swarm.sh: plant-sim failed (exit $status); its log: $out/plant-sim.log" >&2
+  cat "$out/plant-sim.out" >&2 || true
+  grep -h . "$out"/*.err 2>/dev/null | head -20 >&2 || true
+  exit "$status"
+fi
+# The plant sent every agent the stop message: they exit by themselves.
+for p in "${pids[@]:1}"; do wait "$p" || status=$?; done
+cat "$out/plant-sim.out"
+if [ "$status" -ne 0 ]; then
+  echo "swarm.sh: an agent failed (exit $status); see $out/*.err" >&2
+  exit "$status"
+fi

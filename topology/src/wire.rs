@@ -1,0 +1,741 @@
+//! The iceoryx2 contract of a swarm: payloads, service names, and the ports of each
+//! process, sized from the graph.
+//!
+//! Services (every name under `formation/<swarm name>/`, and every file under the
+//! iceoryx2 prefix `iox2_<swarm name>_`, so that two swarms never meet):
+//! - `state/<i>`: plant -> agent i, its own `x_i(k)` ([`StateMsg`]); nobody else subscribes.
+//! - `out/<j>`: agent j -> its children, `xbar_j(k)` and `gamma_j(k)` ([`NeighbourMsg`]).
+//! - `cmd`: every agent -> plant, `u_i(k)` ([`CommandMsg`]); one fan-in service.
+//! - events `wake/<i>` and `wake/plant`: subscribers cannot block in iceoryx2 0.10, so
+//!   every sample is followed by a notification on the receiver's own wake event, on which
+//!   the receiver blocks. Receivers always drain and tolerate spurious wake-ups.
+
+use std::time::Duration;
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use thiserror::Error;
+
+use crate::Swarm;
+
+/// Largest state dimension carried (3-D double integrator).
+pub const MAX_STATE: usize = 6;
+/// Largest input dimension carried.
+pub const MAX_INPUT: usize = 3;
+/// [`StateMsg::flags`]: the run is over, exit.
+pub const FLAG_STOP: u32 = 1;
+/// [`CommandMsg::flags`]: `alpha` is meaningful (adaptive protocol).
+pub const FLAG_HAS_ALPHA: u32 = 2;
+/// [`CommandMsg::flags`]: not a command but "my ports are up" (start-up barrier).
+pub const FLAG_HELLO: u32 = 4;
+
+/// Plant -> agent i: the agent's own state at tick k.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("formation::StateMsg")]
+pub struct StateMsg {
+    /// tick k
+    pub tick: u64,
+    /// sender id: the plant is `N + 1`
+    pub sender: u32,
+    /// [`FLAG_STOP`]
+    pub flags: u32,
+    /// `x_i(k)`, first `n` entries used
+    pub x: [f64; MAX_STATE],
+}
+
+/// Agent j -> its children: what eq. 4 and eq. 25 need of a neighbour.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("formation::NeighbourMsg")]
+pub struct NeighbourMsg {
+    /// tick k
+    pub tick: u64,
+    /// sender agent id j
+    pub sender: u32,
+    /// reserved, zero
+    pub flags: u32,
+    /// `xbar_j(k)` (`x_0(k)` from the leader)
+    pub xbar: [f64; MAX_STATE],
+    /// `gamma_j(k)` (`gamma` from the leader)
+    pub gamma: f64,
+}
+
+/// Agent i -> plant: the unsaturated command of tick k, and the internal states the
+/// record needs (the plant never feeds them back to anyone).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("formation::CommandMsg")]
+pub struct CommandMsg {
+    /// tick k
+    pub tick: u64,
+    /// sender agent id i
+    pub sender: u32,
+    /// [`FLAG_HAS_ALPHA`], [`FLAG_HELLO`]
+    pub flags: u32,
+    /// `u_i(k)` before saturation, first `d` entries used
+    pub u: [f64; MAX_INPUT],
+    /// `gamma_hat_i(k)`
+    pub gamma_hat: f64,
+    /// `alpha_i(k)` when [`FLAG_HAS_ALPHA`]
+    pub alpha: f64,
+}
+
+/// Why a process could not join or talk to its swarm.
+#[derive(Debug, Error)]
+pub enum WireError {
+    /// An iceoryx2 call failed; `what` says which port or service.
+    #[error("iceoryx2: {what}: {detail}")]
+    Iceoryx {
+        /// what was being set up or used
+        what: String,
+        /// iceoryx2's own error
+        detail: String,
+    },
+    /// A swarm of this name is already running.
+    #[error("a swarm named {name:?} is already running ({who}); stop it first, or change `name` in the graph file")]
+    AlreadyRunning {
+        /// the swarm name
+        name: String,
+        /// the live processes found, "plant-sim (pid 123)"
+        who: String,
+    },
+    /// A termination signal arrived.
+    #[error("interrupted by a termination signal")]
+    Interrupted,
+    /// A peer disappeared or stayed silent past the deadline.
+    #[error("{0}")]
+    PeerLost(String),
+}
+
+fn ice<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> WireError {
+    let what = what.into();
+    move |e| WireError::Iceoryx {
+        what,
+        detail: format!("{e:?}"),
+    }
+}
+
+/// The iceoryx2 config of a swarm: the default one with a prefix of its own, so that its
+/// shared-memory files, nodes and services are invisible to other swarms.
+pub fn config(swarm_name: &str) -> Result<Config, WireError> {
+    // iceoryx2 warns on stdout that no config file was loaded: the defaults are intended.
+    set_log_level(LogLevel::Error);
+    let mut c = Config::global_config().clone();
+    let prefix = format!("iox2_{swarm_name}_");
+    c.global.prefix = FileName::new(prefix.as_bytes()).map_err(ice("swarm prefix"))?;
+    Ok(c)
+}
+
+/// The iceoryx2 prefix of a swarm's files (for scripts and tests that look for leftovers).
+pub fn prefix(swarm_name: &str) -> String {
+    format!("iox2_{swarm_name}_")
+}
+
+/// Creates this process's node, named e.g. `plant-sim`, `leader`, `agent-3`.
+pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, WireError> {
+    NodeBuilder::new()
+        .name(&NodeName::new(name).map_err(ice("node name"))?)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(ice(format!("node {name}")))
+}
+
+/// Live nodes of a swarm as `(name, pid)`.
+pub fn alive_nodes(config: &Config) -> Result<Vec<(String, i32)>, WireError> {
+    let mut out = Vec::new();
+    Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Alive(view) = &state {
+            if let Some(d) = view.details() {
+                out.push((d.name().as_str().to_string(), d.process_id().value()));
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ice("listing nodes"))?;
+    Ok(out)
+}
+
+/// Removes what dead nodes of this swarm left behind (a crashed or SIGKILLed run), and
+/// returns how many dead nodes were cleaned.
+pub fn cleanup_dead_nodes(config: &Config) -> Result<usize, WireError> {
+    let mut dead = Vec::new();
+    Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ice("listing nodes"))?;
+    let n = dead.len();
+    for view in dead {
+        // Another process may be cleaning the same node; that is fine.
+        let _ = view.try_remove_stale_resources();
+    }
+    Ok(n)
+}
+
+/// Checks for a termination request (SIGINT, SIGTERM) without waiting.
+pub fn check_termination(node: &Node<ipc::Service>) -> Result<(), WireError> {
+    match node.wait(Duration::ZERO) {
+        Ok(()) => Ok(()),
+        Err(_) => Err(WireError::Interrupted),
+    }
+}
+
+/// The id the plant uses as a sender.
+pub fn plant_id(swarm: &Swarm) -> u32 {
+    swarm.n() as u32 + 1
+}
+
+fn svc(swarm: &Swarm, rest: &str) -> Result<ServiceName, WireError> {
+    ServiceName::new(&format!("formation/{}/{rest}", swarm.name)).map_err(ice("service name"))
+}
+
+type Svc = ipc::Service;
+
+fn state_service(
+    node: &Node<Svc>,
+    swarm: &Swarm,
+    i: usize,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, StateMsg, ()>, WireError> {
+    node.service_builder(&svc(swarm, &format!("state/{i}"))?)
+        .publish_subscribe::<StateMsg>()
+        .max_publishers(1)
+        .max_subscribers(1)
+        .max_nodes(2)
+        .history_size(0)
+        .subscriber_max_buffer_size(4)
+        .open_or_create()
+        .map_err(ice(format!("service state/{i}")))
+}
+
+fn out_service(
+    node: &Node<Svc>,
+    swarm: &Swarm,
+    j: usize,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, NeighbourMsg, ()>, WireError> {
+    let children = swarm.graph.children(j).len().max(1);
+    node.service_builder(&svc(swarm, &format!("out/{j}"))?)
+        .publish_subscribe::<NeighbourMsg>()
+        .max_publishers(1)
+        .max_subscribers(children)
+        .max_nodes(children + 1)
+        .history_size(0)
+        .subscriber_max_buffer_size(4)
+        .open_or_create()
+        .map_err(ice(format!("service out/{j}")))
+}
+
+fn cmd_service(
+    node: &Node<Svc>,
+    swarm: &Swarm,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, CommandMsg, ()>, WireError> {
+    let agents = swarm.n() + 1;
+    node.service_builder(&svc(swarm, "cmd")?)
+        .publish_subscribe::<CommandMsg>()
+        .max_publishers(agents)
+        .max_subscribers(1)
+        .max_nodes(agents + 1)
+        .history_size(0)
+        // every agent has at most one command and one hello in flight
+        .subscriber_max_buffer_size(2 * agents)
+        .open_or_create()
+        .map_err(ice("service cmd"))
+}
+
+fn wake_service(
+    node: &Node<Svc>,
+    swarm: &Swarm,
+    who: &str,
+    notifiers: usize,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, WireError> {
+    node.service_builder(&svc(swarm, &format!("wake/{who}"))?)
+        .event()
+        .max_notifiers(notifiers.max(1))
+        .max_listeners(1)
+        .max_nodes(notifiers + 1)
+        .event_id_max_value(swarm.n() + 2)
+        .open_or_create()
+        .map_err(ice(format!("event wake/{who}")))
+}
+
+/// How a process waits for its next sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitMode {
+    /// Block on the wake event (no core burnt while waiting).
+    Blocking,
+    /// Busy-poll (lowest latency; for latency runs on spare cores).
+    Spin,
+}
+
+/// Waits on `listener` for up to `timeout` (or polls once in spin mode).
+fn wait_on(listener: &Listener<Svc>, mode: WaitMode, timeout: Duration) -> Result<(), WireError> {
+    match mode {
+        WaitMode::Blocking => listener
+            .timed_wait(|_| {}, timeout)
+            .map(|_| ())
+            .map_err(ice("waiting on the wake event")),
+        WaitMode::Spin => {
+            listener.try_wait(|_| {}).map_err(ice("polling the wake event"))?;
+            std::hint::spin_loop();
+            Ok(())
+        }
+    }
+}
+
+/// The ports of one agent (the leader or a follower): its own state from the plant, its
+/// parents' messages, its message to its children, its command to the plant.
+pub struct MemberPorts {
+    id: usize,
+    plant_sender: u32,
+    state_sub: Subscriber<Svc, StateMsg, ()>,
+    parents: Vec<(usize, Subscriber<Svc, NeighbourMsg, ()>)>,
+    out_pub: Publisher<Svc, NeighbourMsg, ()>,
+    child_wakes: Vec<Notifier<Svc>>,
+    cmd_pub: Publisher<Svc, CommandMsg, ()>,
+    plant_wake: Notifier<Svc>,
+    listener: Listener<Svc>,
+    /// samples rejected: wrong sender, stale tick or non-finite
+    pub rejected: u64,
+    // kept alive with the ports
+    _services: Vec<Box<dyn std::any::Any>>,
+}
+
+/// What an agent is handed at tick k.
+pub struct Tick<'a> {
+    /// tick k
+    pub k: u64,
+    /// own state `x_i(k)`
+    pub x: &'a [f64; MAX_STATE],
+    /// the parents' tick-k messages, in increasing id
+    pub parents: &'a [NeighbourMsg],
+}
+
+/// An agent's side of the lockstep protocol: what it publishes and what it commands.
+pub trait LockstepAgent {
+    /// Step 1 of tick k: the message to the children, from the own state `x_i(k)`.
+    fn publish(&mut self, k: u64, x: &[f64; MAX_STATE]) -> NeighbourMsg;
+    /// Steps 2 and 4 of tick k: the command to the plant from the own state and the
+    /// parents' messages; then the agent advances its internal state.
+    fn command(&mut self, tick: &Tick<'_>) -> CommandMsg;
+}
+
+fn finite(xs: &[f64]) -> bool {
+    xs.iter().all(|x| x.is_finite())
+}
+
+impl MemberPorts {
+    /// Opens (or creates) every port agent `id` needs, sized from the graph. The parents
+    /// are exactly the in-neighbours of the graph file: an agent has no port to anyone else.
+    pub fn open(node: &Node<Svc>, swarm: &Swarm, id: usize) -> Result<Self, WireError> {
+        let parents_ids = swarm.graph.in_neighbours(id);
+        let state = state_service(node, swarm, id)?;
+        let state_sub = state
+            .subscriber_builder()
+            .buffer_size(4)
+            .create()
+            .map_err(ice(format!("subscriber state/{id}")))?;
+        let mut services: Vec<Box<dyn std::any::Any>> = vec![Box::new(state)];
+        let mut parents = Vec::new();
+        for &j in &parents_ids {
+            let s = out_service(node, swarm, j)?;
+            let sub = s
+                .subscriber_builder()
+                .buffer_size(4)
+                .create()
+                .map_err(ice(format!("subscriber out/{j}")))?;
+            parents.push((j, sub));
+            services.push(Box::new(s));
+        }
+        let out = out_service(node, swarm, id)?;
+        let out_pub = out
+            .publisher_builder()
+            .create()
+            .map_err(ice(format!("publisher out/{id}")))?;
+        services.push(Box::new(out));
+        let mut child_wakes = Vec::new();
+        for c in swarm.graph.children(id) {
+            let ev = wake_service(node, swarm, &c.to_string(), swarm.graph.in_neighbours(c).len() + 1)?;
+            child_wakes.push(
+                ev.notifier_builder()
+                    .create()
+                    .map_err(ice(format!("notifier wake/{c}")))?,
+            );
+            services.push(Box::new(ev));
+        }
+        let cmd = cmd_service(node, swarm)?;
+        let cmd_pub = cmd
+            .publisher_builder()
+            .create()
+            .map_err(ice("publisher cmd"))?;
+        services.push(Box::new(cmd));
+        let plant_ev = wake_service(node, swarm, "plant", swarm.n() + 1)?;
+        let plant_wake = plant_ev
+            .notifier_builder()
+            .create()
+            .map_err(ice("notifier wake/plant"))?;
+        services.push(Box::new(plant_ev));
+        let own = wake_service(node, swarm, &id.to_string(), parents_ids.len() + 1)?;
+        let listener = own
+            .listener_builder()
+            .create()
+            .map_err(ice(format!("listener wake/{id}")))?;
+        services.push(Box::new(own));
+        Ok(Self {
+            id,
+            plant_sender: plant_id(swarm),
+            state_sub,
+            parents,
+            out_pub,
+            child_wakes,
+            cmd_pub,
+            plant_wake,
+            listener,
+            rejected: 0,
+            _services: services,
+        })
+    }
+
+    fn send_cmd(&self, msg: CommandMsg) -> Result<(), WireError> {
+        self.cmd_pub.send_copy(msg).map_err(ice("sending on cmd"))?;
+        self.plant_wake.notify().map_err(ice("notifying the plant"))?;
+        Ok(())
+    }
+
+    /// Runs the lockstep protocol until the plant says stop: per tick, wait for `x_i(k)`,
+    /// publish to the children, wait for every parent's tick-k message, send the command.
+    /// Publishing before waiting is what keeps cycles of the graph free of deadlock.
+    ///
+    /// `silence` bounds how long the plant may stay silent before the agent checks whether
+    /// it is still alive; a dead plant ends the run with [`WireError::PeerLost`].
+    pub fn run_lockstep(
+        &mut self,
+        node: &Node<Svc>,
+        config: &Config,
+        mode: WaitMode,
+        silence: Duration,
+        agent: &mut impl LockstepAgent,
+    ) -> Result<u64, WireError> {
+        let hello = CommandMsg {
+            tick: 0,
+            sender: self.id as u32,
+            flags: FLAG_HELLO,
+            u: [0.0; MAX_INPUT],
+            gamma_hat: 0.0,
+            alpha: 0.0,
+        };
+        self.send_cmd(hello)?;
+        let mut started = false;
+        let mut expected: u64 = 0;
+        let mut state: Option<[f64; MAX_STATE]> = None;
+        let mut published = false;
+        let mut slots: Vec<Option<NeighbourMsg>> = vec![None; self.parents.len()];
+        let mut heard: Vec<NeighbourMsg> = Vec::with_capacity(self.parents.len());
+        let mut quiet_since = std::time::Instant::now();
+        loop {
+            check_termination(node)?;
+            // own state
+            while let Some(s) = self.state_sub.receive().map_err(ice("receiving state"))? {
+                let m = *s.payload();
+                if m.sender != self.plant_sender || !finite(&m.x) {
+                    self.rejected += 1;
+                    continue;
+                }
+                if m.flags & FLAG_STOP != 0 {
+                    return Ok(expected);
+                }
+                if m.tick == expected {
+                    state = Some(m.x);
+                    started = true;
+                } else {
+                    self.rejected += 1;
+                }
+                quiet_since = std::time::Instant::now();
+            }
+            // parents
+            for (slot, (j, sub)) in slots.iter_mut().zip(&self.parents) {
+                while let Some(s) = sub.receive().map_err(ice("receiving a neighbour"))? {
+                    let m = *s.payload();
+                    if m.sender as usize != *j || !finite(&m.xbar) || !m.gamma.is_finite() {
+                        self.rejected += 1;
+                        continue;
+                    }
+                    if m.tick == expected {
+                        *slot = Some(m);
+                    } else {
+                        self.rejected += 1;
+                    }
+                }
+            }
+            if let (Some(x), false) = (&state, published) {
+                let msg = agent.publish(expected, x);
+                self.out_pub.send_copy(msg).map_err(ice("publishing to children"))?;
+                for w in &self.child_wakes {
+                    w.notify().map_err(ice("notifying a child"))?;
+                }
+                published = true;
+            }
+            if published && slots.iter().all(|s| s.is_some()) {
+                heard.clear();
+                heard.extend(slots.iter_mut().map(|s| s.take().expect("checked")));
+                let x = state.take().expect("published implies state");
+                let cmd = agent.command(&Tick {
+                    k: expected,
+                    x: &x,
+                    parents: &heard,
+                });
+                self.send_cmd(cmd)?;
+                expected += 1;
+                published = false;
+                continue;
+            }
+            wait_on(&self.listener, mode, Duration::from_millis(20))?;
+            if !started && quiet_since.elapsed() > Duration::from_millis(20) {
+                // The plant's subscriber may not have existed when we said hello; a hello
+                // is idempotent, so repeat it until the first state arrives.
+                self.send_cmd(hello)?;
+            }
+            if quiet_since.elapsed() > silence {
+                let alive = alive_nodes(config)?;
+                if !alive.iter().any(|(n, _)| n == "plant-sim") {
+                    return Err(WireError::PeerLost(format!(
+                        "the plant (plant-sim) is not running (waiting for tick {expected})"
+                    )));
+                }
+                quiet_since = std::time::Instant::now();
+            }
+        }
+    }
+}
+
+/// The plant's ports: a state publisher per agent, the command fan-in, a wake notifier
+/// per agent and its own wake listener.
+pub struct PlantPorts {
+    n: usize,
+    sender: u32,
+    state_pubs: Vec<Publisher<Svc, StateMsg, ()>>,
+    wakes: Vec<Notifier<Svc>>,
+    cmd_sub: Subscriber<Svc, CommandMsg, ()>,
+    listener: Listener<Svc>,
+    /// samples rejected: wrong sender, stale tick or non-finite
+    pub rejected: u64,
+    _services: Vec<Box<dyn std::any::Any>>,
+}
+
+impl PlantPorts {
+    /// Opens the plant's ports. Fails with [`WireError::AlreadyRunning`] when a live
+    /// plant of the same swarm exists, after cleaning up what dead nodes left.
+    pub fn open(node: &Node<Svc>, swarm: &Swarm) -> Result<Self, WireError> {
+        let n = swarm.n();
+        let mut services: Vec<Box<dyn std::any::Any>> = Vec::new();
+        let mut state_pubs = Vec::new();
+        let mut wakes = Vec::new();
+        for i in 0..=n {
+            let s = state_service(node, swarm, i)?;
+            state_pubs.push(
+                s.publisher_builder()
+                    .create()
+                    .map_err(ice(format!("publisher state/{i}")))?,
+            );
+            services.push(Box::new(s));
+            let ev = wake_service(node, swarm, &i.to_string(), swarm.graph.in_neighbours(i).len() + 1)?;
+            wakes.push(
+                ev.notifier_builder()
+                    .create()
+                    .map_err(ice(format!("notifier wake/{i}")))?,
+            );
+            services.push(Box::new(ev));
+        }
+        let cmd = cmd_service(node, swarm)?;
+        let cmd_sub = cmd
+            .subscriber_builder()
+            .buffer_size(2 * (n + 1))
+            .create()
+            .map_err(ice("subscriber cmd"))?;
+        services.push(Box::new(cmd));
+        let ev = wake_service(node, swarm, "plant", n + 1)?;
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(ice("listener wake/plant"))?;
+        services.push(Box::new(ev));
+        Ok(Self {
+            n,
+            sender: plant_id(swarm),
+            state_pubs,
+            wakes,
+            cmd_sub,
+            listener,
+            rejected: 0,
+            _services: services,
+        })
+    }
+
+    /// Sends agent `i` its state of tick `k` (or the stop message).
+    pub fn send_state(&self, i: usize, k: u64, x: &[f64; MAX_STATE], flags: u32) -> Result<(), WireError> {
+        self.state_pubs[i]
+            .send_copy(StateMsg {
+                tick: k,
+                sender: self.sender,
+                flags,
+                x: *x,
+            })
+            .map_err(ice(format!("sending state/{i}")))?;
+        self.wakes[i].notify().map_err(ice(format!("waking agent {i}")))?;
+        Ok(())
+    }
+
+    /// Waits until every agent 0..=N has said hello (its ports are up), or `timeout`.
+    pub fn await_hellos(
+        &mut self,
+        node: &Node<Svc>,
+        timeout: Duration,
+    ) -> Result<(), WireError> {
+        let mut seen = vec![false; self.n + 1];
+        let start = std::time::Instant::now();
+        loop {
+            check_termination(node)?;
+            while let Some(s) = self.cmd_sub.receive().map_err(ice("receiving hello"))? {
+                let m = *s.payload();
+                if m.flags & FLAG_HELLO != 0 && (m.sender as usize) <= self.n {
+                    seen[m.sender as usize] = true;
+                }
+            }
+            if seen.iter().all(|&s| s) {
+                return Ok(());
+            }
+            if start.elapsed() > timeout {
+                let missing: Vec<String> = seen
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, s)| !**s)
+                    .map(|(i, _)| if i == 0 { "leader".to_string() } else { format!("agent {i}") })
+                    .collect();
+                return Err(WireError::PeerLost(format!(
+                    "after {:.1} s these never joined: {}; start them with the same graph file",
+                    timeout.as_secs_f64(),
+                    missing.join(", ")
+                )));
+            }
+            wait_on(&self.listener, WaitMode::Blocking, Duration::from_millis(50))?;
+        }
+    }
+
+    /// Collects every agent's command of tick `k` into `out` (index = agent id). Rejects
+    /// and counts wrong senders, stale ticks and non-finite numbers; late hellos are
+    /// ignored. `on_silence` is called when nothing arrived for `silence`, with the ids
+    /// still missing; it decides whether to keep waiting (Ok) or give up (Err).
+    pub fn collect_commands(
+        &mut self,
+        node: &Node<Svc>,
+        k: u64,
+        mode: WaitMode,
+        out: &mut [Option<CommandMsg>],
+        silence: Duration,
+        mut on_silence: impl FnMut(&[usize]) -> Result<(), WireError>,
+    ) -> Result<(), WireError> {
+        out.iter_mut().for_each(|o| *o = None);
+        let mut missing = self.n + 1;
+        let mut quiet_since = std::time::Instant::now();
+        loop {
+            while let Some(s) = self.cmd_sub.receive().map_err(ice("receiving commands"))? {
+                let m = *s.payload();
+                if m.flags & FLAG_HELLO != 0 {
+                    continue;
+                }
+                let i = m.sender as usize;
+                if i > self.n || m.tick != k || !finite(&m.u) || !m.gamma_hat.is_finite() || !m.alpha.is_finite() {
+                    self.rejected += 1;
+                    continue;
+                }
+                if out[i].is_none() {
+                    missing -= 1;
+                }
+                out[i] = Some(m);
+                quiet_since = std::time::Instant::now();
+            }
+            if missing == 0 {
+                return Ok(());
+            }
+            check_termination(node)?;
+            wait_on(&self.listener, mode, Duration::from_millis(50))?;
+            if quiet_since.elapsed() > silence {
+                let ids: Vec<usize> = (0..=self.n).filter(|&i| out[i].is_none()).collect();
+                on_silence(&ids)?;
+                quiet_since = std::time::Instant::now();
+            }
+        }
+    }
+}
+
+/// Refuses to start a second process under this node name in this swarm (e.g. two
+/// `agent --id 3`), which would cross channels with the first.
+pub fn claim_member(config: &Config, node_name: &str) -> Result<(), WireError> {
+    cleanup_dead_nodes(config)?;
+    let alive = alive_nodes(config)?;
+    if let Some((n, pid)) = alive.iter().find(|(n, _)| n == node_name) {
+        return Err(WireError::PeerLost(format!(
+            "{n} of this swarm is already running (pid {pid}); stop it first"
+        )));
+    }
+    Ok(())
+}
+
+/// Releases a finished swarm's shared memory: removes what dead nodes left and, when no
+/// node of the swarm is alive any more, the per-prefix management segment that iceoryx2
+/// keeps across runs. Returns true when nothing of the swarm is left.
+pub fn release_swarm(config: &Config) -> Result<bool, WireError> {
+    cleanup_dead_nodes(config)?;
+    if !alive_nodes(config)?.is_empty() {
+        return Ok(false);
+    }
+    // SAFETY: no node of this swarm's prefix is alive (checked just above), and the prefix
+    // is the swarm's own, so no other process uses this iceoryx2 domain.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(config) }
+        .map_err(ice("removing the management segment"))?;
+    Ok(true)
+}
+
+/// Sets up `tracing` for a process: to `log` when given (no colours), else to stderr.
+/// `RUST_LOG` filters as usual; the default is `info`.
+pub fn init_logging(log: Option<&std::path::Path>) -> std::io::Result<()> {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    match log {
+        Some(path) => {
+            let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+            builder
+                .with_ansi(false)
+                .with_writer(std::sync::Mutex::new(file))
+                .init();
+        }
+        None => builder.with_writer(std::io::stderr).init(),
+    }
+    Ok(())
+}
+
+/// Refuses to start when a live node of the swarm exists (two swarms with one name would
+/// cross their channels), after removing what dead nodes left behind.
+pub fn claim_swarm(config: &Config, swarm_name: &str) -> Result<usize, WireError> {
+    let cleaned = cleanup_dead_nodes(config)?;
+    let alive = alive_nodes(config)?;
+    let plants: Vec<String> = alive
+        .iter()
+        .filter(|(n, _)| n == "plant-sim")
+        .map(|(n, pid)| format!("{n} (pid {pid})"))
+        .collect();
+    if !plants.is_empty() {
+        return Err(WireError::AlreadyRunning {
+            name: swarm_name.to_string(),
+            who: plants.join(", "),
+        });
+    }
+    Ok(cleaned)
+}
