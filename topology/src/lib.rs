@@ -8,6 +8,7 @@
 
 pub mod analysis;
 pub mod config;
+pub mod generate;
 pub mod graph;
 pub mod riccati;
 #[cfg(feature = "ipc")]

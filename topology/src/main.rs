@@ -33,6 +33,24 @@ enum Cmd {
         /// the graph file (TOML)
         file: PathBuf,
     },
+    /// Write a random graph file that satisfies the assumptions to standard output.
+    Random {
+        /// number of followers
+        #[arg(long)]
+        n: usize,
+        /// RNG seed
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// static or adaptive
+        #[arg(long, default_value = "adaptive")]
+        protocol: String,
+        /// swarm name
+        #[arg(long, default_value = "random")]
+        name: String,
+        /// simulated seconds
+        #[arg(long, default_value_t = 30.0)]
+        duration: f64,
+    },
     /// Write the graph of FILE as Graphviz DOT to standard output.
     Dot {
         /// the graph file (TOML)
@@ -42,7 +60,22 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if let Cmd::Random { n, seed, protocol, name, duration } = &cli.cmd {
+        let protocol = match protocol.as_str() {
+            "static" => Protocol::Static,
+            "adaptive" => Protocol::Adaptive,
+            other => {
+                eprintln!("topology random: --protocol {other:?}: use static or adaptive");
+                return ExitCode::from(2);
+            }
+        };
+        let mut g = topology::generate::RandomSwarm::new(name, *n, *seed, protocol);
+        g.duration = *duration;
+        print!("{}", g.to_toml());
+        return ExitCode::SUCCESS;
+    }
     let file = match &cli.cmd {
+        Cmd::Random { .. } => unreachable!("handled above"),
         Cmd::Check { file } | Cmd::Dot { file } | Cmd::Name { file } | Cmd::Followers { file } => file,
     };
     let swarm = match Swarm::load(file) {
@@ -60,6 +93,7 @@ fn main() -> ExitCode {
     }
     match cli.cmd {
         Cmd::Check { .. } => check(&swarm),
+        Cmd::Random { .. } => unreachable!("handled above"),
         Cmd::Name { .. } => {
             println!("{}", swarm.name);
             ExitCode::SUCCESS
@@ -143,7 +177,9 @@ fn check(swarm: &Swarm) -> ExitCode {
         .l1_eigenvalues()
         .iter()
         .map(|l| {
-            if l.im.abs() < 1e-12 {
+            // a defective eigenvalue (paper-adaptive has 1 three times) comes out of the
+            // QR iteration with an imaginary part of order eps^(1/3): print it as real
+            if l.im.abs() < 1e-5 * (1.0 + l.re.abs()) {
                 format!("{:.6}", l.re)
             } else {
                 format!("{:.6}{:+.6}i", l.re, l.im)

@@ -1,0 +1,120 @@
+//! Every check of the graph file, one broken file each: `topology check` must exit 1 with
+//! a `file:line:col: message` that says what to change, and never panic.
+
+use std::path::Path;
+use std::process::Command;
+
+/// (file, where the message must point, a fragment that says what to change)
+const CASES: &[(&str, &str, &str)] = &[
+    ("alpha0-not-positive", "45:10", "alpha0 = 0 must be a finite number greater than 0"),
+    ("bad-name", "3:8", "[a-z0-9-]"),
+    ("dim-mismatch", "51:5", "give exactly 2 numbers"),
+    ("dim-unsupported", "6:7", "use 2 (planar) or 3"),
+    ("duplicate-edge", "57:50", "remove one of them"),
+    ("duplicate-id", "44:6", "appears twice"),
+    ("edge-into-leader", "57:50", "write \"0 -> 3\""),
+    ("edge-syntax", "57:40", "write \"j -> i\""),
+    ("edge-unknown-agent", "57:50", "agents are 0 (leader) to 4"),
+    ("epsilon-out-of-range", "7:11", "must be in (0, 1]"),
+    ("gamma-not-below-delta", "29:15", "Assumption 2"),
+    ("id-out-of-range", "50:6", "must be exactly 1..=4"),
+    ("missing-field", "1:1", "missing field `epsilon`; add it"),
+    ("mu2-too-small", "18:7", "use a number >= 2.891693"),
+    ("negative-dt", "8:6", "greater than 0"),
+    ("no-followers", "28:1", "add at least one [[follower]]"),
+    ("non-finite", "40:5", "every number must be finite"),
+    ("rho-not-odd", "14:7", "ratio of odd integers"),
+    ("self-loop", "57:50", "self-loop"),
+    ("static-one-way", "57:40", "write \"2 -- 4\", or use protocol = \"adaptive\""),
+    ("static-section-in-adaptive", "17:1", "remove it for the adaptive protocol"),
+    ("toml-syntax", "3:21", "expected `\"`"),
+    ("unknown-field", "7:1", "unknown field `colour`"),
+    ("unreachable", "50:6", "add an edge into 4, such as \"1 -- 4\""),
+    ("wrong-input-kind", "26:18", "unknown variant `square`"),
+];
+
+#[test]
+fn every_broken_file_is_rejected_with_its_location_and_a_fix() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/broken");
+    let mut seen = 0;
+    for (name, at, fragment) in CASES {
+        let file = dir.join(format!("{name}.toml"));
+        let out = Command::new(env!("CARGO_BIN_EXE_topology"))
+            .arg("check")
+            .arg(&file)
+            .output()
+            .expect("run topology");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{name}: exit status, stderr:\n{stderr}");
+        let located = format!("{}:{at}: ", file.display());
+        let line = stderr
+            .lines()
+            .find(|l| l.starts_with(&located))
+            .unwrap_or_else(|| panic!("{name}: no message at {located}, got:\n{stderr}"));
+        assert!(line.contains(fragment), "{name}: {line:?} lacks {fragment:?}");
+        assert!(!stderr.contains("panicked"), "{name}: panicked:\n{stderr}");
+        seen += 1;
+    }
+    // every file in the folder has a case, so a new file cannot go unchecked
+    let files = std::fs::read_dir(&dir).unwrap().count();
+    assert_eq!(files, seen, "a file in tests/broken has no case here");
+}
+
+#[test]
+fn the_shipped_graphs_are_valid() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs");
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let out = Command::new(env!("CARGO_BIN_EXE_topology"))
+                .arg("check")
+                .arg(&path)
+                .output()
+                .unwrap();
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "{}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
+            assert!(stdout.contains("valid"), "{stdout}");
+        }
+    }
+}
+
+#[test]
+fn paper_p_matrices_and_spectra_are_printed() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let check = |g: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_topology"))
+            .arg("check")
+            .arg(root.join("graphs").join(g))
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        String::from_utf8(out.stdout).unwrap()
+    };
+    for g in ["paper-static.toml", "paper-static-flight.toml"] {
+        let s = check(g);
+        // eps = 0.001: p11 = 0.0080, p12 = 0.0316, p22 = 0.2535 (the paper's printed P)
+        assert!(s.contains("[  0.0080,   0.0000,   0.0316,   0.0000]"), "{s}");
+        assert!(s.contains("[  0.0316,   0.0000,   0.2535,   0.0000]"), "{s}");
+        assert!(s.contains("mu2 = "), "{s}");
+        assert!(s.contains("lambda_min(L1) = "), "{s}");
+    }
+    assert!(check("paper-static.toml").contains("lambda_min(L1) = 0.172909"));
+    for g in ["paper-adaptive.toml", "paper-adaptive-flight.toml"] {
+        let s = check(g);
+        // eps = 0.01: p11 = 0.0458, p12 = 0.1, p22 = 0.4583
+        assert!(s.contains("[  0.0458,   0.0000,   0.1000,   0.0000]"), "{s}");
+        assert!(s.contains("[  0.1000,   0.0000,   0.4583,   0.0000]"), "{s}");
+        assert!(s.contains("not defined (directed follower graph)"), "{s}");
+        assert!(s.contains("eigenvalues of L1: 1.000000, 1.000000, 1.000000, 2.000000"), "{s}");
+    }
+}
+
+#[test]
+fn a_missing_file_is_a_clear_error() {
+    let out = Command::new(env!("CARGO_BIN_EXE_topology"))
+        .args(["check", "no/such/file.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/file.toml: cannot read the graph file"));
+}
