@@ -54,7 +54,8 @@ impl RandomSwarm {
         writeln!(s, "# generated: {} followers, seed {}", self.n, self.seed).ok();
         writeln!(s, "name = \"{}\"\nprotocol = \"{proto}\"\nmodel = \"double-integrator\"\ndim = 2", self.name).ok();
         writeln!(s, "epsilon = {eps}\ndt = 0.001\nduration = {}\nrecord_every = 100\n", self.duration).ok();
-        writeln!(s, "[observer]\nmu1 = 1.0\nrho = \"5/7\"\nseed = {}\n", self.seed).ok();
+        // TOML integers are i64
+        writeln!(s, "[observer]\nmu1 = 1.0\nrho = \"5/7\"\nseed = {}\n", self.seed >> 1).ok();
         writeln!(s, "[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\nv = [0.0, 0.0]").ok();
         writeln!(s, "input = {{ kind = \"sine\", amplitude = [0.3, 0.3], omega = [0.3, 0.2], phase = [0.0, 1.0] }}\n").ok();
         writeln!(s, "[followers]\ninput_bound = 3.0\n").ok();

@@ -1,0 +1,194 @@
+//! The in-process reference on the paper's cases and on random swarms: convergence, the
+//! observer's finite-time convergence, alpha never decreasing, the output contract.
+
+use std::path::{Path, PathBuf};
+
+use plant_sim::run_in_process;
+use proptest::prelude::*;
+use topology::generate::RandomSwarm;
+use topology::{Protocol, Swarm};
+
+fn graph(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs").join(name)
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("plant-sim-test-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// rows of trajectory.csv as (header, rows of cells)
+fn read_csv(dir: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
+#[test]
+fn paper_cases_converge_in_process_with_the_output_contract() {
+    for (g, protocol) in [("paper-static.toml", "static"), ("paper-adaptive.toml", "adaptive")] {
+        let swarm = Swarm::load(graph(g)).unwrap();
+        let out = tmp(protocol);
+        let s = run_in_process(&swarm, &out).unwrap();
+        assert_eq!(s.protocol, protocol);
+        assert_eq!(s.ticks, 60_000);
+        let settled = s.settled_0_1_at.expect("max error below 0.1 and staying there");
+        assert!(settled < 50.0, "{g}: settled at {settled}");
+        assert!(s.final_max_error < 0.1);
+        // after saturation every input is within its agent's bound on every recorded row
+        let (header, rows) = read_csv(&out);
+        assert_eq!(header.join(","), "t,agent,px,py,vx,vy,ux,uy,gamma_hat,alpha");
+        assert_eq!(rows.len(), 5 * (60_000 / 10 + 1));
+        for r in &rows {
+            let agent: usize = r[1].parse().unwrap();
+            let bound = if agent == 0 { 1.0 } else { 3.0 };
+            for c in &r[6..8] {
+                assert!(c.parse::<f64>().unwrap().abs() <= bound);
+            }
+            if agent == 0 {
+                assert_eq!(r[8], "1");
+                assert_eq!(r[9], "");
+            }
+        }
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        for key in [
+            "name",
+            "mode",
+            "protocol",
+            "epsilon",
+            "dt",
+            "duration",
+            "ticks",
+            "P",
+            "lambda_min_L1",
+            "mu2",
+            "gamma_converged_at",
+            "settled_0_1_at",
+            "settled_0_01_at",
+            "final_max_error",
+            "followers",
+            "wall_seconds",
+        ] {
+            assert!(json.get(key).is_some(), "summary.json lacks {key}");
+        }
+        assert_eq!(json["followers"].as_array().unwrap().len(), 4);
+        if protocol == "static" {
+            assert!(json["lambda_min_L1"].is_number() && json["mu2"].is_number());
+        } else {
+            assert!(json["lambda_min_L1"].is_null() && json["mu2"].is_null());
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
+
+#[test]
+fn observer_reaches_gamma_in_finite_time_and_alpha_never_decreases() {
+    for g in ["paper-static.toml", "paper-adaptive.toml"] {
+        let swarm = Swarm::load(graph(g)).unwrap();
+        let out = tmp(&format!("obs-{g}"));
+        let s = run_in_process(&swarm, &out).unwrap();
+        let t = s.gamma_converged_at.expect("gamma_hat converges");
+        assert!(t > 0.0 && t < 15.0, "{g}: {t}");
+        let (_, rows) = read_csv(&out);
+        let mut last_alpha = [f64::NEG_INFINITY; 5];
+        let mut reached: [Option<f64>; 5] = [None; 5];
+        for r in &rows {
+            let agent: usize = r[1].parse().unwrap();
+            if agent == 0 {
+                continue;
+            }
+            let time: f64 = r[0].parse().unwrap();
+            let gh: f64 = r[8].parse().unwrap();
+            // finite time: the error drops to rounding level (not just asymptotically
+            // small) and stays there
+            if (gh - 1.0).abs() < 1e-6 {
+                reached[agent].get_or_insert(time);
+            } else {
+                assert!(
+                    reached[agent].is_none(),
+                    "{g}: follower {agent} left gamma at {time}"
+                );
+            }
+            if swarm.protocol == Protocol::Adaptive {
+                let a: f64 = r[9].parse().unwrap();
+                assert!(a >= last_alpha[agent], "{g}: alpha_{agent} decreased at {time}");
+                last_alpha[agent] = a;
+            } else {
+                assert_eq!(r[9], "");
+            }
+        }
+        for (i, r) in reached.iter().enumerate().skip(1) {
+            assert!(
+                r.is_some_and(|t| t < 20.0),
+                "{g}: follower {i} reached gamma at {r:?}"
+            );
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
+
+#[test]
+fn three_d_and_single_integrator_runs_converge() {
+    let swarm = Swarm::load(graph("example-3d.toml")).unwrap();
+    let out = tmp("3d");
+    let s = run_in_process(&swarm, &out).unwrap();
+    assert!(s.final_max_error < 0.1, "{}", s.final_max_error);
+    let (header, _) = read_csv(&out);
+    assert_eq!(
+        header.join(","),
+        "t,agent,px,py,pz,vx,vy,vz,ux,uy,uz,gamma_hat,alpha"
+    );
+    let text = std::fs::read_to_string(graph("paper-adaptive.toml"))
+        .unwrap()
+        .replace(
+            "model = \"double-integrator\"",
+            "model = \"single-integrator\"",
+        )
+        .lines()
+        .filter(|l| !l.starts_with("v = "))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let swarm = Swarm::parse(&text, Path::new("single.toml")).unwrap();
+    let s = run_in_process(&swarm, &out).unwrap();
+    assert!(
+        s.final_max_error < 0.1,
+        "single integrator: {}",
+        s.final_max_error
+    );
+    let (header, _) = read_csv(&out);
+    assert_eq!(header.join(","), "t,agent,px,py,ux,uy,gamma_hat,alpha");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+
+    /// Random graphs that satisfy the assumptions, random initial states in a bounded box,
+    /// both protocols: the swarm converges in-process.
+    #[test]
+    fn random_swarms_converge(
+        n in 1usize..8,
+        seed in any::<u64>(),
+        adaptive in any::<bool>(),
+        box_half in 0.2f64..2.0,
+    ) {
+        let protocol = if adaptive { Protocol::Adaptive } else { Protocol::Static };
+        let mut g = RandomSwarm::new("prop", n, seed, protocol);
+        g.duration = 60.0;
+        g.box_half = box_half;
+        let text = g.to_toml();
+        let swarm = Swarm::parse(&text, Path::new("prop.toml")).unwrap();
+        let out = tmp(&format!("prop-{seed}"));
+        let s = run_in_process(&swarm, &out).unwrap();
+        let _ = std::fs::remove_dir_all(&out);
+        prop_assert!(s.settled_0_1_at.is_some(), "did not settle: {}\n{text}", s.final_max_error);
+        prop_assert!(s.final_max_error < 0.1);
+    }
+}
