@@ -28,9 +28,12 @@ done
 [ -n "$graph" ] || usage
 [ -f "$graph" ] || { echo "swarm.sh: $graph: no such graph file" >&2; exit 2; }
 
-# Build (cargo does nothing when the binaries are up to date).
-"$here/scripts/setup.sh" >&2
-(cd "$here" && cargo build --release --quiet --bins)
+# Build (cargo does nothing when the binaries are up to date). SWARM_NO_BUILD=1 skips it,
+# for callers that built already (the tests, which run under cargo themselves).
+if [ "${SWARM_NO_BUILD:-0}" != 1 ]; then
+  "$here/scripts/setup.sh" >&2
+  (cd "$here" && cargo build --release --quiet --bins)
+fi
 bin="$here/target/release"
 
 # Validate first: a bad file is reported with file:line:col before anything starts.

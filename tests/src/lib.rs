@@ -1,1 +1,254 @@
-//! placeholder
+//! Helpers for tests that run real swarms: unique swarm names, graph files in temporary
+//! folders, and a process guard that always kills and reaps what a test started.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A binary of the workspace, from the same profile as the running test.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> -> target/<profile>/<name>
+    let dir = exe.parent().and_then(Path::parent).expect("target dir");
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is not built: run `cargo build --release --bins` first (scripts/test.sh does)",
+        path.display()
+    );
+    path
+}
+
+/// A swarm name no other test or run uses: `t<pid>-<n>-<tag>`.
+pub fn unique_name(tag: &str) -> String {
+    let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+    format!("t{}-{n}-{tag}", std::process::id())
+}
+
+/// A fresh temporary folder for one test.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("swarm-test-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// Writes `text` with its `name = ...` line replaced by `name`, and `duration` if given.
+pub fn write_graph(dir: &Path, text: &str, name: &str, duration: Option<f64>) -> PathBuf {
+    let mut out = String::new();
+    for line in text.lines() {
+        if line.starts_with("name = ") {
+            out.push_str(&format!("name = \"{name}\"\n"));
+        } else if line.starts_with("duration = ") && duration.is_some() {
+            out.push_str(&format!("duration = {}\n", duration.unwrap()));
+        } else {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, out).expect("write graph");
+    path
+}
+
+/// A shipped graph file's text.
+pub fn shipped(name: &str) -> String {
+    std::fs::read_to_string(root().join("graphs").join(name)).expect("shipped graph")
+}
+
+/// Files of a swarm left in /dev/shm.
+pub fn shm_files(swarm: &str) -> Vec<String> {
+    let prefix = format!("iox2_{swarm}_");
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&prefix))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Processes a test started. On drop every one still running is killed (SIGKILL) and
+/// reaped, and the swarm's shared memory released, even when the test failed.
+pub struct Procs {
+    children: Vec<(String, Child)>,
+    graph: Option<PathBuf>,
+}
+
+impl Procs {
+    /// A guard that will release `graph`'s swarm when dropped.
+    pub fn new(graph: &Path) -> Self {
+        Self {
+            children: Vec::new(),
+            graph: Some(graph.to_path_buf()),
+        }
+    }
+
+    /// Starts `cmd` and keeps it under the guard; returns its pid.
+    pub fn spawn(&mut self, label: &str, cmd: &mut Command) -> u32 {
+        let child = cmd.spawn().unwrap_or_else(|e| panic!("spawn {label}: {e}"));
+        let pid = child.id();
+        self.children.push((label.to_string(), child));
+        pid
+    }
+
+    /// Waits for the process `label` to exit, at most `limit`.
+    pub fn wait(&mut self, label: &str, limit: Duration) -> ExitStatus {
+        let deadline = Instant::now() + limit;
+        let (_, child) = self
+            .children
+            .iter_mut()
+            .find(|(l, _)| l == label)
+            .unwrap_or_else(|| panic!("no process {label}"));
+        loop {
+            if let Some(s) = child.try_wait().expect("try_wait") {
+                return s;
+            }
+            assert!(Instant::now() < deadline, "{label} did not exit within {limit:?}");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// True while the process `label` has not exited.
+    pub fn running(&mut self, label: &str) -> bool {
+        self.children
+            .iter_mut()
+            .find(|(l, _)| l == label)
+            .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_none())
+    }
+
+    /// Waits for every process, at most `limit` in all, and returns their statuses.
+    pub fn wait_all(&mut self, limit: Duration) -> Vec<(String, ExitStatus)> {
+        let labels: Vec<String> = self.children.iter().map(|(l, _)| l.clone()).collect();
+        let deadline = Instant::now() + limit;
+        labels
+            .into_iter()
+            .map(|l| {
+                let left = deadline.saturating_duration_since(Instant::now());
+                let s = self.wait(&l, left.max(Duration::from_millis(1)));
+                (l, s)
+            })
+            .collect()
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for (_, c) in self.children.iter_mut() {
+            if c.try_wait().ok().flatten().is_none() {
+                let _ = c.kill();
+            }
+            let _ = c.wait();
+        }
+        if let Some(g) = &self.graph {
+            let _ = Command::new(bin("plant-sim"))
+                .arg("clean")
+                .arg(g)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status();
+        }
+    }
+}
+
+/// Starts the plant, the leader and every follower of `graph` as separate processes.
+pub fn spawn_swarm(procs: &mut Procs, graph: &Path, out: &Path) {
+    let swarm = topology::Swarm::load(graph).expect("valid graph");
+    std::fs::create_dir_all(out).unwrap();
+    let log = |n: &str| out.join(format!("{n}.log"));
+    procs.spawn(
+        "plant-sim",
+        Command::new(bin("plant-sim"))
+            .arg("run")
+            .arg(graph)
+            .arg("--out")
+            .arg(out)
+            .arg("--no-progress")
+            .arg("--log")
+            .arg(log("plant-sim"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+    );
+    procs.spawn(
+        "leader",
+        Command::new(bin("leader"))
+            .arg("--graph")
+            .arg(graph)
+            .arg("--log")
+            .arg(log("leader"))
+            .stderr(Stdio::piped()),
+    );
+    for f in &swarm.followers {
+        procs.spawn(
+            &format!("agent-{}", f.id),
+            Command::new(bin("agent"))
+                .arg("--graph")
+                .arg(graph)
+                .arg("--id")
+                .arg(f.id.to_string())
+                .arg("--log")
+                .arg(log(&format!("agent-{}", f.id)))
+                .stderr(Stdio::piped()),
+        );
+    }
+}
+
+/// Waits until `file` contains `needle` (a process announcing a state), at most `limit`.
+pub fn await_log(file: &Path, needle: &str, limit: Duration) {
+    let deadline = Instant::now() + limit;
+    loop {
+        if std::fs::read_to_string(file).is_ok_and(|t| t.contains(needle)) {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{} never said {needle:?} within {limit:?}",
+            file.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The parsed summary.json of a run directory.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json"))
+        .unwrap_or_else(|e| panic!("{}/summary.json: {e}", dir.display()));
+    serde_json::from_str(&text).expect("summary.json is JSON")
+}
+
+/// True when a process with this pid exists (and is not a zombie).
+pub fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => !stat
+            .rsplit(')')
+            .next()
+            .is_some_and(|rest| rest.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
+/// Pids of processes whose command line mentions `needle` (e.g. a test's unique graph path).
+pub fn pids_mentioning(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    if let Ok(d) = std::fs::read_dir("/proc") {
+        for e in d.flatten() {
+            if let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() {
+                if let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) {
+                    if String::from_utf8_lossy(&cmd).contains(needle) && pid != std::process::id() {
+                        out.push(pid);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
