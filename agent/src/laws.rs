@@ -199,7 +199,9 @@ mod tests {
         let m = btp_from::<2, 4>(&p);
         assert_eq!(m[(0, 0)], 20.0);
         assert_eq!(m[(1, 3)], 33.0);
-        let m = btp_from::<2, 2>(&nalgebra::DMatrix::from_fn(2, 2, |r, c| (10 * r + c) as f64));
+        let m = btp_from::<2, 2>(&nalgebra::DMatrix::from_fn(2, 2, |r, c| {
+            (10 * r + c) as f64
+        }));
         assert_eq!(m[(1, 0)], 10.0);
     }
 }

@@ -60,7 +60,9 @@ impl<const D: usize, const N: usize> Follower<D, N> {
     /// If `id` is not a follower of `swarm` or the sizes `D`, `N` do not match it; callers
     /// check the id first and pick `D`, `N` with [`topology::with_dims!`].
     pub fn from_swarm(swarm: &Swarm, id: usize, p: &DMatrix<f64>) -> Self {
-        let spec = swarm.follower(id).expect("follower id checked by the caller");
+        let spec = swarm
+            .follower(id)
+            .expect("follower id checked by the caller");
         assert_eq!(p.nrows(), N, "P does not match the state dimension");
         let law = match swarm.protocol {
             Protocol::Static => Law::Static {

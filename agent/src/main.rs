@@ -10,7 +10,9 @@ use agent::{Follower, Neighbour};
 use anyhow::Context;
 use clap::Parser;
 use nalgebra::SVector;
-use topology::wire::{self, CommandMsg, LockstepAgent, NeighbourMsg, Tick, WaitMode, MAX_INPUT, MAX_STATE};
+use topology::wire::{
+    self, CommandMsg, LockstepAgent, NeighbourMsg, Tick, WaitMode, MAX_INPUT, MAX_STATE,
+};
 use topology::Swarm;
 
 #[derive(Parser)]
@@ -70,7 +72,11 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
         CommandMsg {
             tick: t.k,
             sender: self.follower.id as u32,
-            flags: if alpha.is_some() { wire::FLAG_HAS_ALPHA } else { 0 },
+            flags: if alpha.is_some() {
+                wire::FLAG_HAS_ALPHA
+            } else {
+                0
+            },
             u: uu,
             gamma_hat,
             alpha: alpha.unwrap_or(0.0),
@@ -97,7 +103,11 @@ fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Resu
         "follower joined swarm {:?}",
         swarm.name
     );
-    let mode = if cli.spin { WaitMode::Spin } else { WaitMode::Blocking };
+    let mode = if cli.spin {
+        WaitMode::Spin
+    } else {
+        WaitMode::Blocking
+    };
     let ticks = ports.run_lockstep(&node, &config, mode, Duration::from_secs(2), &mut me)?;
     tracing::info!(
         ticks,

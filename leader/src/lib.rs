@@ -192,7 +192,12 @@ mod tests {
     use super::*;
     use nalgebra::Vector2;
 
-    fn fly(profile: &mut Profile<2>, p0: Vector2<f64>, dt: f64, secs: f64) -> (Vector2<f64>, Vector2<f64>, f64) {
+    fn fly(
+        profile: &mut Profile<2>,
+        p0: Vector2<f64>,
+        dt: f64,
+        secs: f64,
+    ) -> (Vector2<f64>, Vector2<f64>, f64) {
         let (mut p, mut v) = (p0, Vector2::zeros());
         let mut umax: f64 = 0.0;
         let ticks = (secs / dt) as usize;

@@ -9,7 +9,9 @@ use anyhow::Context;
 use clap::Parser;
 use leader::Profile;
 use nalgebra::SVector;
-use topology::wire::{self, CommandMsg, LockstepAgent, NeighbourMsg, Tick, WaitMode, MAX_INPUT, MAX_STATE};
+use topology::wire::{
+    self, CommandMsg, LockstepAgent, NeighbourMsg, Tick, WaitMode, MAX_INPUT, MAX_STATE,
+};
 use topology::Swarm;
 
 #[derive(Parser)]
@@ -75,7 +77,11 @@ fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Resu
         dt: swarm.dt,
     };
     tracing::info!(children = ?swarm.graph.children(0), "leader joined swarm {:?}", swarm.name);
-    let mode = if cli.spin { WaitMode::Spin } else { WaitMode::Blocking };
+    let mode = if cli.spin {
+        WaitMode::Spin
+    } else {
+        WaitMode::Blocking
+    };
     let ticks = ports.run_lockstep(&node, &config, mode, Duration::from_secs(2), &mut me)?;
     tracing::info!(ticks, rejected = ports.rejected, "run finished");
     Ok(())

@@ -43,11 +43,18 @@ fn run<const D: usize, const N: usize>(
     let config = wire::config(&swarm.name)?;
     let cleaned = wire::claim_swarm(&config, &swarm.name)?;
     if cleaned > 0 {
-        tracing::warn!(cleaned, "removed resources of dead processes of an earlier run");
+        tracing::warn!(
+            cleaned,
+            "removed resources of dead processes of an earlier run"
+        );
     }
     let node = wire::node(&config, "plant-sim")?;
     let mut ports = wire::PlantPorts::open(&node, swarm)?;
-    tracing::info!(n = swarm.n(), "plant up, waiting for the leader and {} followers", swarm.n());
+    tracing::info!(
+        n = swarm.n(),
+        "plant up, waiting for the leader and {} followers",
+        swarm.n()
+    );
     ports.await_hellos(&node, opts.startup_timeout)?;
     tracing::info!("every agent joined; starting");
 
@@ -76,25 +83,38 @@ fn run<const D: usize, const N: usize>(
         for i in 0..=n {
             ports.send_state(i, k, &pad(&plant.x[i]), 0)?;
         }
-        ports.collect_commands(&node, k, opts.mode, &mut cmds, Duration::from_secs(2), |missing| {
-            let alive = wire::alive_nodes(&config)?;
-            let name = |i: usize| if i == 0 { "leader".to_string() } else { format!("agent-{i}") };
-            let dead: Vec<String> = missing
-                .iter()
-                .map(|&i| name(i))
-                .filter(|nm| !alive.iter().any(|(a, _)| a == nm))
-                .collect();
-            if dead.is_empty() {
-                tracing::warn!(tick = k, ?missing, "still waiting for commands");
-                Ok(())
-            } else {
-                Err(WireError::PeerLost(format!(
+        ports.collect_commands(
+            &node,
+            k,
+            opts.mode,
+            &mut cmds,
+            Duration::from_secs(2),
+            |missing| {
+                let alive = wire::alive_nodes(&config)?;
+                let name = |i: usize| {
+                    if i == 0 {
+                        "leader".to_string()
+                    } else {
+                        format!("agent-{i}")
+                    }
+                };
+                let dead: Vec<String> = missing
+                    .iter()
+                    .map(|&i| name(i))
+                    .filter(|nm| !alive.iter().any(|(a, _)| a == nm))
+                    .collect();
+                if dead.is_empty() {
+                    tracing::warn!(tick = k, ?missing, "still waiting for commands");
+                    Ok(())
+                } else {
+                    Err(WireError::PeerLost(format!(
                     "{} not running at tick {k} (t = {:.3} s): lockstep cannot go on without it",
                     dead.join(", "),
                     k as f64 * swarm.dt
                 )))
-            }
-        })?;
+                }
+            },
+        )?;
         for i in 0..=n {
             let c = cmds[i].expect("collect_commands fills every slot");
             commanded[i] = SVector::from_fn(|r, _| c.u[r]);
@@ -110,9 +130,13 @@ fn run<const D: usize, const N: usize>(
             gamma_hat: &gamma_hat,
             alpha: &alpha,
         })?;
-        if k % 256 == 0 || k == ticks {
+        if k.is_multiple_of(256) || k == ticks {
             bar.set_position(k + 1);
-            bar.set_message(format!("{:.2} s / {} s", k as f64 * swarm.dt, swarm.duration));
+            bar.set_message(format!(
+                "{:.2} s / {} s",
+                k as f64 * swarm.dt,
+                swarm.duration
+            ));
         }
         if k == ticks {
             break;

@@ -69,11 +69,17 @@ fn real_main() -> anyhow::Result<()> {
             let config = topology::wire::config(&swarm.name)?;
             let cleaned = topology::wire::cleanup_dead_nodes(&config)?;
             if cleaned > 0 {
-                println!("removed the resources of {cleaned} dead process(es) of swarm {:?}", swarm.name);
+                println!(
+                    "removed the resources of {cleaned} dead process(es) of swarm {:?}",
+                    swarm.name
+                );
             }
             if !topology::wire::release_swarm(&config)? {
                 let alive = topology::wire::alive_nodes(&config)?;
-                let who: Vec<String> = alive.iter().map(|(n, p)| format!("{n} (pid {p})")).collect();
+                let who: Vec<String> = alive
+                    .iter()
+                    .map(|(n, p)| format!("{n} (pid {p})"))
+                    .collect();
                 println!("swarm {:?} is running: {}", swarm.name, who.join(", "));
             }
         }

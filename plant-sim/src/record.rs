@@ -81,7 +81,7 @@ struct Settle {
 
 impl Settle {
     fn observe(&mut self, k: u64, value: f64, tol: f64) {
-        if !(value < tol) {
+        if value.is_nan() || value >= tol {
             self.last_bad = Some(k);
         }
     }
@@ -204,7 +204,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         self.settle_01.observe(v.k, max_e, 0.1);
         self.settle_001.observe(v.k, max_e, 0.01);
         self.settle_gamma.observe(v.k, max_g, GAMMA_TOL);
-        if v.k % self.record_every == 0 || v.k == self.last_tick {
+        if v.k.is_multiple_of(self.record_every) || v.k == self.last_tick {
             let t = v.k as f64 * self.dt;
             for i in 0..v.x.len() {
                 self.line.clear();
@@ -217,8 +217,8 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
                 }
                 write!(self.line, ",{}", v.gamma_hat[i]).ok();
                 match v.alpha[i] {
-                    Some(a) => write!(self.line, ",{a}\n").ok(),
-                    None => write!(self.line, ",\n").ok(),
+                    Some(a) => writeln!(self.line, ",{a}").ok(),
+                    None => writeln!(self.line, ",").ok(),
                 };
                 self.csv.write_all(self.line.as_bytes())?;
             }

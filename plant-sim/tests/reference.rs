@@ -9,7 +9,9 @@ use topology::generate::RandomSwarm;
 use topology::{Protocol, Swarm};
 
 fn graph(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../graphs")
+        .join(name)
 }
 
 fn tmp(tag: &str) -> PathBuf {
@@ -31,18 +33,26 @@ fn read_csv(dir: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 
 #[test]
 fn paper_cases_converge_in_process_with_the_output_contract() {
-    for (g, protocol) in [("paper-static.toml", "static"), ("paper-adaptive.toml", "adaptive")] {
+    for (g, protocol) in [
+        ("paper-static.toml", "static"),
+        ("paper-adaptive.toml", "adaptive"),
+    ] {
         let swarm = Swarm::load(graph(g)).unwrap();
         let out = tmp(protocol);
         let s = run_in_process(&swarm, &out).unwrap();
         assert_eq!(s.protocol, protocol);
         assert_eq!(s.ticks, 60_000);
-        let settled = s.settled_0_1_at.expect("max error below 0.1 and staying there");
+        let settled = s
+            .settled_0_1_at
+            .expect("max error below 0.1 and staying there");
         assert!(settled < 50.0, "{g}: settled at {settled}");
         assert!(s.final_max_error < 0.1);
         // after saturation every input is within its agent's bound on every recorded row
         let (header, rows) = read_csv(&out);
-        assert_eq!(header.join(","), "t,agent,px,py,vx,vy,ux,uy,gamma_hat,alpha");
+        assert_eq!(
+            header.join(","),
+            "t,agent,px,py,vx,vy,ux,uy,gamma_hat,alpha"
+        );
         assert_eq!(rows.len(), 5 * (60_000 / 10 + 1));
         for r in &rows {
             let agent: usize = r[1].parse().unwrap();
@@ -118,7 +128,10 @@ fn observer_reaches_gamma_in_finite_time_and_alpha_never_decreases() {
             }
             if swarm.protocol == Protocol::Adaptive {
                 let a: f64 = r[9].parse().unwrap();
-                assert!(a >= last_alpha[agent], "{g}: alpha_{agent} decreased at {time}");
+                assert!(
+                    a >= last_alpha[agent],
+                    "{g}: alpha_{agent} decreased at {time}"
+                );
                 last_alpha[agent] = a;
             } else {
                 assert_eq!(r[9], "");

@@ -33,12 +33,36 @@ pub fn unique_name(tag: &str) -> String {
     format!("t{}-{n}-{tag}", std::process::id())
 }
 
-/// A fresh temporary folder for one test.
-pub fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("swarm-test-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
+/// A fresh temporary folder for one test, removed on drop unless the test failed (then
+/// its logs stay for a look, and the path is printed). Declare it before the [`Procs`]
+/// guard so that the processes are stopped before their folder goes.
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    /// Creates `$TMPDIR/swarm-test-<name>`, empty.
+    pub fn new(name: &str) -> Self {
+        let d = std::env::temp_dir().join(format!("swarm-test-{name}"));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("temp dir");
+        Self(d)
+    }
+}
+
+impl std::ops::Deref for TempDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("test failed: its files are in {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 /// Writes `text` with its `name = ...` line replaced by `name`, and `duration` if given.
@@ -113,7 +137,10 @@ impl Procs {
             if let Some(s) = child.try_wait().expect("try_wait") {
                 return s;
             }
-            assert!(Instant::now() < deadline, "{label} did not exit within {limit:?}");
+            assert!(
+                Instant::now() < deadline,
+                "{label} did not exit within {limit:?}"
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
     }

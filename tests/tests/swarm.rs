@@ -18,31 +18,50 @@ fn script(args: &[&std::ffi::OsStr]) -> Command {
 fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
     for g in ["paper-static.toml", "paper-adaptive.toml"] {
         let name = unique_name(&g[..g.len() - 5]);
-        let dir = temp_dir(&name);
+        let dir = TempDir::new(&name);
         let graph = write_graph(&dir, &shipped(g), &name, None);
         let (ip, ls) = (dir.join("in-process"), dir.join("lockstep"));
         let mut procs = Procs::new(&graph);
         procs.spawn(
             "in-process",
-            script(&["--in-process".as_ref(), graph.as_os_str(), "--out".as_ref(), ip.as_os_str()])
-                .stdout(Stdio::null()),
+            script(&[
+                "--in-process".as_ref(),
+                graph.as_os_str(),
+                "--out".as_ref(),
+                ip.as_os_str(),
+            ])
+            .stdout(Stdio::null()),
         );
         assert!(procs.wait("in-process", Duration::from_secs(60)).success());
         procs.spawn(
             "lockstep",
-            script(&[graph.as_os_str(), "--out".as_ref(), ls.as_os_str(), "--no-plots".as_ref()])
-                .stdout(Stdio::piped()),
+            script(&[
+                graph.as_os_str(),
+                "--out".as_ref(),
+                ls.as_os_str(),
+                "--no-plots".as_ref(),
+            ])
+            .stdout(Stdio::piped()),
         );
         let status = procs.wait("lockstep", Duration::from_secs(300));
         assert!(status.success(), "{g}: swarm.sh failed");
         let a = std::fs::read(ip.join("trajectory.csv")).unwrap();
         let b = std::fs::read(ls.join("trajectory.csv")).unwrap();
         assert!(a.len() > 100_000);
-        assert!(a == b, "{g}: lockstep trajectory differs from the in-process reference");
+        assert!(
+            a == b,
+            "{g}: lockstep trajectory differs from the in-process reference"
+        );
         let (sa, sb) = (summary(&ip), summary(&ls));
         assert_eq!(sa["mode"], "in-process");
         assert_eq!(sb["mode"], "lockstep");
-        for key in ["final_max_error", "settled_0_1_at", "gamma_converged_at", "followers", "P"] {
+        for key in [
+            "final_max_error",
+            "settled_0_1_at",
+            "gamma_converged_at",
+            "followers",
+            "P",
+        ] {
             assert_eq!(sa[key], sb[key], "{g}: {key}");
         }
         assert!(sb["settled_0_1_at"].is_number(), "{g} converges");
@@ -52,15 +71,18 @@ fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
             assert!(ls.join(format!("{p}.log")).exists(), "{p}.log");
         }
         drop(procs);
-        assert!(shm_files(&name).is_empty(), "{g}: left {:?}", shm_files(&name));
-        let _ = std::fs::remove_dir_all(&dir);
+        assert!(
+            shm_files(&name).is_empty(),
+            "{g}: left {:?}",
+            shm_files(&name)
+        );
     }
 }
 
 #[test]
 fn a_random_directed_graph_of_20_followers_converges_in_lockstep() {
     let name = unique_name("random20");
-    let dir = temp_dir(&name);
+    let dir = TempDir::new(&name);
     let mut gen = RandomSwarm::new(&name, 20, 11, Protocol::Adaptive);
     gen.duration = 40.0;
     let graph = dir.join("g.toml");
@@ -73,15 +95,18 @@ fn a_random_directed_graph_of_20_followers_converges_in_lockstep() {
     }
     let s = summary(&out);
     assert_eq!(s["n"], 20);
-    assert!(s["settled_0_1_at"].is_number(), "not settled: {}", s["final_max_error"]);
+    assert!(
+        s["settled_0_1_at"].is_number(),
+        "not settled: {}",
+        s["final_max_error"]
+    );
     assert!(s["final_max_error"].as_f64().unwrap() < 0.1);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn sixty_four_followers_complete_in_lockstep() {
     let name = unique_name("n64");
-    let dir = temp_dir(&name);
+    let dir = TempDir::new(&name);
     let mut gen = RandomSwarm::new(&name, 64, 3, Protocol::Adaptive);
     gen.duration = 1.0;
     let graph = dir.join("g.toml");
@@ -95,18 +120,21 @@ fn sixty_four_followers_complete_in_lockstep() {
     let s = summary(&out);
     assert_eq!(s["ticks"], 1000);
     assert_eq!(s["followers"].as_array().unwrap().len(), 64);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_second_swarm_with_the_same_name_is_refused_clearly() {
     let name = unique_name("twice");
-    let dir = temp_dir(&name);
+    let dir = TempDir::new(&name);
     let graph = write_graph(&dir, &shipped("paper-static.toml"), &name, Some(600.0));
     let out = dir.join("first");
     let mut procs = Procs::new(&graph);
     spawn_swarm(&mut procs, &graph, &out);
-    await_log(&out.join("plant-sim.log"), "every agent joined", Duration::from_secs(30));
+    await_log(
+        &out.join("plant-sim.log"),
+        "every agent joined",
+        Duration::from_secs(30),
+    );
     let second = Command::new(bin("plant-sim"))
         .arg("run")
         .arg(&graph)
@@ -131,9 +159,19 @@ fn a_second_swarm_with_the_same_name_is_refused_clearly() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&agent.stderr);
     assert_eq!(agent.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("agent-2 of this swarm is already running"), "{stderr}");
+    assert!(
+        stderr.contains("agent-2 of this swarm is already running"),
+        "{stderr}"
+    );
     // the first swarm is unharmed: every one of its processes still runs
-    for label in ["plant-sim", "leader", "agent-1", "agent-2", "agent-3", "agent-4"] {
+    for label in [
+        "plant-sim",
+        "leader",
+        "agent-1",
+        "agent-2",
+        "agent-3",
+        "agent-4",
+    ] {
         assert!(procs.running(label), "{label} of the first swarm stopped");
     }
 }
@@ -141,22 +179,35 @@ fn a_second_swarm_with_the_same_name_is_refused_clearly() {
 #[test]
 fn sigint_to_the_script_leaves_no_process_and_no_shared_memory() {
     let name = unique_name("sigint");
-    let dir = temp_dir(&name);
+    let dir = TempDir::new(&name);
     let graph = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(600.0));
     let out = dir.join("run");
     let mut procs = Procs::new(&graph);
     let script_pid = procs.spawn(
         "swarm.sh",
-        script(&[graph.as_os_str(), "--out".as_ref(), out.as_os_str(), "--no-plots".as_ref()])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null()),
+        script(&[
+            graph.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--no-plots".as_ref(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null()),
     );
-    await_log(&out.join("plant-sim.log"), "every agent joined", Duration::from_secs(30));
+    await_log(
+        &out.join("plant-sim.log"),
+        "every agent joined",
+        Duration::from_secs(30),
+    );
     let ours: Vec<u32> = pids_mentioning(&graph.to_string_lossy())
         .into_iter()
         .filter(|&p| p != script_pid)
         .collect();
-    assert_eq!(ours.len(), 6, "plant, leader and 4 agents run as processes: {ours:?}");
+    assert_eq!(
+        ours.len(),
+        6,
+        "plant, leader and 4 agents run as processes: {ours:?}"
+    );
     assert!(!shm_files(&name).is_empty(), "the swarm uses shared memory");
     // SAFETY: kill(2) on a pid this test started.
     assert_eq!(unsafe { libc::kill(script_pid as i32, libc::SIGINT) }, 0);
@@ -167,13 +218,12 @@ fn sigint_to_the_script_leaves_no_process_and_no_shared_memory() {
     }
     let left = shm_files(&name);
     assert!(left.is_empty(), "left in /dev/shm: {left:?}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn an_agent_with_an_id_the_file_lacks_exits_1_clearly() {
     let name = unique_name("badid");
-    let dir = temp_dir(&name);
+    let dir = TempDir::new(&name);
     let graph = write_graph(&dir, &shipped("paper-static.toml"), &name, None);
     let out = Command::new(bin("agent"))
         .arg("--graph")
@@ -183,11 +233,18 @@ fn an_agent_with_an_id_the_file_lacks_exits_1_clearly() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("has no follower 9: its followers are 1..=4"), "{stderr}");
+    assert!(
+        stderr.contains("has no follower 9: its followers are 1..=4"),
+        "{stderr}"
+    );
     assert!(!stderr.contains("panicked"));
     // and a broken graph file is reported by file:line:col, not a panic
     let broken = dir.join("broken.toml");
-    std::fs::write(&broken, shipped("paper-static.toml").replace("dim = 2", "dim = 5")).unwrap();
+    std::fs::write(
+        &broken,
+        shipped("paper-static.toml").replace("dim = 2", "dim = 5"),
+    )
+    .unwrap();
     let out = Command::new(bin("agent"))
         .arg("--graph")
         .arg(&broken)
@@ -196,7 +253,12 @@ fn an_agent_with_an_id_the_file_lacks_exits_1_clearly() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1));
-    assert!(stderr.contains(&format!("{}:6:7: dim = 5 is not supported", broken.display())), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "{}:6:7: dim = 5 is not supported",
+            broken.display()
+        )),
+        "{stderr}"
+    );
     assert!(shm_files(&name).is_empty());
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -339,7 +339,9 @@ fn join_diags(d: &[Diagnostic]) -> String {
 fn toml_hint(msg: &str) -> String {
     let msg = msg.trim();
     if msg.starts_with("unknown field") {
-        format!("{msg}; remove it or correct its spelling (the graph file reference is in README.md)")
+        format!(
+            "{msg}; remove it or correct its spelling (the graph file reference is in README.md)"
+        )
     } else if msg.starts_with("missing field") {
         format!("{msg}; add it (see graphs/paper-static.toml for a complete example)")
     } else {
@@ -539,7 +541,9 @@ impl Validator<'_> {
         } else {
             self.err(
                 span,
-                format!("{msg} (set allow_violations = true at the top of the file to run it anyway)"),
+                format!(
+                    "{msg} (set allow_violations = true at the top of the file to run it anyway)"
+                ),
             );
         }
     }
@@ -626,7 +630,10 @@ impl Validator<'_> {
         let duration = self.positive(&raw.duration, "duration");
         if dt.is_finite() && duration.is_finite() && dt > 0.0 && duration > 0.0 {
             if dt > duration {
-                self.err(raw.dt.span(), format!("dt = {dt} is longer than duration = {duration}: make dt smaller"));
+                self.err(
+                    raw.dt.span(),
+                    format!("dt = {dt} is longer than duration = {duration}: make dt smaller"),
+                );
             } else if duration / dt > 1e9 {
                 self.err(raw.duration.span(), format!("duration / dt = {:.3e} ticks is more than 1e9: shorten duration or lengthen dt", duration / dt));
             }
@@ -684,7 +691,10 @@ impl Validator<'_> {
         // -- bounds (Assumption 2)
         let leader = raw.leader.get_ref();
         let gamma = self.positive(&leader.input_bound, "leader.input_bound");
-        let delta = self.positive(&raw.followers.get_ref().input_bound, "followers.input_bound");
+        let delta = self.positive(
+            &raw.followers.get_ref().input_bound,
+            "followers.input_bound",
+        );
         if gamma.is_finite() && delta.is_finite() && gamma >= delta {
             self.violation(
                 raw.followers.get_ref().input_bound.span(),
@@ -758,7 +768,10 @@ impl Validator<'_> {
             let gamma0 = match &f.gamma0 {
                 Some(g) if g.get_ref().is_finite() => *g.get_ref(),
                 Some(g) => {
-                    self.err(g.span(), format!("follower {id} gamma0 = {} must be finite", g.get_ref()));
+                    self.err(
+                        g.span(),
+                        format!("follower {id} gamma0 = {} must be finite", g.get_ref()),
+                    );
                     0.0
                 }
                 None => drawn,
@@ -809,7 +822,10 @@ impl Validator<'_> {
             if a == b {
                 self.err(
                     line.span(),
-                    format!("edge {:?} is a self-loop: an agent does not receive itself; remove it", line.get_ref()),
+                    format!(
+                        "edge {:?} is a self-loop: an agent does not receive itself; remove it",
+                        line.get_ref()
+                    ),
                 );
                 continue;
             }
@@ -889,7 +905,9 @@ impl Validator<'_> {
                         RawMu2::Text(t) if t == "auto" => {}
                         RawMu2::Text(t) => self.err(
                             m.span(),
-                            format!("static.mu2 = {t:?} is not understood: write \"auto\" or a number"),
+                            format!(
+                                "static.mu2 = {t:?} is not understood: write \"auto\" or a number"
+                            ),
                         ),
                         RawMu2::Number(x) => {
                             let x = *x;
@@ -953,7 +971,10 @@ impl Validator<'_> {
                     format!("leader.input.{what} has {} component(s) but dim = {dim}: give exactly {dim} numbers", x.len()),
                 );
             } else if x.iter().any(|c| !c.is_finite()) {
-                v.err(span.clone(), format!("leader.input.{what} must contain finite numbers only"));
+                v.err(
+                    span.clone(),
+                    format!("leader.input.{what} must contain finite numbers only"),
+                );
             }
         };
         let ball_warning = format!(
@@ -989,13 +1010,21 @@ impl Validator<'_> {
                 accel,
             } => {
                 if points.is_empty() {
-                    self.err(span.clone(), "leader.input zigzag needs at least one point in points");
+                    self.err(
+                        span.clone(),
+                        "leader.input zigzag needs at least one point in points",
+                    );
                 }
                 for p in points {
                     check_vec(self, p, "points[..]");
                 }
                 if !(speed.is_finite() && *speed > 0.0) {
-                    self.err(span.clone(), format!("leader.input.speed = {speed} must be a finite number greater than 0"));
+                    self.err(
+                        span.clone(),
+                        format!(
+                            "leader.input.speed = {speed} must be a finite number greater than 0"
+                        ),
+                    );
                 }
                 let accel = accel.unwrap_or(0.5 * gamma);
                 if !(accel.is_finite() && accel > 0.0 && accel <= gamma) {
@@ -1012,13 +1041,21 @@ impl Validator<'_> {
             }
             RawInput::Waypoints { points, speed } => {
                 if points.is_empty() {
-                    self.err(span.clone(), "leader.input waypoints needs at least one point in points");
+                    self.err(
+                        span.clone(),
+                        "leader.input waypoints needs at least one point in points",
+                    );
                 }
                 for p in points {
                     check_vec(self, p, "points[..]");
                 }
                 if !(speed.is_finite() && *speed > 0.0) {
-                    self.err(span.clone(), format!("leader.input.speed = {speed} must be a finite number greater than 0"));
+                    self.err(
+                        span.clone(),
+                        format!(
+                            "leader.input.speed = {speed} must be a finite number greater than 0"
+                        ),
+                    );
                 }
                 LeaderInput::Waypoints {
                     points: points.clone(),
@@ -1034,7 +1071,10 @@ impl Validator<'_> {
                             .iter()
                             .any(|(_, u)| u.iter().map(|a| a * a).sum::<f64>().sqrt() > gamma)
                         {
-                            self.warn(span.clone(), format!("leader.input csv {} {ball_warning}", full.display()));
+                            self.warn(
+                                span.clone(),
+                                format!("leader.input csv {} {ball_warning}", full.display()),
+                            );
                         }
                         LeaderInput::Csv { path: full, rows }
                     }
@@ -1050,8 +1090,12 @@ impl Validator<'_> {
 
 /// Reads a leader-input table `t,u0,u1[,u2]` (a header line is allowed).
 fn read_input_csv(path: &Path, dim: usize) -> Result<Vec<(f64, Vec<f64>)>, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}; give a path relative to the graph file", path.display()))?;
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        format!(
+            "cannot read {}: {e}; give a path relative to the graph file",
+            path.display()
+        )
+    })?;
     let mut rows: Vec<(f64, Vec<f64>)> = Vec::new();
     for (k, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -1064,7 +1108,11 @@ fn read_input_csv(path: &Path, dim: usize) -> Result<Vec<(f64, Vec<f64>)>, Strin
             if rows.is_empty() && k == 0 {
                 continue; // header
             }
-            return Err(format!("{}:{}: not a row of numbers: {line:?}", path.display(), k + 1));
+            return Err(format!(
+                "{}:{}: not a row of numbers: {line:?}",
+                path.display(),
+                k + 1
+            ));
         };
         if nums.len() != dim + 1 || nums.iter().any(|x| !x.is_finite()) {
             return Err(format!(
@@ -1077,7 +1125,12 @@ fn read_input_csv(path: &Path, dim: usize) -> Result<Vec<(f64, Vec<f64>)>, Strin
         }
         if let Some((t_last, _)) = rows.last() {
             if nums[0] <= *t_last {
-                return Err(format!("{}:{}: t = {} does not increase: sort the rows by time", path.display(), k + 1, nums[0]));
+                return Err(format!(
+                    "{}:{}: t = {} does not increase: sort the rows by time",
+                    path.display(),
+                    k + 1,
+                    nums[0]
+                ));
             }
         }
         rows.push((nums[0], nums[1..].to_vec()));

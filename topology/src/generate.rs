@@ -52,18 +52,42 @@ impl RandomSwarm {
         };
         let mut s = String::new();
         writeln!(s, "# generated: {} followers, seed {}", self.n, self.seed).ok();
-        writeln!(s, "name = \"{}\"\nprotocol = \"{proto}\"\nmodel = \"double-integrator\"\ndim = 2", self.name).ok();
-        writeln!(s, "epsilon = {eps}\ndt = 0.001\nduration = {}\nrecord_every = 100\n", self.duration).ok();
+        writeln!(
+            s,
+            "name = \"{}\"\nprotocol = \"{proto}\"\nmodel = \"double-integrator\"\ndim = 2",
+            self.name
+        )
+        .ok();
+        writeln!(
+            s,
+            "epsilon = {eps}\ndt = 0.001\nduration = {}\nrecord_every = 100\n",
+            self.duration
+        )
+        .ok();
         // TOML integers are i64
-        writeln!(s, "[observer]\nmu1 = 1.0\nrho = \"5/7\"\nseed = {}\n", self.seed >> 1).ok();
-        writeln!(s, "[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\nv = [0.0, 0.0]").ok();
+        writeln!(
+            s,
+            "[observer]\nmu1 = 1.0\nrho = \"5/7\"\nseed = {}\n",
+            self.seed >> 1
+        )
+        .ok();
+        writeln!(
+            s,
+            "[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\nv = [0.0, 0.0]"
+        )
+        .ok();
         writeln!(s, "input = {{ kind = \"sine\", amplitude = [0.3, 0.3], omega = [0.3, 0.2], phase = [0.0, 1.0] }}\n").ok();
         writeln!(s, "[followers]\ninput_bound = 3.0\n").ok();
         let h = self.box_half;
         for i in 1..=self.n {
             let p: (f64, f64) = (rng.gen_range(-h..h), rng.gen_range(-h..h));
             let v: (f64, f64) = (rng.gen_range(-0.3..0.3), rng.gen_range(-0.3..0.3));
-            writeln!(s, "[[follower]]\nid = {i}\np = [{}, {}]\nv = [{}, {}]", p.0, p.1, v.0, v.1).ok();
+            writeln!(
+                s,
+                "[[follower]]\nid = {i}\np = [{}, {}]\nv = [{}, {}]",
+                p.0, p.1, v.0, v.1
+            )
+            .ok();
             if self.protocol == Protocol::Adaptive {
                 writeln!(s, "alpha0 = 0.01").ok();
             }
@@ -77,7 +101,9 @@ impl RandomSwarm {
         for i in 1..=self.n {
             for j in 1..=self.n {
                 if i != j && rng.gen_bool(self.extra_edge_probability) {
-                    let dup = edges.iter().any(|&(a, b)| (a, b) == (j, i) || (self.protocol == Protocol::Static && (a, b) == (i, j)));
+                    let dup = edges.iter().any(|&(a, b)| {
+                        (a, b) == (j, i) || (self.protocol == Protocol::Static && (a, b) == (i, j))
+                    });
                     if !dup {
                         edges.push((j, i));
                     }

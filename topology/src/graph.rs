@@ -85,14 +85,15 @@ impl Graph {
 
     /// `L1`, the follower block of `L = [[0, 0], [L2, L1]]`.
     pub fn l1(&self) -> DMatrix<f64> {
-        self.laplacian()
-            .view((1, 1), (self.n, self.n))
-            .into_owned()
+        self.laplacian().view((1, 1), (self.n, self.n)).into_owned()
     }
 
     /// `L2`, the followers' column on the leader.
     pub fn l2(&self) -> DVector<f64> {
-        self.laplacian().view((1, 0), (self.n, 1)).column(0).into_owned()
+        self.laplacian()
+            .view((1, 0), (self.n, 1))
+            .column(0)
+            .into_owned()
     }
 
     /// Followers that no path from the leader reaches (Assumptions 3 and 4 need none).
@@ -195,7 +196,15 @@ mod tests {
         // 0 -> 1, 1 -- 2, 1 -- 3, 2 -- 4
         Graph::new(
             4,
-            [e(0, 1), e(1, 2), e(2, 1), e(1, 3), e(3, 1), e(2, 4), e(4, 2)],
+            [
+                e(0, 1),
+                e(1, 2),
+                e(2, 1),
+                e(1, 3),
+                e(3, 1),
+                e(2, 4),
+                e(4, 2),
+            ],
         )
     }
 

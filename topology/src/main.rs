@@ -60,7 +60,14 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Cmd::Random { n, seed, protocol, name, duration } = &cli.cmd {
+    if let Cmd::Random {
+        n,
+        seed,
+        protocol,
+        name,
+        duration,
+    } = &cli.cmd
+    {
         let protocol = match protocol.as_str() {
             "static" => Protocol::Static,
             "adaptive" => Protocol::Adaptive,
@@ -76,7 +83,9 @@ fn main() -> ExitCode {
     }
     let file = match &cli.cmd {
         Cmd::Random { .. } => unreachable!("handled above"),
-        Cmd::Check { file } | Cmd::Dot { file } | Cmd::Name { file } | Cmd::Followers { file } => file,
+        Cmd::Check { file } | Cmd::Dot { file } | Cmd::Name { file } | Cmd::Followers { file } => {
+            file
+        }
     };
     let swarm = match Swarm::load(file) {
         Ok(s) => s,

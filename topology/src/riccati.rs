@@ -23,7 +23,9 @@ use thiserror::Error;
 #[derive(Debug, Error, PartialEq)]
 pub enum RiccatiError {
     /// `eps` outside `(0, 1]` (or not finite): the paper's Lemma 1 covers only that range.
-    #[error("epsilon = {0} is outside (0, 1]: the low-gain ARE (eq. 3) is defined for eps in (0, 1]")]
+    #[error(
+        "epsilon = {0} is outside (0, 1]: the low-gain ARE (eq. 3) is defined for eps in (0, 1]"
+    )]
     EpsilonOutOfRange(f64),
     /// `A` is not square or `B` does not have as many rows as `A`.
     #[error("A is {a_rows}x{a_cols} and B is {b_rows}x{b_cols}: A must be square and B must have as many rows as A")]
@@ -103,7 +105,7 @@ pub fn solve_care(
         }
     }
     let res = residual(a, b, q, &p);
-    if !(res <= 1e-9 * p.norm()) {
+    if res.is_nan() || res > 1e-9 * p.norm() {
         return Err(RiccatiError::NoConvergence(format!(
             "residual {res:e} against |P| = {:e}",
             p.norm()
@@ -213,7 +215,8 @@ fn sign_function_solution(
     }
     let eye = DMatrix::<f64>::identity(n, n);
     let mut lhs = DMatrix::<f64>::zeros(2 * n, n);
-    lhs.view_mut((0, 0), (n, n)).copy_from(&z.view((0, n), (n, n)));
+    lhs.view_mut((0, 0), (n, n))
+        .copy_from(&z.view((0, n), (n, n)));
     lhs.view_mut((n, 0), (n, n))
         .copy_from(&(z.view((n, n), (n, n)) + &eye));
     let mut rhs = DMatrix::<f64>::zeros(2 * n, n);
@@ -271,7 +274,11 @@ mod tests {
         let p = solve_low_gain_are(a, b, eps).unwrap();
         let q = DMatrix::identity(a.nrows(), a.nrows()) * eps;
         let r = residual(a, b, &q, &p);
-        assert!(r < 1e-9 * p.norm(), "eps {eps}: residual {r:e}, |P| {:e}", p.norm());
+        assert!(
+            r < 1e-9 * p.norm(),
+            "eps {eps}: residual {r:e}, |P| {:e}",
+            p.norm()
+        );
         assert!(p.clone().cholesky().is_some(), "P not positive definite");
         p
     }

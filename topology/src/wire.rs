@@ -203,7 +203,10 @@ fn state_service(
     node: &Node<Svc>,
     swarm: &Swarm,
     i: usize,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, StateMsg, ()>, WireError> {
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, StateMsg, ()>,
+    WireError,
+> {
     node.service_builder(&svc(swarm, &format!("state/{i}"))?)
         .publish_subscribe::<StateMsg>()
         .max_publishers(1)
@@ -219,7 +222,10 @@ fn out_service(
     node: &Node<Svc>,
     swarm: &Swarm,
     j: usize,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, NeighbourMsg, ()>, WireError> {
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, NeighbourMsg, ()>,
+    WireError,
+> {
     let children = swarm.graph.children(j).len().max(1);
     node.service_builder(&svc(swarm, &format!("out/{j}"))?)
         .publish_subscribe::<NeighbourMsg>()
@@ -235,7 +241,10 @@ fn out_service(
 fn cmd_service(
     node: &Node<Svc>,
     swarm: &Swarm,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, CommandMsg, ()>, WireError> {
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, CommandMsg, ()>,
+    WireError,
+> {
     let agents = swarm.n() + 1;
     node.service_builder(&svc(swarm, "cmd")?)
         .publish_subscribe::<CommandMsg>()
@@ -282,7 +291,9 @@ fn wait_on(listener: &Listener<Svc>, mode: WaitMode, timeout: Duration) -> Resul
             .map(|_| ())
             .map_err(ice("waiting on the wake event")),
         WaitMode::Spin => {
-            listener.try_wait(|_| {}).map_err(ice("polling the wake event"))?;
+            listener
+                .try_wait(|_| {})
+                .map_err(ice("polling the wake event"))?;
             std::hint::spin_loop();
             Ok(())
         }
@@ -361,7 +372,12 @@ impl MemberPorts {
         services.push(Box::new(out));
         let mut child_wakes = Vec::new();
         for c in swarm.graph.children(id) {
-            let ev = wake_service(node, swarm, &c.to_string(), swarm.graph.in_neighbours(c).len() + 1)?;
+            let ev = wake_service(
+                node,
+                swarm,
+                &c.to_string(),
+                swarm.graph.in_neighbours(c).len() + 1,
+            )?;
             child_wakes.push(
                 ev.notifier_builder()
                     .create()
@@ -404,7 +420,9 @@ impl MemberPorts {
 
     fn send_cmd(&self, msg: CommandMsg) -> Result<(), WireError> {
         self.cmd_pub.send_copy(msg).map_err(ice("sending on cmd"))?;
-        self.plant_wake.notify().map_err(ice("notifying the plant"))?;
+        self.plant_wake
+            .notify()
+            .map_err(ice("notifying the plant"))?;
         Ok(())
     }
 
@@ -475,7 +493,9 @@ impl MemberPorts {
             }
             if let (Some(x), false) = (&state, published) {
                 let msg = agent.publish(expected, x);
-                self.out_pub.send_copy(msg).map_err(ice("publishing to children"))?;
+                self.out_pub
+                    .send_copy(msg)
+                    .map_err(ice("publishing to children"))?;
                 for w in &self.child_wakes {
                     w.notify().map_err(ice("notifying a child"))?;
                 }
@@ -544,7 +564,12 @@ impl PlantPorts {
                     .map_err(ice(format!("publisher state/{i}")))?,
             );
             services.push(Box::new(s));
-            let ev = wake_service(node, swarm, &i.to_string(), swarm.graph.in_neighbours(i).len() + 1)?;
+            let ev = wake_service(
+                node,
+                swarm,
+                &i.to_string(),
+                swarm.graph.in_neighbours(i).len() + 1,
+            )?;
             wakes.push(
                 ev.notifier_builder()
                     .create()
@@ -578,7 +603,13 @@ impl PlantPorts {
     }
 
     /// Sends agent `i` its state of tick `k` (or the stop message).
-    pub fn send_state(&self, i: usize, k: u64, x: &[f64; MAX_STATE], flags: u32) -> Result<(), WireError> {
+    pub fn send_state(
+        &self,
+        i: usize,
+        k: u64,
+        x: &[f64; MAX_STATE],
+        flags: u32,
+    ) -> Result<(), WireError> {
         self.state_pubs[i]
             .send_copy(StateMsg {
                 tick: k,
@@ -587,16 +618,14 @@ impl PlantPorts {
                 x: *x,
             })
             .map_err(ice(format!("sending state/{i}")))?;
-        self.wakes[i].notify().map_err(ice(format!("waking agent {i}")))?;
+        self.wakes[i]
+            .notify()
+            .map_err(ice(format!("waking agent {i}")))?;
         Ok(())
     }
 
     /// Waits until every agent 0..=N has said hello (its ports are up), or `timeout`.
-    pub fn await_hellos(
-        &mut self,
-        node: &Node<Svc>,
-        timeout: Duration,
-    ) -> Result<(), WireError> {
+    pub fn await_hellos(&mut self, node: &Node<Svc>, timeout: Duration) -> Result<(), WireError> {
         let mut seen = vec![false; self.n + 1];
         let start = std::time::Instant::now();
         loop {
@@ -615,7 +644,13 @@ impl PlantPorts {
                     .iter()
                     .enumerate()
                     .filter(|(_, s)| !**s)
-                    .map(|(i, _)| if i == 0 { "leader".to_string() } else { format!("agent {i}") })
+                    .map(|(i, _)| {
+                        if i == 0 {
+                            "leader".to_string()
+                        } else {
+                            format!("agent {i}")
+                        }
+                    })
                     .collect();
                 return Err(WireError::PeerLost(format!(
                     "after {:.1} s these never joined: {}; start them with the same graph file",
@@ -623,7 +658,11 @@ impl PlantPorts {
                     missing.join(", ")
                 )));
             }
-            wait_on(&self.listener, WaitMode::Blocking, Duration::from_millis(50))?;
+            wait_on(
+                &self.listener,
+                WaitMode::Blocking,
+                Duration::from_millis(50),
+            )?;
         }
     }
 
@@ -650,7 +689,12 @@ impl PlantPorts {
                     continue;
                 }
                 let i = m.sender as usize;
-                if i > self.n || m.tick != k || !finite(&m.u) || !m.gamma_hat.is_finite() || !m.alpha.is_finite() {
+                if i > self.n
+                    || m.tick != k
+                    || !finite(&m.u)
+                    || !m.gamma_hat.is_finite()
+                    || !m.alpha.is_finite()
+                {
                     self.rejected += 1;
                     continue;
                 }
@@ -710,7 +754,10 @@ pub fn init_logging(log: Option<&std::path::Path>) -> std::io::Result<()> {
     let builder = tracing_subscriber::fmt().with_env_filter(filter);
     match log {
         Some(path) => {
-            let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)?;
             builder
                 .with_ansi(false)
                 .with_writer(std::sync::Mutex::new(file))

@@ -6,7 +6,11 @@ use std::process::Command;
 
 /// (file, where the message must point, a fragment that says what to change)
 const CASES: &[(&str, &str, &str)] = &[
-    ("alpha0-not-positive", "45:10", "alpha0 = 0 must be a finite number greater than 0"),
+    (
+        "alpha0-not-positive",
+        "45:10",
+        "alpha0 = 0 must be a finite number greater than 0",
+    ),
     ("bad-name", "3:8", "[a-z0-9-]"),
     ("dim-mismatch", "51:5", "give exactly 2 numbers"),
     ("dim-unsupported", "6:7", "use 2 (planar) or 3"),
@@ -25,11 +29,23 @@ const CASES: &[(&str, &str, &str)] = &[
     ("non-finite", "40:5", "every number must be finite"),
     ("rho-not-odd", "14:7", "ratio of odd integers"),
     ("self-loop", "57:50", "self-loop"),
-    ("static-one-way", "57:40", "write \"2 -- 4\", or use protocol = \"adaptive\""),
-    ("static-section-in-adaptive", "17:1", "remove it for the adaptive protocol"),
+    (
+        "static-one-way",
+        "57:40",
+        "write \"2 -- 4\", or use protocol = \"adaptive\"",
+    ),
+    (
+        "static-section-in-adaptive",
+        "17:1",
+        "remove it for the adaptive protocol",
+    ),
     ("toml-syntax", "3:21", "expected `\"`"),
     ("unknown-field", "7:1", "unknown field `colour`"),
-    ("unreachable", "50:6", "add an edge into 4, such as \"1 -- 4\""),
+    (
+        "unreachable",
+        "50:6",
+        "add an edge into 4, such as \"1 -- 4\"",
+    ),
     ("wrong-input-kind", "26:18", "unknown variant `square`"),
 ];
 
@@ -45,13 +61,20 @@ fn every_broken_file_is_rejected_with_its_location_and_a_fix() {
             .output()
             .expect("run topology");
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(1), "{name}: exit status, stderr:\n{stderr}");
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "{name}: exit status, stderr:\n{stderr}"
+        );
         let located = format!("{}:{at}: ", file.display());
         let line = stderr
             .lines()
             .find(|l| l.starts_with(&located))
             .unwrap_or_else(|| panic!("{name}: no message at {located}, got:\n{stderr}"));
-        assert!(line.contains(fragment), "{name}: {line:?} lacks {fragment:?}");
+        assert!(
+            line.contains(fragment),
+            "{name}: {line:?} lacks {fragment:?}"
+        );
         assert!(!stderr.contains("panicked"), "{name}: panicked:\n{stderr}");
         seen += 1;
     }
@@ -72,7 +95,12 @@ fn the_shipped_graphs_are_valid() {
                 .output()
                 .unwrap();
             let stdout = String::from_utf8_lossy(&out.stdout);
-            assert!(out.status.success(), "{}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
+            assert!(
+                out.status.success(),
+                "{}: {}",
+                path.display(),
+                String::from_utf8_lossy(&out.stderr)
+            );
             assert!(stdout.contains("valid"), "{stdout}");
         }
     }
@@ -93,8 +121,14 @@ fn paper_p_matrices_and_spectra_are_printed() {
     for g in ["paper-static.toml", "paper-static-flight.toml"] {
         let s = check(g);
         // eps = 0.001: p11 = 0.0080, p12 = 0.0316, p22 = 0.2535 (the paper's printed P)
-        assert!(s.contains("[  0.0080,   0.0000,   0.0316,   0.0000]"), "{s}");
-        assert!(s.contains("[  0.0316,   0.0000,   0.2535,   0.0000]"), "{s}");
+        assert!(
+            s.contains("[  0.0080,   0.0000,   0.0316,   0.0000]"),
+            "{s}"
+        );
+        assert!(
+            s.contains("[  0.0316,   0.0000,   0.2535,   0.0000]"),
+            "{s}"
+        );
         assert!(s.contains("mu2 = "), "{s}");
         assert!(s.contains("lambda_min(L1) = "), "{s}");
     }
@@ -102,10 +136,19 @@ fn paper_p_matrices_and_spectra_are_printed() {
     for g in ["paper-adaptive.toml", "paper-adaptive-flight.toml"] {
         let s = check(g);
         // eps = 0.01: p11 = 0.0458, p12 = 0.1, p22 = 0.4583
-        assert!(s.contains("[  0.0458,   0.0000,   0.1000,   0.0000]"), "{s}");
-        assert!(s.contains("[  0.1000,   0.0000,   0.4583,   0.0000]"), "{s}");
+        assert!(
+            s.contains("[  0.0458,   0.0000,   0.1000,   0.0000]"),
+            "{s}"
+        );
+        assert!(
+            s.contains("[  0.1000,   0.0000,   0.4583,   0.0000]"),
+            "{s}"
+        );
         assert!(s.contains("not defined (directed follower graph)"), "{s}");
-        assert!(s.contains("eigenvalues of L1: 1.000000, 1.000000, 1.000000, 2.000000"), "{s}");
+        assert!(
+            s.contains("eigenvalues of L1: 1.000000, 1.000000, 1.000000, 2.000000"),
+            "{s}"
+        );
     }
 }
 
@@ -116,5 +159,6 @@ fn a_missing_file_is_a_clear_error() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/file.toml: cannot read the graph file"));
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains("no/such/file.toml: cannot read the graph file"));
 }
