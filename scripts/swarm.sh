@@ -42,8 +42,14 @@ name=$("$bin/topology" name "$graph")
 [ -n "$out" ] || out="$here/runs/$name-$(date +%Y%m%d-%H%M%S)"
 mkdir -p "$out"
 
+plot() {
+  [ "$plots" = 1 ] || return 0
+  "$bin/plant-sim" plot "$out" || echo "swarm.sh: drawing the figures failed; the run itself is fine" >&2
+}
+
 if [ "$in_process" = 1 ]; then
   "$bin/plant-sim" in-process "$graph" --out "$out"
+  plot
   exit 0
 fi
 
@@ -92,3 +98,4 @@ if [ "$status" -ne 0 ]; then
   echo "swarm.sh: an agent failed (exit $status); see $out/*.err" >&2
   exit "$status"
 fi
+plot

@@ -4,6 +4,7 @@
 
 pub mod lockstep;
 pub mod plant;
+pub mod plot;
 pub mod record;
 pub mod reference;
 

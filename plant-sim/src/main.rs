@@ -15,6 +15,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Draw the figures of a run directory into RUN_DIR/figures (SVG and PNG).
+    Plot {
+        /// a run directory (trajectory.csv, summary.json)
+        run_dir: PathBuf,
+    },
     /// Remove the shared memory that dead processes of this swarm left behind (and all of
     /// it, when none of the swarm's processes is alive).
     Clean {
@@ -64,6 +69,14 @@ fn main() -> std::process::ExitCode {
 fn real_main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
+        Cmd::Plot { run_dir } => {
+            let files = plant_sim::plot::plot_run(&run_dir)?;
+            println!(
+                "  figures: {} files in {}",
+                files.len(),
+                run_dir.join("figures").display()
+            );
+        }
         Cmd::Clean { graph } => {
             let swarm = Swarm::load(&graph)?;
             let config = topology::wire::config(&swarm.name)?;

@@ -27,6 +27,8 @@ pub struct FollowerSummary {
     pub saturated: bool,
     /// `alpha_i` at the end (null for the static protocol)
     pub final_alpha: Option<f64>,
+    /// `p_di`, the formation offset in force at the end
+    pub offset: Vec<f64>,
 }
 
 /// `summary.json`.
@@ -41,6 +43,14 @@ pub struct Summary {
     pub protocol: String,
     /// number of followers
     pub n: usize,
+    /// spatial dimension
+    pub dim: usize,
+    /// the leader's input bound gamma
+    pub gamma: f64,
+    /// the followers' input bound Delta
+    pub delta: f64,
+    /// the directed edges `[from, to]` in force at the end
+    pub edges: Vec<[usize; 2]>,
     /// low-gain parameter
     pub epsilon: f64,
     /// control period, s
@@ -244,6 +254,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
                 max_abs_input: self.max_abs_input[i],
                 saturated: self.saturated[i],
                 final_alpha: self.final_alpha[i],
+                offset: self.offsets[i].iter().copied().collect(),
             })
             .collect();
         let ticks = swarm.ticks();
@@ -252,6 +263,10 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             mode: mode.to_string(),
             protocol: swarm.protocol.to_string(),
             n: swarm.n(),
+            dim: swarm.dim,
+            gamma: swarm.leader.gamma,
+            delta: swarm.delta,
+            edges: swarm.graph.edges().iter().map(|e| [e.from, e.to]).collect(),
             epsilon: swarm.epsilon,
             dt: swarm.dt,
             duration: swarm.duration,

@@ -1,0 +1,90 @@
+//! Plotting a run directory writes every figure, as well-formed SVG and PNG.
+
+use std::path::Path;
+
+use topology::Swarm;
+
+fn check_figures(dir: &Path, expect: &[&str]) {
+    let files = plant_sim::plot::plot_run(dir).expect("plot");
+    assert_eq!(files.len(), 2 * expect.len(), "{files:?}");
+    for stem in expect {
+        let svg = dir.join("figures").join(format!("{stem}.svg"));
+        let text = std::fs::read_to_string(&svg).unwrap();
+        let doc = roxmltree::Document::parse(&text)
+            .unwrap_or_else(|e| panic!("{}: not well-formed XML: {e}", svg.display()));
+        assert_eq!(doc.root_element().tag_name().name(), "svg");
+        assert!(
+            doc.descendants().filter(|n| n.is_element()).count() > 10,
+            "{stem}.svg is nearly empty"
+        );
+        let png = std::fs::read(dir.join("figures").join(format!("{stem}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png signature");
+        assert_eq!(&png[12..16], b"IHDR");
+        let w = u32::from_be_bytes(png[16..20].try_into().unwrap());
+        let h = u32::from_be_bytes(png[20..24].try_into().unwrap());
+        assert_eq!((w, h), (800, 520), "{stem}.png size");
+        assert!(png.len() > 5_000, "{stem}.png is nearly empty");
+    }
+}
+
+fn run(graph: &str, tag: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../graphs")
+        .join(graph);
+    let text = edit(std::fs::read_to_string(&path).unwrap());
+    let swarm = Swarm::parse(&text, &path).unwrap();
+    let out = std::env::temp_dir().join(format!("plot-test-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    plant_sim::run_in_process(&swarm, &out).unwrap();
+    out
+}
+
+#[test]
+fn every_figure_is_written_for_both_protocols_and_3d() {
+    let short = |t: String| t.replace("duration = 60.0", "duration = 5.0");
+    let dir = run("paper-adaptive.toml", "adaptive", short);
+    check_figures(
+        &dir,
+        &[
+            "trajectories",
+            "errors",
+            "gamma_hat",
+            "inputs",
+            "alpha",
+            "graph",
+        ],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let dir = run("paper-static.toml", "static", short);
+    check_figures(
+        &dir,
+        &["trajectories", "errors", "gamma_hat", "inputs", "graph"],
+    );
+    assert!(
+        !dir.join("figures/alpha.svg").exists(),
+        "no alpha figure for the static protocol"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let dir = run("example-3d.toml", "3d", short);
+    check_figures(
+        &dir,
+        &[
+            "trajectories",
+            "errors",
+            "gamma_hat",
+            "inputs",
+            "alpha",
+            "graph",
+        ],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_run_directory_without_a_summary_is_a_clear_error() {
+    let dir = std::env::temp_dir().join(format!("plot-test-{}-empty", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let err = plant_sim::plot::plot_run(&dir).unwrap_err().to_string();
+    assert!(err.contains("summary.json"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
