@@ -2,24 +2,27 @@
 # Spawn a local formation swarm: one plant-sim, one leader and one agent process per
 # follower, talking over iceoryx2 as the graph file says.
 #
-#   scripts/swarm.sh [--in-process] GRAPH [--out DIR] [--no-plots]
+#   scripts/swarm.sh [--in-process | --realtime] GRAPH [--out DIR] [--no-plots]
 #
 # --in-process runs the single-process reference instead (same laws, same order, no IPC).
+# --realtime steps against the wall clock (also `mode = "realtime"` in the graph file);
+# the default is lockstep, deterministic and as fast as the processes go.
 # The run directory (default runs/<name>-<time>) gets trajectory.csv, summary.json and a
 # log per process. Ctrl-C stops every process this script started and frees the swarm's
 # shared memory.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-usage() { echo "usage: scripts/swarm.sh [--in-process] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
+usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
 
-in_process=0 graph="" out="" plots=1
+in_process=0 graph="" out="" plots=1 rt=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --in-process) in_process=1 ;;
+    --realtime) rt=(--realtime) ;;
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
     --no-plots) plots=0 ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
     -*) echo "swarm.sh: unknown option $1" >&2; usage ;;
     *) [ -z "$graph" ] || usage; graph=$1 ;;
   esac
@@ -72,13 +75,13 @@ trap 'echo "swarm.sh: interrupted, stopping the swarm" >&2; exit 130' INT TERM
 
 progress=()
 [ -t 2 ] || progress=(--no-progress)
-"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" "${progress[@]}" > "$out/plant-sim.out" &
+"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" "${progress[@]}" ${rt[@]+"${rt[@]}"} > "$out/plant-sim.out" &
 plant=$!
 pids+=("$plant")
-"$bin/leader" --graph "$graph" --log "$out/leader.log" 2> "$out/leader.err" &
+"$bin/leader" --graph "$graph" --log "$out/leader.log" ${rt[@]+"${rt[@]}"} 2> "$out/leader.err" &
 pids+=("$!")
 for id in $("$bin/topology" followers "$graph"); do
-  "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" 2> "$out/agent-$id.err" &
+  "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" ${rt[@]+"${rt[@]}"} 2> "$out/agent-$id.err" &
   pids+=("$!")
 done
 echo "swarm $name: plant-sim (pid $plant), leader and $(( ${#pids[@]} - 2 )) agents; run directory $out" >&2

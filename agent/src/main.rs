@@ -27,6 +27,9 @@ struct Cli {
     /// busy-poll instead of blocking on events (latency runs only: burns a core)
     #[arg(long)]
     spin: bool,
+    /// run against the wall clock (also `mode = "realtime"` in the graph file)
+    #[arg(long)]
+    realtime: bool,
     /// write the log here instead of stderr
     #[arg(long)]
     log: Option<PathBuf>,
@@ -66,7 +69,8 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
         let gamma_hat = self.follower.gamma_hat();
         let alpha = self.follower.alpha();
         let u = self.follower.command(&state::<N>(t.x), &self.inbox);
-        self.follower.advance(self.dt);
+        // in real time a missed state leaves a gap: integrate over all of it
+        self.follower.advance(self.dt * t.gap as f64);
         let mut uu = [0.0; MAX_INPUT];
         uu[..D].copy_from_slice(u.as_slice());
         CommandMsg {
@@ -80,6 +84,8 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
             u: uu,
             gamma_hat,
             alpha: alpha.unwrap_or(0.0),
+            age: 0,
+            reserved: 0,
         }
     }
 }
@@ -108,7 +114,11 @@ fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Resu
     } else {
         WaitMode::Blocking
     };
-    let ticks = ports.run_lockstep(&node, &config, mode, Duration::from_secs(2), &mut me)?;
+    let ticks = if cli.realtime || swarm.realtime {
+        ports.run_realtime(&node, &config, mode, Duration::from_secs(2), &mut me)?
+    } else {
+        ports.run_lockstep(&node, &config, mode, Duration::from_secs(2), &mut me)?
+    };
     tracing::info!(
         ticks,
         rejected = ports.rejected,

@@ -23,6 +23,9 @@ struct Cli {
     /// busy-poll instead of blocking on events (latency runs only: burns a core)
     #[arg(long)]
     spin: bool,
+    /// run against the wall clock (also `mode = "realtime"` in the graph file)
+    #[arg(long)]
+    realtime: bool,
     /// write the log here instead of stderr
     #[arg(long)]
     log: Option<PathBuf>,
@@ -62,6 +65,8 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
             u: uu,
             gamma_hat: self.gamma,
             alpha: 0.0,
+            age: 0,
+            reserved: 0,
         }
     }
 }
@@ -82,7 +87,11 @@ fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Resu
     } else {
         WaitMode::Blocking
     };
-    let ticks = ports.run_lockstep(&node, &config, mode, Duration::from_secs(2), &mut me)?;
+    let ticks = if cli.realtime || swarm.realtime {
+        ports.run_realtime(&node, &config, mode, Duration::from_secs(2), &mut me)?
+    } else {
+        ports.run_lockstep(&node, &config, mode, Duration::from_secs(2), &mut me)?
+    };
     tracing::info!(ticks, rejected = ports.rejected, "run finished");
     Ok(())
 }

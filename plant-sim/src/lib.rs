@@ -5,6 +5,7 @@
 pub mod lockstep;
 pub mod plant;
 pub mod plot;
+pub mod realtime;
 pub mod record;
 pub mod reference;
 

@@ -11,7 +11,7 @@ use topology::wire::{self, CommandMsg, WaitMode, WireError, MAX_STATE};
 use topology::Swarm;
 
 use crate::plant::Plant;
-use crate::record::{Recorder, Summary, TickView};
+use crate::record::{Recorder, Summary, TickView, TickWall};
 
 /// Options of a lockstep run.
 #[derive(Debug, Clone)]
@@ -29,17 +29,11 @@ pub fn run_plant(swarm: &Swarm, out: &Path, opts: &LockstepOptions) -> anyhow::R
     topology::with_dims!(swarm.model, swarm.dim, |D, N| run::<D, N>(swarm, out, opts))
 }
 
-fn pad<const N: usize>(x: &SVector<f64, N>) -> [f64; MAX_STATE] {
-    let mut a = [0.0; MAX_STATE];
-    a[..N].copy_from_slice(x.as_slice());
-    a
-}
-
-fn run<const D: usize, const N: usize>(
+/// Claims the swarm's name, opens the plant's ports and waits for every agent to join.
+pub(crate) fn connect(
     swarm: &Swarm,
-    out: &Path,
     opts: &LockstepOptions,
-) -> anyhow::Result<Summary> {
+) -> anyhow::Result<(wire::SwarmConfig, wire::SwarmNode, wire::PlantPorts)> {
     let config = wire::config(&swarm.name)?;
     let cleaned = wire::claim_swarm(&config, &swarm.name)?;
     if cleaned > 0 {
@@ -57,17 +51,12 @@ fn run<const D: usize, const N: usize>(
     );
     ports.await_hellos(&node, opts.startup_timeout)?;
     tracing::info!("every agent joined; starting");
+    Ok((config, node, ports))
+}
 
-    let n = swarm.n();
-    let mut plant = Plant::<D, N>::from_swarm(swarm);
-    let mut rec = Recorder::<D, N>::create(out, swarm)?;
-    let mut cmds: Vec<Option<CommandMsg>> = vec![None; n + 1];
-    let mut commanded = vec![SVector::<f64, D>::zeros(); n + 1];
-    let mut applied = commanded.clone();
-    let mut gamma_hat = vec![0.0; n + 1];
-    let mut alpha = vec![None; n + 1];
-    let ticks = swarm.ticks();
-    let bar = if opts.progress {
+/// The progress bar the plant owns (hidden when asked, or when stderr is no terminal).
+pub(crate) fn progress_bar(ticks: u64, show: bool) -> ProgressBar {
+    let bar = if show {
         ProgressBar::new(ticks + 1)
     } else {
         ProgressBar::hidden()
@@ -78,8 +67,37 @@ fn run<const D: usize, const N: usize>(
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    bar
+}
+
+/// A state padded to the wire's fixed size.
+pub(crate) fn pad<const N: usize>(x: &SVector<f64, N>) -> [f64; MAX_STATE] {
+    let mut a = [0.0; MAX_STATE];
+    a[..N].copy_from_slice(x.as_slice());
+    a
+}
+
+fn run<const D: usize, const N: usize>(
+    swarm: &Swarm,
+    out: &Path,
+    opts: &LockstepOptions,
+) -> anyhow::Result<Summary> {
+    let (config, node, mut ports) = connect(swarm, opts)?;
+
+    let n = swarm.n();
+    let mut plant = Plant::<D, N>::from_swarm(swarm);
+    let mut rec = Recorder::<D, N>::create(out, swarm)?;
+    let mut cmds: Vec<Option<CommandMsg>> = vec![None; n + 1];
+    let mut commanded = vec![SVector::<f64, D>::zeros(); n + 1];
+    let mut applied = commanded.clone();
+    let mut gamma_hat = vec![0.0; n + 1];
+    let mut alpha = vec![None; n + 1];
+    let ticks = swarm.ticks();
+    let bar = progress_bar(ticks, opts.progress);
+    let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
     let start = Instant::now();
     for k in 0..=ticks {
+        let tick_start = Instant::now();
         for i in 0..=n {
             ports.send_state(i, k, &pad(&plant.x[i]), 0)?;
         }
@@ -142,12 +160,19 @@ fn run<const D: usize, const N: usize>(
             break;
         }
         plant.step(&applied, swarm.dt);
+        tick_ns.push(tick_start.elapsed().as_nanos() as u64);
     }
     let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     for i in 0..=n {
         ports.send_state(i, ticks + 1, &[0.0; MAX_STATE], wire::FLAG_STOP)?;
     }
-    let summary = rec.finish(swarm, "lockstep", wall, ports.rejected)?;
+    let summary = rec.finish(
+        swarm,
+        "lockstep",
+        wall,
+        ports.rejected,
+        TickWall::from_nanos(tick_ns),
+    )?;
     Ok(summary)
 }

@@ -36,6 +36,9 @@ enum Cmd {
         /// busy-poll instead of blocking on events (latency runs only)
         #[arg(long)]
         spin: bool,
+        /// step against the wall clock (also `mode = "realtime"` in the graph file)
+        #[arg(long)]
+        realtime: bool,
         /// seconds to wait for every process to join
         #[arg(long, default_value_t = 30.0)]
         startup_timeout: f64,
@@ -100,6 +103,7 @@ fn real_main() -> anyhow::Result<()> {
             graph,
             out,
             spin,
+            realtime,
             startup_timeout,
             no_progress,
             log,
@@ -120,7 +124,12 @@ fn real_main() -> anyhow::Result<()> {
                 startup_timeout: std::time::Duration::from_secs_f64(startup_timeout),
                 progress: !no_progress,
             };
-            let summary = plant_sim::lockstep::run_plant(&swarm, &out, &opts)
+            let run = if realtime || swarm.realtime {
+                plant_sim::realtime::run_plant
+            } else {
+                plant_sim::lockstep::run_plant
+            };
+            let summary = run(&swarm, &out, &opts)
                 .inspect_err(|e| tracing::error!("{e:#}"))
                 .with_context(|| format!("lockstep run of {}", graph.display()))?;
             tracing::info!("run finished");

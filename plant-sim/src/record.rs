@@ -31,6 +31,34 @@ pub struct FollowerSummary {
     pub offset: Vec<f64>,
 }
 
+/// Wall-clock time of one lockstep tick (publish states to collect every command and
+/// step), in microseconds.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct TickWall {
+    /// median
+    pub p50: f64,
+    /// 99th percentile
+    pub p99: f64,
+    /// longest
+    pub max: f64,
+}
+
+impl TickWall {
+    /// Quantiles of per-tick durations in nanoseconds (None for no ticks).
+    pub fn from_nanos(mut ns: Vec<u64>) -> Option<Self> {
+        if ns.is_empty() {
+            return None;
+        }
+        ns.sort_unstable();
+        let q = |f: f64| ns[((ns.len() - 1) as f64 * f).round() as usize] as f64 / 1e3;
+        Some(Self {
+            p50: q(0.5),
+            p99: q(0.99),
+            max: q(1.0),
+        })
+    }
+}
+
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 #[allow(non_snake_case)]
@@ -81,6 +109,8 @@ pub struct Summary {
     pub ticks_per_second: f64,
     /// samples a receiver rejected (wrong sender, stale tick, non-finite): 0 in-process
     pub rejected_samples: u64,
+    /// wall time per tick, lockstep only (null in-process)
+    pub tick_wall_us: Option<TickWall>,
 }
 
 /// "Stays below `tol` from some tick to the end": remembers the last tick at or above it.
@@ -243,6 +273,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         mode: &str,
         wall_seconds: f64,
         rejected_samples: u64,
+        tick_wall_us: Option<TickWall>,
     ) -> io::Result<Summary> {
         self.csv.flush()?;
         let p = topology::analysis::riccati_p(swarm, swarm.epsilon)
@@ -291,6 +322,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
                 0.0
             },
             rejected_samples,
+            tick_wall_us,
         };
         let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
         std::fs::write(self.dir.join("summary.json"), json + "\n")?;

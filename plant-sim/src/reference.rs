@@ -110,5 +110,5 @@ pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<
         }
     }
     let wall = start.elapsed().as_secs_f64();
-    rec.finish(swarm, "in-process", wall, 0).map_err(io)
+    rec.finish(swarm, "in-process", wall, 0, None).map_err(io)
 }

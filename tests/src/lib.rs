@@ -109,6 +109,14 @@ pub struct Procs {
 }
 
 impl Procs {
+    /// A guard for processes that are no swarm (nothing to release but the processes).
+    pub fn bare() -> Self {
+        Self {
+            children: Vec::new(),
+            graph: None,
+        }
+    }
+
     /// A guard that will release `graph`'s swarm when dropped.
     pub fn new(graph: &Path) -> Self {
         Self {

@@ -191,6 +191,8 @@ pub struct Swarm {
     pub record_every: u64,
     /// turn assumption violations into warnings (for experiments outside the theorems)
     pub allow_violations: bool,
+    /// run against the wall clock (`mode = "realtime"`) instead of in lockstep
+    pub realtime: bool,
     /// `mu1` of eq. 4
     pub mu1: f64,
     /// `rho` of eq. 4
@@ -392,6 +394,7 @@ struct RawFile {
     duration: Spanned<f64>,
     record_every: Option<Spanned<i64>>,
     allow_violations: Option<bool>,
+    mode: Option<Spanned<String>>,
     observer: Option<Spanned<RawObserver>>,
     #[serde(rename = "static")]
     static_section: Option<Spanned<RawStatic>>,
@@ -651,6 +654,15 @@ impl Validator<'_> {
                 1
             }
             None => 10,
+        };
+
+        let realtime = match raw.mode.as_ref().map(|m| (m.get_ref().as_str(), m.span())) {
+            None | Some(("lockstep", _)) => false,
+            Some(("realtime", _)) => true,
+            Some((other, span)) => {
+                self.err(span, format!("mode = {other:?} is not a mode: use \"lockstep\" (deterministic simulation, the default) or \"realtime\" (against the wall clock)"));
+                false
+            }
         };
 
         // -- observer (eq. 4)
@@ -945,6 +957,7 @@ impl Validator<'_> {
             duration,
             record_every,
             allow_violations: self.allow,
+            realtime,
             mu1,
             rho,
             seed,

@@ -22,6 +22,11 @@ use thiserror::Error;
 
 use crate::Swarm;
 
+/// A node of a swarm process (re-exported so that users need not depend on iceoryx2).
+pub type SwarmNode = Node<ipc::Service>;
+/// iceoryx2's configuration, as [`config`] makes it for a swarm.
+pub type SwarmConfig = Config;
+
 /// Largest state dimension carried (3-D double integrator).
 pub const MAX_STATE: usize = 6;
 /// Largest input dimension carried.
@@ -83,6 +88,10 @@ pub struct CommandMsg {
     pub gamma_hat: f64,
     /// `alpha_i(k)` when [`FLAG_HAS_ALPHA`]
     pub alpha: f64,
+    /// age in ticks of the oldest neighbour message used for this command (real time)
+    pub age: u32,
+    /// reserved, zero
+    pub reserved: u32,
 }
 
 /// Why a process could not join or talk to its swarm.
@@ -324,8 +333,12 @@ pub struct Tick<'a> {
     pub k: u64,
     /// own state `x_i(k)`
     pub x: &'a [f64; MAX_STATE],
-    /// the parents' tick-k messages, in increasing id
+    /// the parents' messages, in increasing id: all of tick k in lockstep; in real time
+    /// the freshest of each parent heard so far (parents never heard are left out)
     pub parents: &'a [NeighbourMsg],
+    /// ticks since the agent's previous command (1 in lockstep; more in real time when
+    /// the agent missed a state): the internal states advance by `gap * dt`
+    pub gap: u64,
 }
 
 /// An agent's side of the lockstep protocol: what it publishes and what it commands.
@@ -447,6 +460,8 @@ impl MemberPorts {
             u: [0.0; MAX_INPUT],
             gamma_hat: 0.0,
             alpha: 0.0,
+            age: 0,
+            reserved: 0,
         };
         self.send_cmd(hello)?;
         let mut started = false;
@@ -509,6 +524,7 @@ impl MemberPorts {
                     k: expected,
                     x: &x,
                     parents: &heard,
+                    gap: 1,
                 });
                 self.send_cmd(cmd)?;
                 expected += 1;
@@ -526,6 +542,116 @@ impl MemberPorts {
                 if !alive.iter().any(|(n, _)| n == "plant-sim") {
                     return Err(WireError::PeerLost(format!(
                         "the plant (plant-sim) is not running (waiting for tick {expected})"
+                    )));
+                }
+                quiet_since = std::time::Instant::now();
+            }
+        }
+    }
+}
+
+impl MemberPorts {
+    /// Runs against the wall clock until the plant says stop: on every new own state
+    /// `x_i(k)` (the newest, when several queued up), publish to the children, then command
+    /// at once from the freshest message of each parent. Nobody waits for anybody: a slow
+    /// parent shows up as older data (`CommandMsg::age`), a slow agent as missed ticks at
+    /// the plant.
+    pub fn run_realtime(
+        &mut self,
+        node: &Node<Svc>,
+        config: &Config,
+        mode: WaitMode,
+        silence: Duration,
+        agent: &mut impl LockstepAgent,
+    ) -> Result<u64, WireError> {
+        let hello = CommandMsg {
+            tick: 0,
+            sender: self.id as u32,
+            flags: FLAG_HELLO,
+            u: [0.0; MAX_INPUT],
+            gamma_hat: 0.0,
+            alpha: 0.0,
+            age: 0,
+            reserved: 0,
+        };
+        self.send_cmd(hello)?;
+        let mut started = false;
+        let mut last_tick: Option<u64> = None;
+        let mut latest: Vec<Option<NeighbourMsg>> = vec![None; self.parents.len()];
+        let mut heard: Vec<NeighbourMsg> = Vec::with_capacity(self.parents.len());
+        let mut commands: u64 = 0;
+        let mut quiet_since = std::time::Instant::now();
+        loop {
+            check_termination(node)?;
+            let mut newest: Option<StateMsg> = None;
+            while let Some(s) = self.state_sub.receive().map_err(ice("receiving state"))? {
+                let m = *s.payload();
+                if m.sender != self.plant_sender || !finite(&m.x) {
+                    self.rejected += 1;
+                    continue;
+                }
+                if m.flags & FLAG_STOP != 0 {
+                    return Ok(commands);
+                }
+                if last_tick.is_some_and(|t| m.tick <= t) {
+                    self.rejected += 1;
+                    continue;
+                }
+                newest = Some(m);
+                started = true;
+                quiet_since = std::time::Instant::now();
+            }
+            for (slot, (j, sub)) in latest.iter_mut().zip(&self.parents) {
+                while let Some(s) = sub.receive().map_err(ice("receiving a neighbour"))? {
+                    let m = *s.payload();
+                    if m.sender as usize != *j || !finite(&m.xbar) || !m.gamma.is_finite() {
+                        self.rejected += 1;
+                        continue;
+                    }
+                    if slot.is_some_and(|old| m.tick <= old.tick) {
+                        self.rejected += 1;
+                        continue;
+                    }
+                    *slot = Some(m);
+                }
+            }
+            if let Some(m) = newest {
+                let msg = agent.publish(m.tick, &m.x);
+                self.out_pub
+                    .send_copy(msg)
+                    .map_err(ice("publishing to children"))?;
+                for w in &self.child_wakes {
+                    w.notify().map_err(ice("notifying a child"))?;
+                }
+                heard.clear();
+                heard.extend(latest.iter().flatten().copied());
+                let age = heard
+                    .iter()
+                    .map(|h| m.tick.saturating_sub(h.tick))
+                    .max()
+                    .unwrap_or(0);
+                let gap = last_tick.map_or(1, |t| m.tick - t);
+                let mut cmd = agent.command(&Tick {
+                    k: m.tick,
+                    x: &m.x,
+                    parents: &heard,
+                    gap,
+                });
+                cmd.age = u32::try_from(age).unwrap_or(u32::MAX);
+                self.send_cmd(cmd)?;
+                last_tick = Some(m.tick);
+                commands += 1;
+                continue;
+            }
+            wait_on(&self.listener, mode, Duration::from_millis(20))?;
+            if !started && quiet_since.elapsed() > Duration::from_millis(20) {
+                self.send_cmd(hello)?;
+            }
+            if quiet_since.elapsed() > silence {
+                let alive = alive_nodes(config)?;
+                if !alive.iter().any(|(n, _)| n == "plant-sim") {
+                    return Err(WireError::PeerLost(format!(
+                        "the plant (plant-sim) is not running (last tick {last_tick:?})"
                     )));
                 }
                 quiet_since = std::time::Instant::now();
@@ -663,6 +789,62 @@ impl PlantPorts {
                 WaitMode::Blocking,
                 Duration::from_millis(50),
             )?;
+        }
+    }
+
+    /// Real time: takes every command that has arrived, keeping the newest per agent in
+    /// `latest` (index = agent id), until `deadline`. Returns the commands that arrived
+    /// for ticks before `k` (late: their deadline had passed).
+    pub fn collect_until(
+        &mut self,
+        node: &Node<Svc>,
+        k: u64,
+        deadline: std::time::Instant,
+        latest: &mut [Option<CommandMsg>],
+        late: &mut [u64],
+    ) -> Result<(), WireError> {
+        loop {
+            while let Some(s) = self.cmd_sub.receive().map_err(ice("receiving commands"))? {
+                let m = *s.payload();
+                if m.flags & FLAG_HELLO != 0 {
+                    continue;
+                }
+                let i = m.sender as usize;
+                if i > self.n
+                    || m.tick > k
+                    || !finite(&m.u)
+                    || !m.gamma_hat.is_finite()
+                    || !m.alpha.is_finite()
+                {
+                    self.rejected += 1;
+                    continue;
+                }
+                if m.tick < k {
+                    late[i] += 1;
+                }
+                if latest[i].is_none_or(|old| m.tick >= old.tick) {
+                    latest[i] = Some(m);
+                }
+            }
+            check_termination(node)?;
+            let now = std::time::Instant::now();
+            if now >= deadline {
+                return Ok(());
+            }
+            if latest.iter().all(|c| c.is_some_and(|c| c.tick == k)) {
+                // everyone answered: sleep out the rest of the period precisely
+                std::thread::sleep(deadline - now);
+                return Ok(());
+            }
+            let left = deadline - now;
+            // the listener's timeout is coarse; wake a little early and poll the rest
+            if left > Duration::from_micros(200) {
+                self.listener
+                    .timed_wait(|_| {}, left - Duration::from_micros(150))
+                    .map_err(ice("waiting for commands"))?;
+            } else {
+                std::hint::spin_loop();
+            }
         }
     }
 

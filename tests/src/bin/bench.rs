@@ -1,0 +1,993 @@
+//! `bench`: communication latency and swarm scaling, every figure next to its baseline
+//! measured in the same run on the same machine. Run it through
+//! `scripts/bench-latency.sh`, which builds in release mode and regenerates BENCHMARKS.md.
+//!
+//! One hop is measured as half the round trip of a ping-pong between two processes with the
+//! payload the swarm really sends ([`NeighbourMsg`], 72 bytes), so every transport is timed
+//! by one clock in one process. Fan-out is one-way: the publisher stamps CLOCK_MONOTONIC
+//! (shared by all processes of the machine) into the payload's tick field.
+
+use std::io::Write as _;
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::*;
+use serde_json::{json, Value};
+use topology::generate::RandomSwarm;
+use topology::wire::{self, NeighbourMsg, MAX_STATE};
+use topology::Protocol;
+
+#[derive(Parser)]
+#[command(about = "Latency and scaling benchmarks of the formation swarm")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Option<Role>,
+    /// fewer samples and swarm sizes (under two minutes)
+    #[arg(long)]
+    quick: bool,
+    /// one-hop samples per transport (after warm-up); overrides the default
+    #[arg(long)]
+    samples: Option<usize>,
+    /// fan-out messages per K
+    #[arg(long)]
+    fanout_samples: Option<usize>,
+    /// swarm sizes N to run, comma separated
+    #[arg(long, value_delimiter = ',')]
+    sizes: Option<Vec<usize>>,
+    /// simulated seconds per swarm run
+    #[arg(long)]
+    swarm_seconds: Option<f64>,
+    /// write the results here (JSON)
+    #[arg(long, default_value = "bench.json")]
+    out: PathBuf,
+    /// regenerate this markdown report
+    #[arg(long)]
+    markdown: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum Role {
+    /// (internal) the echo side of a one-hop ping-pong
+    Echo {
+        #[arg(long)]
+        transport: String,
+        #[arg(long)]
+        name: String,
+        #[arg(long)]
+        peer: Option<String>,
+    },
+    /// (internal) one subscriber of the fan-out benchmark
+    FanoutSub {
+        #[arg(long)]
+        name: String,
+        #[arg(long)]
+        k: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn mono_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the struct we pass.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Pins this process to one CPU, so that every transport is measured with the same
+/// placement (ping on CPU 0, echo on CPU 1): a blocking wake-up costs very different
+/// times on the same core and across cores, and the scheduler would otherwise pick at
+/// random between runs.
+fn pin_to(cpu: usize) {
+    let cpus = online_cpus();
+    // SAFETY: sched_setaffinity on this process with a zeroed, then filled cpu_set_t.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu % cpus, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+/// CPUs online (not the affinity mask, which a pinned parent hands down to its children).
+fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    usize::try_from(n).unwrap_or(1).max(1)
+}
+
+/// Lets this process run on every CPU again.
+fn unpin() {
+    let cpus = online_cpus();
+    // SAFETY: as in pin_to.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for c in 0..cpus {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+fn msg(tick: u64) -> NeighbourMsg {
+    NeighbourMsg {
+        tick,
+        sender: 1,
+        flags: 0,
+        xbar: [0.5; MAX_STATE],
+        gamma: 1.0,
+    }
+}
+
+fn as_bytes(m: &NeighbourMsg) -> &[u8] {
+    // SAFETY: NeighbourMsg is repr(C), plain old data without padding holes that matter here.
+    unsafe {
+        std::slice::from_raw_parts(
+            (m as *const NeighbourMsg).cast::<u8>(),
+            std::mem::size_of::<NeighbourMsg>(),
+        )
+    }
+}
+
+fn tick_of(bytes: &[u8]) -> u64 {
+    u64::from_ne_bytes(bytes[..8].try_into().expect("8 bytes"))
+}
+
+struct Guard(Vec<Child>);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            if c.try_wait().ok().flatten().is_none() {
+                let _ = c.kill();
+            }
+            let _ = c.wait();
+        }
+    }
+}
+
+fn spawn_self(args: &[String]) -> Result<Child> {
+    Command::new(std::env::current_exe()?)
+        .args(args)
+        .stdin(Stdio::null())
+        .spawn()
+        .context("spawning the echo process")
+}
+
+fn summary_of(h: &Histogram<u64>) -> Value {
+    json!({
+        "p50_ns": h.value_at_quantile(0.5),
+        "p90_ns": h.value_at_quantile(0.9),
+        "p99_ns": h.value_at_quantile(0.99),
+        "p999_ns": h.value_at_quantile(0.999),
+        "max_ns": h.max(),
+        "samples": h.len(),
+    })
+}
+
+fn hist() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("histogram bounds")
+}
+
+// ---------------------------------------------------------------------------------------
+// iceoryx2 ping-pong
+
+struct IoxPort {
+    node: Node<ipc::Service>,
+    tx: iceoryx2::port::publisher::Publisher<ipc::Service, NeighbourMsg, ()>,
+    rx: iceoryx2::port::subscriber::Subscriber<ipc::Service, NeighbourMsg, ()>,
+    notify: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    listen: iceoryx2::port::listener::Listener<ipc::Service>,
+    _keep: Vec<Box<dyn std::any::Any>>,
+}
+
+fn iox_port(name: &str, me: &str, other: &str) -> Result<IoxPort> {
+    let config = wire::config(name)?;
+    let node = wire::node(&config, me)?;
+    let pubsub = |dir: &str| -> Result<_> {
+        node.service_builder(&ServiceName::new(&format!("bench/{dir}"))?)
+            .publish_subscribe::<NeighbourMsg>()
+            .max_publishers(1)
+            .max_subscribers(1)
+            .subscriber_max_buffer_size(4)
+            .open_or_create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))
+    };
+    let event = |dir: &str| -> Result<_> {
+        node.service_builder(&ServiceName::new(&format!("bench/{dir}-ev"))?)
+            .event()
+            .max_notifiers(1)
+            .max_listeners(1)
+            .open_or_create()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))
+    };
+    let (out_s, in_s) = (
+        pubsub(&format!("{me}-to-{other}"))?,
+        pubsub(&format!("{other}-to-{me}"))?,
+    );
+    let (out_e, in_e) = (
+        event(&format!("{me}-to-{other}"))?,
+        event(&format!("{other}-to-{me}"))?,
+    );
+    let tx = out_s
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let rx = in_s
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let notify = out_e
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let listen = in_e
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    Ok(IoxPort {
+        node,
+        tx,
+        rx,
+        notify,
+        listen,
+        _keep: vec![
+            Box::new(out_s),
+            Box::new(in_s),
+            Box::new(out_e),
+            Box::new(in_e),
+        ],
+    })
+}
+
+impl IoxPort {
+    fn send(&self, m: NeighbourMsg, blocking: bool) -> Result<()> {
+        self.tx.send_copy(m).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        if blocking {
+            self.notify.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        }
+        Ok(())
+    }
+
+    /// The next message, waiting up to `timeout`.
+    fn recv(&self, blocking: bool, timeout: Duration) -> Result<Option<NeighbourMsg>> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(s) = self.rx.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
+                return Ok(Some(*s.payload()));
+            }
+            if Instant::now() > deadline {
+                return Ok(None);
+            }
+            if blocking {
+                self.listen
+                    .timed_wait(|_| {}, Duration::from_millis(10))
+                    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+    }
+}
+
+fn iox_pingpong(blocking: bool, warmup: usize, samples: usize) -> Result<Histogram<u64>> {
+    let name = format!(
+        "bench-{}-{}",
+        std::process::id(),
+        if blocking { "b" } else { "s" }
+    );
+    let port = iox_port(&name, "ping", "pong")?;
+    let transport = if blocking {
+        "iceoryx2_blocking"
+    } else {
+        "iceoryx2_spin"
+    };
+    let mut child = Guard(vec![spawn_self(&[
+        "echo".into(),
+        "--transport".into(),
+        transport.into(),
+        "--name".into(),
+        name.clone(),
+    ])?]);
+    // handshake: ping until the echo answers (its subscriber may not exist yet)
+    let start = Instant::now();
+    loop {
+        port.send(msg(u64::MAX), blocking)?;
+        if port.recv(blocking, Duration::from_millis(20))?.is_some() {
+            break;
+        }
+        if start.elapsed() > Duration::from_secs(10) {
+            bail!("the echo process never answered");
+        }
+    }
+    while port.recv(false, Duration::ZERO)?.is_some() {}
+    let mut h = hist();
+    for i in 0..warmup + samples {
+        let t0 = Instant::now();
+        port.send(msg(i as u64), blocking)?;
+        loop {
+            match port.recv(blocking, Duration::from_secs(5))? {
+                Some(m) if m.tick == i as u64 => break,
+                Some(_) => continue,
+                None => bail!("lost message {i}"),
+            }
+        }
+        if i >= warmup {
+            h.record((t0.elapsed().as_nanos() as u64 / 2).max(1))?;
+        }
+    }
+    port.send(msg(u64::MAX - 1), blocking)?;
+    // the echo exits on the stop message; only then is nothing of this pair alive
+    child.0[0].wait()?;
+    drop(port);
+    let _ = wire::release_swarm(&wire::config(&name)?);
+    Ok(h)
+}
+
+fn iox_echo(name: &str, blocking: bool) -> Result<()> {
+    let port = iox_port(name, "pong", "ping")?;
+    loop {
+        wire::check_termination(&port.node)?;
+        if let Some(m) = port.recv(blocking, Duration::from_millis(100))? {
+            if m.tick == u64::MAX - 1 {
+                return Ok(());
+            }
+            port.send(m, blocking)?;
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// raw shared-memory ping-pong: the physical limit of a cross-core cache-line exchange
+
+#[repr(C, align(64))]
+struct Line {
+    seq: AtomicU64,
+    _pad: [u8; 56],
+}
+
+#[repr(C)]
+struct Shared {
+    ping: Line,
+    pong: Line,
+    ready: Line,
+    payload_ping: [u8; 128],
+    payload_pong: [u8; 128],
+}
+
+fn map_shared(path: &Path, create: bool) -> Result<&'static Shared> {
+    use std::os::fd::AsRawFd;
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(create)
+        .truncate(false)
+        .open(path)?;
+    f.set_len(4096)?;
+    // SAFETY: a fresh shared mapping of a 4096-byte file; Shared fits and is only accessed
+    // through atomics and byte copies; the mapping lives until the process exits.
+    unsafe {
+        let p = libc::mmap(
+            std::ptr::null_mut(),
+            4096,
+            libc::PROT_READ | libc::PROT_WRITE,
+            libc::MAP_SHARED,
+            f.as_raw_fd(),
+            0,
+        );
+        if p == libc::MAP_FAILED {
+            bail!("mmap failed");
+        }
+        Ok(&*(p as *const Shared))
+    }
+}
+
+fn write_payload(dst: &[u8; 128], m: &NeighbourMsg) {
+    let src = as_bytes(m);
+    // SAFETY: the destination is inside our shared mapping and large enough; the peer only
+    // reads it after the release store that follows.
+    unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_ptr() as *mut u8, src.len()) };
+}
+
+fn shm_pingpong(warmup: usize, samples: usize) -> Result<Histogram<u64>> {
+    let path = PathBuf::from(format!("/dev/shm/formation-bench-{}", std::process::id()));
+    let sh = map_shared(&path, true)?;
+    let _child = Guard(vec![spawn_self(&[
+        "echo".into(),
+        "--transport".into(),
+        "shm_pingpong".into(),
+        "--name".into(),
+        path.display().to_string(),
+    ])?]);
+    let start = Instant::now();
+    while sh.ready.seq.load(Ordering::Acquire) == 0 {
+        if start.elapsed() > Duration::from_secs(10) {
+            bail!("the echo process never mapped the segment");
+        }
+        std::hint::spin_loop();
+    }
+    let mut h = hist();
+    let mut m = msg(0);
+    for i in 1..=(warmup + samples) as u64 {
+        let t0 = Instant::now();
+        m.tick = i;
+        write_payload(&sh.payload_ping, &m);
+        sh.ping.seq.store(i, Ordering::Release);
+        while sh.pong.seq.load(Ordering::Acquire) != i {
+            std::hint::spin_loop();
+        }
+        if tick_of(&sh.payload_pong) != i {
+            bail!("shm payload mismatch");
+        }
+        if i as usize > warmup {
+            h.record((t0.elapsed().as_nanos() as u64 / 2).max(1))?;
+        }
+    }
+    sh.ping.seq.store(u64::MAX, Ordering::Release);
+    let _ = std::fs::remove_file(&path);
+    Ok(h)
+}
+
+fn shm_echo(path: &str) -> Result<()> {
+    let sh = map_shared(Path::new(path), false)?;
+    sh.ready.seq.store(1, Ordering::Release);
+    let mut last = 0;
+    loop {
+        let s = sh.ping.seq.load(Ordering::Acquire);
+        if s == u64::MAX {
+            return Ok(());
+        }
+        if s != last {
+            // copy the payload back, as a subscriber that reads the message would
+            let mut buf = [0u8; 128];
+            buf.copy_from_slice(&sh.payload_ping);
+            // SAFETY: see write_payload.
+            unsafe {
+                std::ptr::copy_nonoverlapping(buf.as_ptr(), sh.payload_pong.as_ptr() as *mut u8, 72)
+            };
+            sh.pong.seq.store(s, Ordering::Release);
+            last = s;
+        }
+        std::hint::spin_loop();
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Unix domain datagram socket and UDP on loopback, blocking receives
+
+fn socket_pingpong(udp: bool, warmup: usize, samples: usize) -> Result<Histogram<u64>> {
+    let m = msg(0);
+    let size = as_bytes(&m).len();
+    let mut buf = [0u8; 256];
+    let mut h = hist();
+    let total = warmup + samples;
+    if udp {
+        let sock = std::net::UdpSocket::bind("127.0.0.1:0")?;
+        let me = sock.local_addr()?.to_string();
+        let _child = Guard(vec![spawn_self(&[
+            "echo".into(),
+            "--transport".into(),
+            "udp".into(),
+            "--name".into(),
+            "udp".into(),
+            "--peer".into(),
+            me,
+        ])?]);
+        sock.set_read_timeout(Some(Duration::from_secs(10)))?;
+        let (_, peer) = sock.recv_from(&mut buf).context("udp echo hello")?;
+        for i in 0..total as u64 {
+            let mut mm = m;
+            mm.tick = i;
+            let t0 = Instant::now();
+            sock.send_to(as_bytes(&mm), peer)?;
+            let n = sock.recv(&mut buf)?;
+            if n != size || tick_of(&buf) != i {
+                bail!("udp: wrong answer");
+            }
+            if i as usize >= warmup {
+                h.record((t0.elapsed().as_nanos() as u64 / 2).max(1))?;
+            }
+        }
+        sock.send_to(b"stop", peer)?;
+    } else {
+        let dir = std::env::temp_dir().join(format!("formation-bench-uds-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)?;
+        let me = dir.join("ping.sock");
+        let sock = UnixDatagram::bind(&me)?;
+        let _child = Guard(vec![spawn_self(&[
+            "echo".into(),
+            "--transport".into(),
+            "uds".into(),
+            "--name".into(),
+            dir.join("pong.sock").display().to_string(),
+            "--peer".into(),
+            me.display().to_string(),
+        ])?]);
+        sock.set_read_timeout(Some(Duration::from_secs(10)))?;
+        sock.recv(&mut buf).context("uds echo hello")?;
+        let peer = dir.join("pong.sock");
+        for i in 0..total as u64 {
+            let mut mm = m;
+            mm.tick = i;
+            let t0 = Instant::now();
+            sock.send_to(as_bytes(&mm), &peer)?;
+            let n = sock.recv(&mut buf)?;
+            if n != size || tick_of(&buf) != i {
+                bail!("uds: wrong answer");
+            }
+            if i as usize >= warmup {
+                h.record((t0.elapsed().as_nanos() as u64 / 2).max(1))?;
+            }
+        }
+        sock.send_to(b"stop", &peer)?;
+        drop(_child);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    Ok(h)
+}
+
+fn socket_echo(udp: bool, name: &str, peer: &str) -> Result<()> {
+    let mut buf = [0u8; 256];
+    if udp {
+        let sock = std::net::UdpSocket::bind("127.0.0.1:0")?;
+        sock.send_to(b"hello", peer)?;
+        loop {
+            let (n, from) = sock.recv_from(&mut buf)?;
+            if &buf[..n] == b"stop" {
+                return Ok(());
+            }
+            sock.send_to(&buf[..n], from)?;
+        }
+    } else {
+        let sock = UnixDatagram::bind(name)?;
+        sock.send_to(b"hello", peer)?;
+        loop {
+            let n = sock.recv(&mut buf)?;
+            if &buf[..n] == b"stop" {
+                return Ok(());
+            }
+            sock.send_to(&buf[..n], peer)?;
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// fan-out: the leader's message to K subscribers, blocking on one event that wakes all
+
+fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
+    let name = format!("bench-{}-fan{k}", std::process::id());
+    let config = wire::config(&name)?;
+    let node = wire::node(&config, "leader")?;
+    let svc = node
+        .service_builder(&ServiceName::new("bench/fan")?)
+        .publish_subscribe::<NeighbourMsg>()
+        .max_publishers(1)
+        .max_subscribers(k)
+        .max_nodes(k + 1)
+        .subscriber_max_buffer_size(8)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let ev = node
+        .service_builder(&ServiceName::new("bench/fan-ev")?)
+        .event()
+        .max_notifiers(1)
+        .max_listeners(k)
+        .max_nodes(k + 1)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let tx = svc
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let notify = ev
+        .notifier_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let dir = std::env::temp_dir().join(format!("formation-bench-fan-{}-{k}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    let mut children = Guard(Vec::new());
+    for i in 0..k {
+        children.0.push(spawn_self(&[
+            "fanout-sub".into(),
+            "--name".into(),
+            name.clone(),
+            "--k".into(),
+            k.to_string(),
+            "--out".into(),
+            dir.join(format!("{i}.bin")).display().to_string(),
+        ])?);
+    }
+    let start = Instant::now();
+    while svc.dynamic_config().number_of_subscribers() < k
+        || ev.dynamic_config().number_of_listeners() < k
+    {
+        if start.elapsed() > Duration::from_secs(30) {
+            bail!("fan-out: the subscribers did not all join");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // paced at the swarm's rate (1 kHz) so that the subscribers keep up, as in a swarm
+    for i in 0..samples {
+        let mut m = msg(mono_ns());
+        m.flags = 0;
+        tx.send_copy(m).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        notify.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let next = start + Duration::from_micros(1000 * (i as u64 + 1));
+        let now = Instant::now();
+        if next > Instant::now() {
+            std::thread::sleep(next - now);
+        }
+    }
+    let mut stop = msg(0);
+    stop.flags = 1;
+    tx.send_copy(stop).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    notify.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    for c in children.0.iter_mut() {
+        let s = c.wait()?;
+        if !s.success() {
+            bail!("a fan-out subscriber failed: {s}");
+        }
+    }
+    let mut h = hist();
+    for i in 0..k {
+        let bytes = std::fs::read(dir.join(format!("{i}.bin")))?;
+        for c in bytes.chunks_exact(8) {
+            h.record(u64::from_ne_bytes(c.try_into()?).max(1))?;
+        }
+    }
+    drop((tx, notify, svc, ev, node));
+    let _ = wire::release_swarm(&config);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(h)
+}
+
+fn fanout_sub(name: &str, k: usize, out: &Path) -> Result<()> {
+    let config = wire::config(name)?;
+    let node = wire::node(&config, &format!("sub-{}", std::process::id()))?;
+    let svc = node
+        .service_builder(&ServiceName::new("bench/fan")?)
+        .publish_subscribe::<NeighbourMsg>()
+        .max_publishers(1)
+        .max_subscribers(k)
+        .max_nodes(k + 1)
+        .subscriber_max_buffer_size(8)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let ev = node
+        .service_builder(&ServiceName::new("bench/fan-ev")?)
+        .event()
+        .max_notifiers(1)
+        .max_listeners(k)
+        .max_nodes(k + 1)
+        .open_or_create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let rx = svc
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let listen = ev
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let mut lat: Vec<u8> = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        wire::check_termination(&node)?;
+        listen
+            .timed_wait(|_| {}, Duration::from_millis(100))
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        while let Some(s) = rx.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
+            let now = mono_ns();
+            let m = *s.payload();
+            if m.flags == 1 {
+                std::fs::File::create(out)?.write_all(&lat)?;
+                return Ok(());
+            }
+            lat.extend_from_slice(&now.saturating_sub(m.tick).to_ne_bytes());
+        }
+        if Instant::now() > deadline {
+            bail!("fan-out subscriber: no stop message");
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// the swarm's tick: lockstep processes against the in-process reference
+
+fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
+    let name = format!("bench-{}-n{n}", std::process::id());
+    let mut g = RandomSwarm::new(&name, n, 42 + n as u64, Protocol::Adaptive);
+    g.duration = seconds;
+    let graph = dir.join(format!("{name}.toml"));
+    std::fs::write(&graph, g.to_toml())?;
+    let bin = std::env::current_exe()?
+        .parent()
+        .map(Path::to_path_buf)
+        .context("bin dir")?;
+    let ip = dir.join(format!("ip-{n}"));
+    let st = Command::new(bin.join("plant-sim"))
+        .arg("in-process")
+        .arg(&graph)
+        .arg("--out")
+        .arg(&ip)
+        .stdout(Stdio::null())
+        .status()?;
+    if !st.success() {
+        bail!("in-process run of N = {n} failed");
+    }
+    let ip_s: Value = serde_json::from_str(&std::fs::read_to_string(ip.join("summary.json"))?)?;
+    let ls = dir.join(format!("ls-{n}"));
+    std::fs::create_dir_all(&ls)?;
+    let mut procs = Guard(Vec::new());
+    let plant = Command::new(bin.join("plant-sim"))
+        .arg("run")
+        .arg(&graph)
+        .arg("--out")
+        .arg(&ls)
+        .arg("--no-progress")
+        .arg("--log")
+        .arg(ls.join("plant-sim.log"))
+        .stdout(Stdio::null())
+        .spawn()?;
+    procs.0.push(plant);
+    let log = |p: &str| ls.join(format!("{p}.log"));
+    procs.0.push(
+        Command::new(bin.join("leader"))
+            .arg("--graph")
+            .arg(&graph)
+            .arg("--log")
+            .arg(log("leader"))
+            .spawn()?,
+    );
+    for i in 1..=n {
+        procs.0.push(
+            Command::new(bin.join("agent"))
+                .arg("--graph")
+                .arg(&graph)
+                .arg("--id")
+                .arg(i.to_string())
+                .arg("--log")
+                .arg(log(&format!("agent-{i}")))
+                .spawn()?,
+        );
+    }
+    for c in procs.0.iter_mut() {
+        let s = c.wait()?;
+        if !s.success() {
+            bail!(
+                "lockstep run of N = {n}: a process failed ({s}); logs in {}",
+                ls.display()
+            );
+        }
+    }
+    let _ = Command::new(bin.join("plant-sim"))
+        .arg("clean")
+        .arg(&graph)
+        .stdout(Stdio::null())
+        .status();
+    let ls_s: Value = serde_json::from_str(&std::fs::read_to_string(ls.join("summary.json"))?)?;
+    let same =
+        std::fs::read(ip.join("trajectory.csv"))? == std::fs::read(ls.join("trajectory.csv"))?;
+    Ok(json!({
+        "n": n,
+        "ticks": ls_s["ticks"],
+        "lockstep_ticks_per_s": ls_s["ticks_per_second"],
+        "in_process_ticks_per_s": ip_s["ticks_per_second"],
+        "tick_p50_us": ls_s["tick_wall_us"]["p50"],
+        "tick_p99_us": ls_s["tick_wall_us"]["p99"],
+        "realtime_factor": ls_s["ticks_per_second"].as_f64().unwrap_or(0.0) * g_dt(),
+        "trajectory_identical": same,
+        // real-time mode (issue 5) is not implemented yet: no figure rather than a made-up one
+        "realtime_missed_ticks": Value::Null,
+    }))
+}
+
+fn g_dt() -> f64 {
+    0.001
+}
+
+fn machine() -> Value {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into());
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "unknown".into());
+    let nproc = std::thread::available_parallelism().map_or(0, |n| n.get());
+    json!({ "nproc": nproc, "cpu": cpu, "kernel": kernel })
+}
+
+fn us(v: &Value) -> String {
+    v.as_f64()
+        .map_or("-".into(), |x| format!("{:.2}", x / 1000.0))
+}
+
+fn markdown(r: &Value, command: &str) -> String {
+    let mut s = String::new();
+    let m = &r["machine"];
+    s.push_str("# Benchmarks\n\n");
+    s.push_str("Generated by `scripts/bench-latency.sh`; every figure below comes from that one run, with its\n");
+    s.push_str("baselines measured in the same run on the same machine. These machines are noisy: compare\n");
+    s.push_str("the ratios, not the absolute times.\n\n");
+    s.push_str(&format!(
+        "- machine: {} cores, {}, kernel {}\n- command: `{command}`\n- date: {}\n\n",
+        m["nproc"],
+        m["cpu"].as_str().unwrap_or("?"),
+        m["kernel"].as_str().unwrap_or("?"),
+        r["date"].as_str().unwrap_or("?")
+    ));
+    s.push_str(
+        "## One hop, one-way latency (half a ping-pong round trip, 72-byte neighbour message)\n\n",
+    );
+    s.push_str("Ping pinned to CPU 0, echo to CPU 1, for every transport alike.\n\n");
+    s.push_str("| transport | p50 us | p90 us | p99 us | p99.9 us | max us | samples |\n|---|---|---|---|---|---|---|\n");
+    for t in [
+        "shm_pingpong",
+        "iceoryx2_spin",
+        "iceoryx2_blocking",
+        "uds",
+        "udp",
+    ] {
+        let v = &r["one_hop"][t];
+        s.push_str(&format!(
+            "| {t} | {} | {} | {} | {} | {} | {} |\n",
+            us(&v["p50_ns"]),
+            us(&v["p90_ns"]),
+            us(&v["p99_ns"]),
+            us(&v["p999_ns"]),
+            us(&v["max_ns"]),
+            v["samples"]
+        ));
+    }
+    let ratio = |a: &str, b: &str| {
+        let x = r["one_hop"][a]["p50_ns"].as_f64().unwrap_or(f64::NAN);
+        let y = r["one_hop"][b]["p50_ns"].as_f64().unwrap_or(f64::NAN);
+        format!("{:.2}", x / y)
+    };
+    s.push_str(&format!(
+        "\nRatios of p50: iceoryx2_spin / shm_pingpong = {} (target: within 2x), iceoryx2_blocking / shm_pingpong = {}, uds / iceoryx2_blocking = {}, udp / iceoryx2_blocking = {}, uds / iceoryx2_spin = {}, udp / iceoryx2_spin = {}.\n\n",
+        ratio("iceoryx2_spin", "shm_pingpong"),
+        ratio("iceoryx2_blocking", "shm_pingpong"),
+        ratio("uds", "iceoryx2_blocking"),
+        ratio("udp", "iceoryx2_blocking"),
+        ratio("uds", "iceoryx2_spin"),
+        ratio("udp", "iceoryx2_spin"),
+    ));
+    s.push_str("The sockets block in `recv`, so the fair comparison for them is iceoryx2_blocking (publish, then\nnotify an event the receiver blocks on); iceoryx2_spin busy-polls like the raw shared-memory limit.\n\n");
+    s.push_str("## Fan-out: the leader's message to K subscribers (one-way, blocking, paced at 1 kHz)\n\n| K | p50 us | p99 us | samples |\n|---|---|---|---|\n");
+    for f in r["fanout"].as_array().into_iter().flatten() {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} |\n",
+            f["k"],
+            us(&f["p50_ns"]),
+            us(&f["p99_ns"]),
+            f["samples"]
+        ));
+    }
+    s.push_str("\nWith K subscriber processes on 2 cores the later subscribers wait for a core: the tail grows with K/cores.\n\n");
+    s.push_str("## The swarm's tick: lockstep processes vs the in-process reference (random directed graphs, adaptive protocol, dt = 1 ms)\n\n");
+    s.push_str("| N | ticks | lockstep ticks/s | x real time | tick p50 us | tick p99 us | in-process ticks/s | in-process / lockstep | trajectory identical |\n|---|---|---|---|---|---|---|---|---|\n");
+    for w in r["swarm"].as_array().into_iter().flatten() {
+        let l = w["lockstep_ticks_per_s"].as_f64().unwrap_or(f64::NAN);
+        let i = w["in_process_ticks_per_s"].as_f64().unwrap_or(f64::NAN);
+        s.push_str(&format!(
+            "| {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {:.0} | {} |\n",
+            w["n"],
+            w["ticks"],
+            l,
+            w["realtime_factor"].as_f64().unwrap_or(0.0),
+            w["tick_p50_us"].as_f64().unwrap_or(f64::NAN),
+            w["tick_p99_us"].as_f64().unwrap_or(f64::NAN),
+            i,
+            i / l,
+            w["trajectory_identical"]
+        ));
+    }
+    s.push_str("\nReal-time mode (1 kHz against the wall clock, with the age of neighbour data and missed ticks) is\nnot implemented yet, so `realtime_missed_ticks` is null rather than invented.\n");
+    s
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match &cli.cmd {
+        Some(Role::Echo {
+            transport,
+            name,
+            peer,
+        }) => {
+            pin_to(1);
+            return match transport.as_str() {
+                "iceoryx2_spin" => iox_echo(name, false),
+                "iceoryx2_blocking" => iox_echo(name, true),
+                "shm_pingpong" => shm_echo(name),
+                "uds" => socket_echo(false, name, peer.as_deref().context("--peer")?),
+                "udp" => socket_echo(true, name, peer.as_deref().context("--peer")?),
+                other => bail!("unknown transport {other}"),
+            };
+        }
+        Some(Role::FanoutSub { name, k, out }) => return fanout_sub(name, *k, out),
+        None => {}
+    }
+    let samples = cli
+        .samples
+        .unwrap_or(if cli.quick { 20_000 } else { 100_000 });
+    let warmup = (samples / 10).max(10);
+    let fan_samples = cli
+        .fanout_samples
+        .unwrap_or(if cli.quick { 500 } else { 2_000 });
+    let sizes = cli.sizes.clone().unwrap_or(if cli.quick {
+        vec![1, 4, 16]
+    } else {
+        vec![1, 4, 16, 64, 128]
+    });
+    let seconds = cli
+        .swarm_seconds
+        .unwrap_or(if cli.quick { 2.0 } else { 5.0 });
+    let mut results = json!({ "machine": machine(), "date": std::env::var("BENCH_DATE").unwrap_or_else(|_| "unknown".into()), "one_hop": {}, "fanout": [], "swarm": [] });
+    let transports: [(&str, Box<dyn Fn() -> Result<Histogram<u64>>>); 5] = [
+        ("shm_pingpong", Box::new(|| shm_pingpong(warmup, samples))),
+        (
+            "iceoryx2_spin",
+            Box::new(|| iox_pingpong(false, warmup, samples)),
+        ),
+        (
+            "iceoryx2_blocking",
+            Box::new(|| iox_pingpong(true, warmup, samples)),
+        ),
+        ("uds", Box::new(|| socket_pingpong(false, warmup, samples))),
+        ("udp", Box::new(|| socket_pingpong(true, warmup, samples))),
+    ];
+    pin_to(0);
+    for (name, f) in transports.iter() {
+        eprint!("one hop {name} ... ");
+        let h = f().with_context(|| format!("one hop over {name}"))?;
+        eprintln!("p50 {} ns", h.value_at_quantile(0.5));
+        results["one_hop"][*name] = summary_of(&h);
+    }
+    unpin();
+    for k in [1, 4, 16, 64] {
+        eprint!("fan-out K = {k} ... ");
+        let h = fanout(k, fan_samples).with_context(|| format!("fan-out to {k}"))?;
+        eprintln!("p50 {} ns", h.value_at_quantile(0.5));
+        results["fanout"].as_array_mut().expect("array").push(json!({
+            "k": k, "p50_ns": h.value_at_quantile(0.5), "p99_ns": h.value_at_quantile(0.99), "samples": h.len()
+        }));
+    }
+    let dir = std::env::temp_dir().join(format!("formation-bench-swarm-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    for &n in &sizes {
+        eprint!("swarm N = {n} ... ");
+        let row = run_swarm(n, seconds, &dir)?;
+        eprintln!(
+            "{:.0} ticks/s lockstep",
+            row["lockstep_ticks_per_s"].as_f64().unwrap_or(0.0)
+        );
+        results["swarm"].as_array_mut().expect("array").push(row);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::write(&cli.out, serde_json::to_string_pretty(&results)? + "\n")?;
+    eprintln!("wrote {}", cli.out.display());
+    if let Some(md) = &cli.markdown {
+        let command =
+            std::env::var("BENCH_COMMAND").unwrap_or_else(|_| "scripts/bench-latency.sh".into());
+        std::fs::write(md, markdown(&results, &command))?;
+        eprintln!("wrote {}", md.display());
+    }
+    Ok(())
+}
