@@ -197,6 +197,11 @@ impl Drop for Procs {
 
 /// Starts the plant, the leader and every follower of `graph` as separate processes.
 pub fn spawn_swarm(procs: &mut Procs, graph: &Path, out: &Path) {
+    spawn_swarm_with(procs, graph, out, &[]);
+}
+
+/// [`spawn_swarm`] with extra arguments for every process (e.g. `--realtime`).
+pub fn spawn_swarm_with(procs: &mut Procs, graph: &Path, out: &Path, extra: &[&str]) {
     let swarm = topology::Swarm::load(graph).expect("valid graph");
     std::fs::create_dir_all(out).unwrap();
     let log = |n: &str| out.join(format!("{n}.log"));
@@ -208,6 +213,7 @@ pub fn spawn_swarm(procs: &mut Procs, graph: &Path, out: &Path) {
             .arg("--out")
             .arg(out)
             .arg("--no-progress")
+            .args(extra)
             .arg("--log")
             .arg(log("plant-sim"))
             .stdout(Stdio::piped())
@@ -218,6 +224,7 @@ pub fn spawn_swarm(procs: &mut Procs, graph: &Path, out: &Path) {
         Command::new(bin("leader"))
             .arg("--graph")
             .arg(graph)
+            .args(extra)
             .arg("--log")
             .arg(log("leader"))
             .stderr(Stdio::piped()),
@@ -230,6 +237,7 @@ pub fn spawn_swarm(procs: &mut Procs, graph: &Path, out: &Path) {
                 .arg(graph)
                 .arg("--id")
                 .arg(f.id.to_string())
+                .args(extra)
                 .arg("--log")
                 .arg(log(&format!("agent-{}", f.id)))
                 .stderr(Stdio::piped()),

@@ -73,7 +73,14 @@ fn bench_reports_every_key_positive() {
         ] {
             positive(&w[k], &format!("swarm.{k}"));
         }
-        assert!(w.get("realtime_missed_ticks").is_some());
+        for k in [
+            "realtime_missed_ticks",
+            "realtime_late_commands",
+            "realtime_plant_overruns",
+        ] {
+            assert!(w[k].is_u64(), "swarm.{k} = {}", w[k]);
+        }
+        positive(&w["realtime_agent_ticks"], "swarm.realtime_agent_ticks");
         assert_eq!(w["trajectory_identical"], true);
     }
     let text = std::fs::read_to_string(&md).unwrap();

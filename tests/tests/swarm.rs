@@ -262,3 +262,40 @@ fn an_agent_with_an_id_the_file_lacks_exits_1_clearly() {
     );
     assert!(shm_files(&name).is_empty());
 }
+
+#[test]
+fn the_paper_adaptive_case_converges_in_real_time_at_1_khz() {
+    let name = unique_name("realtime");
+    let dir = TempDir::new(&name);
+    let graph = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(15.0));
+    let out = dir.join("run");
+    let mut procs = Procs::new(&graph);
+    spawn_swarm_with(&mut procs, &graph, &out, &["--realtime"]);
+    for (label, s) in procs.wait_all(Duration::from_secs(120)) {
+        assert!(s.success(), "{label} failed: {s}");
+    }
+    let s = summary(&out);
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["ticks"], 15_000);
+    // real time: 15 simulated seconds take (at least) 15 wall seconds
+    assert!(s["wall_seconds"].as_f64().unwrap() >= 15.0);
+    // the lockstep run settles below 0.1 at 11.7 s; in real time it must too, within 15 s
+    let settled = s["settled_0_1_at"].as_f64().expect("settles below 0.1");
+    assert!(settled < 14.0, "settled at {settled}");
+    let rt = &s["realtime"];
+    let agents = rt["agents"].as_array().unwrap();
+    assert_eq!(agents.len(), 5);
+    for key in ["missed_ticks", "late_commands", "plant_overruns"] {
+        assert!(rt[key].is_u64(), "{key}");
+    }
+    for key in ["age_ms_p50", "age_ms_p99", "age_ms_max"] {
+        assert!(rt[key].as_f64().is_some_and(|x| x >= 0.0), "{key}");
+    }
+    // the swarm kept up most of the time (a loaded CI machine may miss some ticks)
+    let missed = rt["missed_ticks"].as_u64().unwrap();
+    assert!(
+        missed < 5 * 15_000 / 2,
+        "missed {missed} of {} agent-ticks",
+        5 * 15_001
+    );
+}

@@ -141,6 +141,9 @@ fn tick_of(bytes: &[u8]) -> u64 {
     u64::from_ne_bytes(bytes[..8].try_into().expect("8 bytes"))
 }
 
+/// One transport's measurement, deferred so that the list reads as a table.
+type Measure<'a> = Box<dyn Fn() -> Result<Histogram<u64>> + 'a>;
+
 struct Guard(Vec<Child>);
 
 impl Drop for Guard {
@@ -727,57 +730,17 @@ fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
     }
     let ip_s: Value = serde_json::from_str(&std::fs::read_to_string(ip.join("summary.json"))?)?;
     let ls = dir.join(format!("ls-{n}"));
-    std::fs::create_dir_all(&ls)?;
-    let mut procs = Guard(Vec::new());
-    let plant = Command::new(bin.join("plant-sim"))
-        .arg("run")
-        .arg(&graph)
-        .arg("--out")
-        .arg(&ls)
-        .arg("--no-progress")
-        .arg("--log")
-        .arg(ls.join("plant-sim.log"))
-        .stdout(Stdio::null())
-        .spawn()?;
-    procs.0.push(plant);
-    let log = |p: &str| ls.join(format!("{p}.log"));
-    procs.0.push(
-        Command::new(bin.join("leader"))
-            .arg("--graph")
-            .arg(&graph)
-            .arg("--log")
-            .arg(log("leader"))
-            .spawn()?,
-    );
-    for i in 1..=n {
-        procs.0.push(
-            Command::new(bin.join("agent"))
-                .arg("--graph")
-                .arg(&graph)
-                .arg("--id")
-                .arg(i.to_string())
-                .arg("--log")
-                .arg(log(&format!("agent-{i}")))
-                .spawn()?,
-        );
-    }
-    for c in procs.0.iter_mut() {
-        let s = c.wait()?;
-        if !s.success() {
-            bail!(
-                "lockstep run of N = {n}: a process failed ({s}); logs in {}",
-                ls.display()
-            );
-        }
-    }
-    let _ = Command::new(bin.join("plant-sim"))
-        .arg("clean")
-        .arg(&graph)
-        .stdout(Stdio::null())
-        .status();
+    let ctxt_before = context_switches();
+    run_processes(&bin, &graph, &ls, false)?;
+    let ctxt = context_switches().saturating_sub(ctxt_before);
     let ls_s: Value = serde_json::from_str(&std::fs::read_to_string(ls.join("summary.json"))?)?;
     let same =
         std::fs::read(ip.join("trajectory.csv"))? == std::fs::read(ls.join("trajectory.csv"))?;
+    // the same graph against the wall clock at 1 kHz
+    let rt = dir.join(format!("rt-{n}"));
+    run_processes(&bin, &graph, &rt, true)?;
+    let rt_s: Value = serde_json::from_str(&std::fs::read_to_string(rt.join("summary.json"))?)?;
+    let r = &rt_s["realtime"];
     Ok(json!({
         "n": n,
         "ticks": ls_s["ticks"],
@@ -787,9 +750,87 @@ fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
         "tick_p99_us": ls_s["tick_wall_us"]["p99"],
         "realtime_factor": ls_s["ticks_per_second"].as_f64().unwrap_or(0.0) * g_dt(),
         "trajectory_identical": same,
-        // real-time mode (issue 5) is not implemented yet: no figure rather than a made-up one
-        "realtime_missed_ticks": Value::Null,
+        // machine-wide context switches during the lockstep run (start-up included), per tick
+        "lockstep_context_switches_per_tick": ctxt as f64 / ls_s["ticks"].as_f64().unwrap_or(1.0),
+        "realtime_missed_ticks": r["missed_ticks"],
+        "realtime_agent_ticks": (n as u64 + 1) * (rt_s["ticks"].as_u64().unwrap_or(0) + 1),
+        "realtime_late_commands": r["late_commands"],
+        "realtime_plant_overruns": r["plant_overruns"],
+        "realtime_age_ms_p50": r["age_ms_p50"],
+        "realtime_age_ms_p99": r["age_ms_p99"],
+        "realtime_age_ms_max": r["age_ms_max"],
     }))
+}
+
+/// Runs plant-sim, the leader and every agent of `graph` into `out` and waits for all.
+fn run_processes(bin: &Path, graph: &Path, out: &Path, realtime: bool) -> Result<()> {
+    let swarm = topology::Swarm::load(graph)?;
+    std::fs::create_dir_all(out)?;
+    let rt: &[&str] = if realtime { &["--realtime"] } else { &[] };
+    let log = |p: &str| out.join(format!("{p}.log"));
+    let mut procs = Guard(Vec::new());
+    procs.0.push(
+        Command::new(bin.join("plant-sim"))
+            .arg("run")
+            .arg(graph)
+            .arg("--out")
+            .arg(out)
+            .arg("--no-progress")
+            .args(rt)
+            .arg("--log")
+            .arg(log("plant-sim"))
+            .stdout(Stdio::null())
+            .spawn()?,
+    );
+    procs.0.push(
+        Command::new(bin.join("leader"))
+            .arg("--graph")
+            .arg(graph)
+            .args(rt)
+            .arg("--log")
+            .arg(log("leader"))
+            .spawn()?,
+    );
+    for f in &swarm.followers {
+        procs.0.push(
+            Command::new(bin.join("agent"))
+                .arg("--graph")
+                .arg(graph)
+                .arg("--id")
+                .arg(f.id.to_string())
+                .args(rt)
+                .arg("--log")
+                .arg(log(&format!("agent-{}", f.id)))
+                .spawn()?,
+        );
+    }
+    for c in procs.0.iter_mut() {
+        let s = c.wait()?;
+        if !s.success() {
+            bail!(
+                "a process of {} failed ({s}); logs in {}",
+                graph.display(),
+                out.display()
+            );
+        }
+    }
+    let _ = Command::new(bin.join("plant-sim"))
+        .arg("clean")
+        .arg(graph)
+        .stdout(Stdio::null())
+        .status();
+    Ok(())
+}
+
+/// Context switches of the whole machine so far (`ctxt` of /proc/stat).
+fn context_switches() -> u64 {
+    std::fs::read_to_string("/proc/stat")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find_map(|l| l.strip_prefix("ctxt ").and_then(|v| v.trim().parse().ok()))
+        })
+        .unwrap_or(0)
 }
 
 fn g_dt() -> f64 {
@@ -882,24 +923,47 @@ fn markdown(r: &Value, command: &str) -> String {
     }
     s.push_str("\nWith K subscriber processes on 2 cores the later subscribers wait for a core: the tail grows with K/cores.\n\n");
     s.push_str("## The swarm's tick: lockstep processes vs the in-process reference (random directed graphs, adaptive protocol, dt = 1 ms)\n\n");
-    s.push_str("| N | ticks | lockstep ticks/s | x real time | tick p50 us | tick p99 us | in-process ticks/s | in-process / lockstep | trajectory identical |\n|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| N | ticks | lockstep ticks/s | x real time | tick p50 us | tick p99 us | context switches / tick | in-process ticks/s | in-process / lockstep | trajectory identical |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for w in r["swarm"].as_array().into_iter().flatten() {
         let l = w["lockstep_ticks_per_s"].as_f64().unwrap_or(f64::NAN);
         let i = w["in_process_ticks_per_s"].as_f64().unwrap_or(f64::NAN);
         s.push_str(&format!(
-            "| {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {:.0} | {} |\n",
+            "| {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {:.0} | {:.0} | {} |\n",
             w["n"],
             w["ticks"],
             l,
             w["realtime_factor"].as_f64().unwrap_or(0.0),
             w["tick_p50_us"].as_f64().unwrap_or(f64::NAN),
             w["tick_p99_us"].as_f64().unwrap_or(f64::NAN),
+            w["lockstep_context_switches_per_tick"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
             i,
             i / l,
             w["trajectory_identical"]
         ));
     }
-    s.push_str("\nReal-time mode (1 kHz against the wall clock, with the age of neighbour data and missed ticks) is\nnot implemented yet, so `realtime_missed_ticks` is null rather than invented.\n");
+    s.push_str("\nN = 4 is the size of the paper's cases (a leader and four followers, 5 processes and the plant).\n");
+    s.push_str("\nWhere the time goes: a lockstep tick is a chain of wake-ups (the plant wakes every agent, each\nagent wakes its children and the plant), so its cost is the context switches per tick above times\nthe cost of one cross-process wake-up (compare iceoryx2_blocking in the one-hop table); on 2 cores\nthe agents also queue for a core. The in-process reference does the same arithmetic without any of\nit, which is the in-process / lockstep ratio. `perf stat -a -e context-switches` over a run shows\nthe same count.\n");
+    s.push_str("\n## The same graphs in real time at 1 kHz\n\n");
+    s.push_str("A missed tick is an agent-tick whose command was not at the plant by the tick's deadline (the\nprevious command was held); the age is that of the oldest neighbour message behind a command.\n\n");
+    s.push_str("| N | agent-ticks | missed ticks | missed % | late commands | plant overruns | age p50 ms | age p99 ms | age max ms |\n|---|---|---|---|---|---|---|---|---|\n");
+    for w in r["swarm"].as_array().into_iter().flatten() {
+        let missed = w["realtime_missed_ticks"].as_f64().unwrap_or(f64::NAN);
+        let total = w["realtime_agent_ticks"].as_f64().unwrap_or(f64::NAN);
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.2} | {} | {} | {} | {} | {} |\n",
+            w["n"],
+            w["realtime_agent_ticks"],
+            w["realtime_missed_ticks"],
+            100.0 * missed / total,
+            w["realtime_late_commands"],
+            w["realtime_plant_overruns"],
+            w["realtime_age_ms_p50"],
+            w["realtime_age_ms_p99"],
+            w["realtime_age_ms_max"]
+        ));
+    }
     s
 }
 
@@ -940,7 +1004,7 @@ fn main() -> Result<()> {
         .swarm_seconds
         .unwrap_or(if cli.quick { 2.0 } else { 5.0 });
     let mut results = json!({ "machine": machine(), "date": std::env::var("BENCH_DATE").unwrap_or_else(|_| "unknown".into()), "one_hop": {}, "fanout": [], "swarm": [] });
-    let transports: [(&str, Box<dyn Fn() -> Result<Histogram<u64>>>); 5] = [
+    let transports: [(&str, Measure); 5] = [
         ("shm_pingpong", Box::new(|| shm_pingpong(warmup, samples))),
         (
             "iceoryx2_spin",
