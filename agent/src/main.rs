@@ -11,7 +11,7 @@ use anyhow::Context;
 use clap::Parser;
 use nalgebra::SVector;
 use topology::wire::{
-    self, CommandMsg, LockstepAgent, NeighbourMsg, Tick, WaitMode, MAX_INPUT, MAX_STATE,
+    self, CommandMsg, EpochInfo, LockstepAgent, NeighbourMsg, Tick, WaitMode, MAX_INPUT, MAX_STATE,
 };
 use topology::Swarm;
 
@@ -87,6 +87,21 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
             age: 0,
             reserved: 0,
         }
+    }
+
+    fn apply_epoch(&mut self, info: &EpochInfo) {
+        // the new offset p_di and, for the static protocol, the new graph's mu2
+        self.follower
+            .set_offset(SVector::from_fn(|k, _| info.offset[k]));
+        self.follower.set_mu2(info.mu2);
+        tracing::info!(
+            epoch = info.epoch,
+            tick = info.tick,
+            parents = ?info.parents(),
+            children = ?info.children(),
+            "graph epoch {} in force",
+            info.epoch
+        );
     }
 }
 

@@ -18,6 +18,8 @@ struct Leg<const D: usize> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Profile<const D: usize> {
     gamma: f64,
+    /// time the profile starts; timed profiles (zigzag, csv) run on `t - t0`
+    t0: f64,
     kind: Kind<D>,
 }
 
@@ -65,8 +67,15 @@ fn into_ball<const D: usize>(u: SVector<f64, D>, r: f64) -> SVector<f64, D> {
 }
 
 impl<const D: usize> Profile<D> {
-    /// Prepares `input` for a leader with bound `gamma` that starts at `p0`.
+    /// Prepares `input` for a leader with bound `gamma` that starts at `p0` at t = 0.
     pub fn new(input: &LeaderInput, gamma: f64, p0: &[f64]) -> Self {
+        Self::starting_at(input, gamma, p0, 0.0)
+    }
+
+    /// Prepares `input` to start at time `t0` from position `p0` (a live edit of the
+    /// graph file changes the profile of a flying leader). A sine keeps absolute time so
+    /// that it continues smoothly; a zigzag's legs and a CSV table start at `t0`.
+    pub fn starting_at(input: &LeaderInput, gamma: f64, p0: &[f64], t0: f64) -> Self {
         let kind = match input {
             LeaderInput::Zero => Kind::Zero,
             LeaderInput::Sine {
@@ -120,7 +129,7 @@ impl<const D: usize> Profile<D> {
                 rows: rows.iter().map(|(t, u)| (*t, vec_of(u))).collect(),
             },
         };
-        Self { gamma, kind }
+        Self { gamma, t0, kind }
     }
 
     /// `u_0(t_k)` for the leader at position `p` with velocity `v` (empty slices are
@@ -137,7 +146,7 @@ impl<const D: usize> Profile<D> {
             Kind::Zigzag { legs, accel } => {
                 let mut u = SVector::zeros();
                 for leg in legs.iter() {
-                    let s = t - leg.start;
+                    let s = t - self.t0 - leg.start;
                     if s < 0.0 {
                         break;
                     }
@@ -175,7 +184,7 @@ impl<const D: usize> Profile<D> {
                 into_ball((v_des - v) * WAYPOINT_GAIN, self.gamma)
             }
             Kind::Csv { rows } => {
-                let idx = rows.partition_point(|(tr, _)| *tr <= t);
+                let idx = rows.partition_point(|(tr, _)| *tr <= t - self.t0);
                 if idx == 0 {
                     SVector::zeros()
                 } else {

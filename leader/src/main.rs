@@ -10,7 +10,7 @@ use clap::Parser;
 use leader::Profile;
 use nalgebra::SVector;
 use topology::wire::{
-    self, CommandMsg, LockstepAgent, NeighbourMsg, Tick, WaitMode, MAX_INPUT, MAX_STATE,
+    self, CommandMsg, EpochInfo, LockstepAgent, NeighbourMsg, Tick, WaitMode, MAX_INPUT, MAX_STATE,
 };
 use topology::Swarm;
 
@@ -35,6 +35,11 @@ struct Wired<const D: usize, const N: usize> {
     profile: Profile<D>,
     gamma: f64,
     dt: f64,
+    graph: PathBuf,
+    name: String,
+    input: topology::LeaderInput,
+    /// a new input profile, built at the next command from the leader's position then
+    pending: Option<topology::LeaderInput>,
 }
 
 impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
@@ -55,7 +60,13 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
         } else {
             SVector::zeros()
         };
-        let u = self.profile.input(t.k as f64 * self.dt, &p, &v);
+        let now = t.k as f64 * self.dt;
+        if let Some(input) = self.pending.take() {
+            // a new profile starts where the leader is, at this tick
+            self.profile = Profile::starting_at(&input, self.gamma, p.as_slice(), now);
+            self.input = input;
+        }
+        let u = self.profile.input(now, &p, &v);
         let mut uu = [0.0; MAX_INPUT];
         uu[..D].copy_from_slice(u.as_slice());
         CommandMsg {
@@ -69,6 +80,30 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
             reserved: 0,
         }
     }
+
+    fn apply_epoch(&mut self, info: &EpochInfo) {
+        // The plant validated this exact text before announcing the epoch.
+        let snapshot = wire::snapshot_path(&self.name, info.epoch);
+        let parsed = std::fs::read_to_string(&snapshot)
+            .map_err(|e| e.to_string())
+            .and_then(|text| Swarm::parse(&text, &self.graph).map_err(|e| e.to_string()));
+        match parsed {
+            Ok(s) if s.leader.input != self.input => {
+                tracing::info!(
+                    epoch = info.epoch,
+                    "new input profile from tick {}",
+                    info.tick
+                );
+                self.pending = Some(s.leader.input);
+            }
+            Ok(_) => {}
+            Err(e) => tracing::error!(
+                "epoch {}: cannot read {}: {e}; keeping the input profile",
+                info.epoch,
+                snapshot.display()
+            ),
+        }
+    }
 }
 
 fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Result<()> {
@@ -80,6 +115,10 @@ fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Resu
         profile: Profile::new(&swarm.leader.input, swarm.leader.gamma, &swarm.leader.p),
         gamma: swarm.leader.gamma,
         dt: swarm.dt,
+        graph: swarm.path.clone(),
+        name: swarm.name.clone(),
+        input: swarm.leader.input.clone(),
+        pending: None,
     };
     tracing::info!(children = ?swarm.graph.children(0), "leader joined swarm {:?}", swarm.name);
     let mode = if cli.spin {

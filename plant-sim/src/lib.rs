@@ -2,6 +2,7 @@
 //! own saturation ([`plant`]), the run directory every mode writes ([`record`]), and the
 //! single-process reference run ([`reference`]).
 
+pub mod live;
 pub mod lockstep;
 pub mod plant;
 pub mod plot;

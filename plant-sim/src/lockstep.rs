@@ -93,13 +93,18 @@ fn run<const D: usize, const N: usize>(
     let mut gamma_hat = vec![0.0; n + 1];
     let mut alpha = vec![None; n + 1];
     let ticks = swarm.ticks();
+    let mut live = crate::live::LiveGraph::watch(swarm);
+    let every_5s = ((5.0 / swarm.dt).round() as u64).max(1);
     let bar = progress_bar(ticks, opts.progress);
     let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
     let start = Instant::now();
     for k in 0..=ticks {
         let tick_start = Instant::now();
+        if live.poll(k, 2) {
+            rec.offsets_from(&live.current);
+        }
         for i in 0..=n {
-            ports.send_state(i, k, &pad(&plant.x[i]), 0)?;
+            ports.send_state(i, k, &pad(&plant.x[i]), 0, &live.info_for(i))?;
         }
         ports.collect_commands(
             &node,
@@ -147,7 +152,12 @@ fn run<const D: usize, const N: usize>(
             applied: &applied,
             gamma_hat: &gamma_hat,
             alpha: &alpha,
+            epoch: live.epoch(),
         })?;
+        if k.is_multiple_of(every_5s) {
+            // for the log reader (and the live-edit tests, which act at simulated times)
+            tracing::info!("sim time {} s", (k / every_5s) * 5);
+        }
         if k.is_multiple_of(256) || k == ticks {
             bar.set_position(k + 1);
             bar.set_message(format!(
@@ -165,10 +175,21 @@ fn run<const D: usize, const N: usize>(
     let wall = start.elapsed().as_secs_f64();
     bar.finish_and_clear();
     for i in 0..=n {
-        ports.send_state(i, ticks + 1, &[0.0; MAX_STATE], wire::FLAG_STOP)?;
+        ports.send_state(
+            i,
+            ticks + 1,
+            &[0.0; MAX_STATE],
+            wire::FLAG_STOP,
+            &live.info_for(i),
+        )?;
     }
+    crate::live::remove_snapshots(&swarm.name);
+    rec.set_live_record(
+        std::mem::take(&mut live.epochs),
+        std::mem::take(&mut live.rejected),
+    );
     let summary = rec.finish(
-        swarm,
+        &live.current,
         "lockstep",
         wall,
         ports.rejected,

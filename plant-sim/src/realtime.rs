@@ -52,6 +52,12 @@ pub struct RealtimeReport {
     pub agents: Vec<AgentTiming>,
 }
 
+/// How far ahead a real-time epoch is announced: 50 ms, time for every agent to open its
+/// ports to new neighbours before the switch.
+fn realtime_lead(dt: f64) -> u64 {
+    (0.05 / dt).ceil() as u64
+}
+
 fn quantiles(mut v: Vec<u32>, dt_ms: f64) -> (f64, f64, f64) {
     if v.is_empty() {
         return (0.0, 0.0, 0.0);
@@ -93,6 +99,8 @@ fn run<const D: usize, const N: usize>(
         .collect();
     let mut alpha: Vec<Option<f64>> = vec![None; n + 1];
     let ticks = swarm.ticks();
+    let mut live = crate::live::LiveGraph::watch(swarm);
+    let every_5s = ((5.0 / swarm.dt).round() as u64).max(1);
     let bar = progress_bar(ticks, opts.progress);
     let period = Duration::from_secs_f64(swarm.dt);
     let mut overruns = 0u64;
@@ -104,8 +112,11 @@ fn run<const D: usize, const N: usize>(
         if now > due + period {
             overruns += 1;
         }
+        if live.poll(k, realtime_lead(swarm.dt)) {
+            rec.offsets_from(&live.current);
+        }
         for i in 0..=n {
-            ports.send_state(i, k, &pad(&plant.x[i]), 0)?;
+            ports.send_state(i, k, &pad(&plant.x[i]), 0, &live.info_for(i))?;
         }
         let deadline = (t0 + period * (k as u32 + 1)).max(now);
         ports.collect_until(&node, k, deadline, &mut latest, &mut late)?;
@@ -134,7 +145,12 @@ fn run<const D: usize, const N: usize>(
             applied: &applied,
             gamma_hat: &gamma_hat,
             alpha: &alpha,
+            epoch: live.epoch(),
         })?;
+        if k.is_multiple_of(every_5s) {
+            // for the log reader (and the live-edit tests, which act at simulated times)
+            tracing::info!("sim time {} s", (k / every_5s) * 5);
+        }
         if k.is_multiple_of(256) || k == ticks {
             bar.set_position(k + 1);
             bar.set_message(format!(
@@ -152,8 +168,19 @@ fn run<const D: usize, const N: usize>(
     let wall = t0.elapsed().as_secs_f64();
     bar.finish_and_clear();
     for i in 0..=n {
-        ports.send_state(i, ticks + 1, &[0.0; MAX_STATE], wire::FLAG_STOP)?;
+        ports.send_state(
+            i,
+            ticks + 1,
+            &[0.0; MAX_STATE],
+            wire::FLAG_STOP,
+            &live.info_for(i),
+        )?;
     }
+    crate::live::remove_snapshots(&swarm.name);
+    rec.set_live_record(
+        std::mem::take(&mut live.epochs),
+        std::mem::take(&mut live.rejected),
+    );
     let dt_ms = swarm.dt * 1e3;
     let agents: Vec<AgentTiming> = (0..=n)
         .map(|i| {
@@ -185,7 +212,7 @@ fn run<const D: usize, const N: usize>(
         "real-time run finished"
     );
     let summary = rec.finish(
-        swarm,
+        &live.current,
         "realtime",
         wall,
         ports.rejected,

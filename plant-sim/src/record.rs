@@ -111,6 +111,10 @@ pub struct Summary {
     pub rejected_samples: u64,
     /// wall time per tick, lockstep only (null in-process)
     pub tick_wall_us: Option<TickWall>,
+    /// graph epochs that took effect during the run (live edits)
+    pub epochs: Vec<crate::live::EpochRecord>,
+    /// graph edits refused during the run
+    pub rejected_edits: Vec<crate::live::RejectedEdit>,
 }
 
 /// "Stays below `tol` from some tick to the end": remembers the last tick at or above it.
@@ -149,6 +153,8 @@ pub struct TickView<'a, const D: usize, const N: usize> {
     pub gamma_hat: &'a [f64],
     /// `alpha_i(k)`, None for the leader and the static protocol
     pub alpha: &'a [Option<f64>],
+    /// the graph epoch in force at tick k
+    pub epoch: u32,
 }
 
 /// Writes `trajectory.csv` as the run goes and folds every tick into the summary.
@@ -169,9 +175,28 @@ pub struct Recorder<const D: usize, const N: usize> {
     max_abs_input: Vec<f64>,
     saturated: Vec<bool>,
     final_alpha: Vec<Option<f64>>,
+    epochs: Vec<crate::live::EpochRecord>,
+    rejected_edits: Vec<crate::live::RejectedEdit>,
 }
 
 impl<const D: usize, const N: usize> Recorder<D, N> {
+    /// Hands the record of live graph edits to the summary.
+    pub fn set_live_record(
+        &mut self,
+        epochs: Vec<crate::live::EpochRecord>,
+        rejected_edits: Vec<crate::live::RejectedEdit>,
+    ) {
+        self.epochs = epochs;
+        self.rejected_edits = rejected_edits;
+    }
+
+    /// Takes the formation offsets of `swarm` for `e_i` (a new graph epoch).
+    pub fn offsets_from(&mut self, swarm: &Swarm) {
+        for f in &swarm.followers {
+            self.offsets[f.id] = SVector::from_fn(|k, _| f.offset[k]);
+        }
+    }
+
     /// Creates `dir` (if needed) and `dir/trajectory.csv` with its header.
     pub fn create(dir: &Path, swarm: &Swarm) -> io::Result<Self> {
         std::fs::create_dir_all(dir)?;
@@ -189,7 +214,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         for a in &axes[..D] {
             write!(header, ",u{a}").ok();
         }
-        header.push_str(",gamma_hat,alpha\n");
+        header.push_str(",gamma_hat,alpha,epoch\n");
         csv.write_all(header.as_bytes())?;
         let n = swarm.n();
         let mut offsets = vec![SVector::zeros(); n + 1];
@@ -213,12 +238,9 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             max_abs_input: vec![0.0; n + 1],
             saturated: vec![false; n + 1],
             final_alpha: vec![None; n + 1],
+            epochs: Vec::new(),
+            rejected_edits: Vec::new(),
         })
-    }
-
-    /// Replaces the formation offsets used for `e_i` (a new graph epoch).
-    pub fn set_offsets(&mut self, offsets: Vec<SVector<f64, D>>) {
-        self.offsets = offsets;
     }
 
     /// Folds tick `k` into the summary and writes its rows when it is a recorded tick.
@@ -257,9 +279,10 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
                 }
                 write!(self.line, ",{}", v.gamma_hat[i]).ok();
                 match v.alpha[i] {
-                    Some(a) => writeln!(self.line, ",{a}").ok(),
-                    None => writeln!(self.line, ",").ok(),
+                    Some(a) => write!(self.line, ",{a}").ok(),
+                    None => write!(self.line, ",").ok(),
                 };
+                writeln!(self.line, ",{}", v.epoch).ok();
                 self.csv.write_all(self.line.as_bytes())?;
             }
         }
@@ -323,6 +346,8 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             },
             rejected_samples,
             tick_wall_us,
+            epochs: std::mem::take(&mut self.epochs),
+            rejected_edits: std::mem::take(&mut self.rejected_edits),
         };
         let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
         std::fs::write(self.dir.join("summary.json"), json + "\n")?;

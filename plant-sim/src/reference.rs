@@ -98,6 +98,7 @@ pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<
             applied: &applied,
             gamma_hat: &gamma_hat,
             alpha: &alpha,
+            epoch: 0,
         })
         .map_err(io)?;
         if k == ticks {

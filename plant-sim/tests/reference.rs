@@ -51,7 +51,7 @@ fn paper_cases_converge_in_process_with_the_output_contract() {
         let (header, rows) = read_csv(&out);
         assert_eq!(
             header.join(","),
-            "t,agent,px,py,vx,vy,ux,uy,gamma_hat,alpha"
+            "t,agent,px,py,vx,vy,ux,uy,gamma_hat,alpha,epoch"
         );
         assert_eq!(rows.len(), 5 * (60_000 / 10 + 1));
         for r in &rows {
@@ -156,7 +156,7 @@ fn three_d_and_single_integrator_runs_converge() {
     let (header, _) = read_csv(&out);
     assert_eq!(
         header.join(","),
-        "t,agent,px,py,pz,vx,vy,vz,ux,uy,uz,gamma_hat,alpha"
+        "t,agent,px,py,pz,vx,vy,vz,ux,uy,uz,gamma_hat,alpha,epoch"
     );
     let text = std::fs::read_to_string(graph("paper-adaptive.toml"))
         .unwrap()
@@ -176,7 +176,10 @@ fn three_d_and_single_integrator_runs_converge() {
         s.final_max_error
     );
     let (header, _) = read_csv(&out);
-    assert_eq!(header.join(","), "t,agent,px,py,ux,uy,gamma_hat,alpha");
+    assert_eq!(
+        header.join(","),
+        "t,agent,px,py,ux,uy,gamma_hat,alpha,epoch"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }
 

@@ -744,6 +744,15 @@ impl Validator<'_> {
                 "the swarm has no followers: add at least one [[follower]] table with id = 1",
             );
         }
+        if n > 255 {
+            self.err(
+                raw.followers.span(),
+                format!(
+                    "{n} followers is more than the 255 the wire format addresses: split the swarm"
+                ),
+            );
+            return None;
+        }
         followers.resize(n, None);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut id_spans: Vec<Option<Range<usize>>> = vec![None; n + 1];

@@ -51,6 +51,97 @@ pub struct StateMsg {
     pub flags: u32,
     /// `x_i(k)`, first `n` entries used
     pub x: [f64; MAX_STATE],
+    /// the newest graph epoch announced to this agent (see [`EpochInfo`])
+    pub epoch: u32,
+    /// reserved, zero
+    pub reserved: u32,
+    /// the tick from which `epoch` holds
+    pub epoch_tick: u64,
+    /// `mu2` of that epoch (static protocol)
+    pub mu2: f64,
+    /// this agent's formation offset `p_di` in that epoch
+    pub offset: [f64; MAX_INPUT],
+    /// the agents this one receives in that epoch (bit j = agent j)
+    pub parents: [u64; ID_WORDS],
+    /// the agents that receive this one in that epoch
+    pub children: [u64; ID_WORDS],
+}
+
+/// Words of an agent-id bitmap: ids 0..[`MAX_AGENTS`].
+pub const ID_WORDS: usize = 4;
+/// Agents (leader included) the wire format can address.
+pub const MAX_AGENTS: usize = 64 * ID_WORDS;
+
+/// One agent's part of a graph epoch: what the plant tells agent i about a new graph, and
+/// only about agent i (its parents, children, offset and mu2), so that a live edit hands
+/// out no global information either. Takes effect at `tick` for everyone at once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochInfo {
+    /// epoch number, 0 for the graph the swarm started with
+    pub epoch: u32,
+    /// first tick of the epoch
+    pub tick: u64,
+    /// `mu2` in force (static protocol; 0 for adaptive)
+    pub mu2: f64,
+    /// `p_di` of the agent
+    pub offset: [f64; MAX_INPUT],
+    /// in-neighbours, as a bitmap
+    pub parents: [u64; ID_WORDS],
+    /// out-neighbours, as a bitmap
+    pub children: [u64; ID_WORDS],
+}
+
+fn bits(ids: &[usize]) -> [u64; ID_WORDS] {
+    let mut b = [0u64; ID_WORDS];
+    for &i in ids {
+        b[i / 64] |= 1 << (i % 64);
+    }
+    b
+}
+
+fn ids(b: &[u64; ID_WORDS]) -> Vec<usize> {
+    (0..MAX_AGENTS)
+        .filter(|&i| b[i / 64] >> (i % 64) & 1 == 1)
+        .collect()
+}
+
+impl EpochInfo {
+    /// Agent `i`'s part of `swarm` as epoch `epoch` from tick `tick`.
+    pub fn for_agent(swarm: &Swarm, i: usize, epoch: u32, tick: u64) -> Self {
+        let mut offset = [0.0; MAX_INPUT];
+        if let Some(f) = swarm.follower(i) {
+            offset[..f.offset.len()].copy_from_slice(&f.offset);
+        }
+        Self {
+            epoch,
+            tick,
+            mu2: swarm.mu2_value().unwrap_or(0.0),
+            offset,
+            parents: bits(&swarm.graph.in_neighbours(i)),
+            children: bits(&swarm.graph.children(i)),
+        }
+    }
+
+    fn of(m: &StateMsg) -> Self {
+        Self {
+            epoch: m.epoch,
+            tick: m.epoch_tick,
+            mu2: m.mu2,
+            offset: m.offset,
+            parents: m.parents,
+            children: m.children,
+        }
+    }
+
+    /// The in-neighbours, in increasing id.
+    pub fn parents(&self) -> Vec<usize> {
+        ids(&self.parents)
+    }
+
+    /// The out-neighbours, in increasing id.
+    pub fn children(&self) -> Vec<usize> {
+        ids(&self.children)
+    }
 }
 
 /// Agent j -> its children: what eq. 4 and eq. 25 need of a neighbour.
@@ -235,7 +326,9 @@ fn out_service(
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, NeighbourMsg, ()>,
     WireError,
 > {
-    let children = swarm.graph.children(j).len().max(1);
+    // Any follower may become a child of j after a live graph edit, so the service is
+    // sized for all of them (and identically in every process, as opening requires).
+    let children = swarm.n().max(1);
     node.service_builder(&svc(swarm, &format!("out/{j}"))?)
         .publish_subscribe::<NeighbourMsg>()
         .max_publishers(1)
@@ -271,8 +364,9 @@ fn wake_service(
     node: &Node<Svc>,
     swarm: &Swarm,
     who: &str,
-    notifiers: usize,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, WireError> {
+    // the plant and every agent may notify (live edits change who is a parent)
+    let notifiers = swarm.n() + 1;
     node.service_builder(&svc(swarm, &format!("wake/{who}"))?)
         .event()
         .max_notifiers(notifiers.max(1))
@@ -316,8 +410,16 @@ pub struct MemberPorts {
     plant_sender: u32,
     state_sub: Subscriber<Svc, StateMsg, ()>,
     parents: Vec<(usize, Subscriber<Svc, NeighbourMsg, ()>)>,
+    /// the newest message of each parent, aligned with `parents`
+    slots: Vec<Option<NeighbourMsg>>,
     out_pub: Publisher<Svc, NeighbourMsg, ()>,
-    child_wakes: Vec<Notifier<Svc>>,
+    child_wakes: Vec<(usize, Notifier<Svc>)>,
+    /// the graph epoch in force
+    epoch: u32,
+    /// an announced epoch, with the ports to its new neighbours already open
+    pending: Option<PendingEpoch>,
+    /// the swarm file the ports were sized from (its name and N)
+    sizing: Swarm,
     cmd_pub: Publisher<Svc, CommandMsg, ()>,
     plant_wake: Notifier<Svc>,
     listener: Listener<Svc>,
@@ -325,6 +427,12 @@ pub struct MemberPorts {
     pub rejected: u64,
     // kept alive with the ports
     _services: Vec<Box<dyn std::any::Any>>,
+}
+
+struct PendingEpoch {
+    info: EpochInfo,
+    subs: Vec<(usize, Subscriber<Svc, NeighbourMsg, ()>)>,
+    wakes: Vec<(usize, Notifier<Svc>)>,
 }
 
 /// What an agent is handed at tick k.
@@ -348,6 +456,9 @@ pub trait LockstepAgent {
     /// Steps 2 and 4 of tick k: the command to the plant from the own state and the
     /// parents' messages; then the agent advances its internal state.
     fn command(&mut self, tick: &Tick<'_>) -> CommandMsg;
+    /// A new graph epoch takes effect now (before this tick's `publish`): new offset,
+    /// new mu2; the ports have already switched to the new parents and children.
+    fn apply_epoch(&mut self, _info: &EpochInfo) {}
 }
 
 fn finite(xs: &[f64]) -> bool {
@@ -385,17 +496,13 @@ impl MemberPorts {
         services.push(Box::new(out));
         let mut child_wakes = Vec::new();
         for c in swarm.graph.children(id) {
-            let ev = wake_service(
-                node,
-                swarm,
-                &c.to_string(),
-                swarm.graph.in_neighbours(c).len() + 1,
-            )?;
-            child_wakes.push(
+            let ev = wake_service(node, swarm, &c.to_string())?;
+            child_wakes.push((
+                c,
                 ev.notifier_builder()
                     .create()
                     .map_err(ice(format!("notifier wake/{c}")))?,
-            );
+            ));
             services.push(Box::new(ev));
         }
         let cmd = cmd_service(node, swarm)?;
@@ -404,13 +511,13 @@ impl MemberPorts {
             .create()
             .map_err(ice("publisher cmd"))?;
         services.push(Box::new(cmd));
-        let plant_ev = wake_service(node, swarm, "plant", swarm.n() + 1)?;
+        let plant_ev = wake_service(node, swarm, "plant")?;
         let plant_wake = plant_ev
             .notifier_builder()
             .create()
             .map_err(ice("notifier wake/plant"))?;
         services.push(Box::new(plant_ev));
-        let own = wake_service(node, swarm, &id.to_string(), parents_ids.len() + 1)?;
+        let own = wake_service(node, swarm, &id.to_string())?;
         let listener = own
             .listener_builder()
             .create()
@@ -420,9 +527,13 @@ impl MemberPorts {
             id,
             plant_sender: plant_id(swarm),
             state_sub,
+            slots: vec![None; parents.len()],
             parents,
             out_pub,
             child_wakes,
+            epoch: 0,
+            pending: None,
+            sizing: swarm.clone(),
             cmd_pub,
             plant_wake,
             listener,
@@ -431,11 +542,167 @@ impl MemberPorts {
         })
     }
 
+    /// Notes the epoch a state message announces; opens the ports to the new parents and
+    /// children at once, ticks before they are needed, so that no message of the first
+    /// tick of the epoch can be missed.
+    fn note_epoch(&mut self, node: &Node<Svc>, m: &StateMsg) -> Result<(), WireError> {
+        let info = EpochInfo::of(m);
+        let newer = info.epoch > self.epoch
+            && self
+                .pending
+                .as_ref()
+                .is_none_or(|p| p.info.epoch < info.epoch);
+        if !newer {
+            return Ok(());
+        }
+        let mut subs = Vec::new();
+        for j in info.parents() {
+            if !self.parents.iter().any(|(p, _)| *p == j) {
+                let svc = out_service(node, &self.sizing, j)?;
+                let sub = svc
+                    .subscriber_builder()
+                    .buffer_size(4)
+                    .create()
+                    .map_err(ice(format!("subscriber out/{j}")))?;
+                self._services.push(Box::new(svc));
+                subs.push((j, sub));
+            }
+        }
+        let mut wakes = Vec::new();
+        for c in info.children() {
+            if !self.child_wakes.iter().any(|(x, _)| *x == c) {
+                let ev = wake_service(node, &self.sizing, &c.to_string())?;
+                let n = ev
+                    .notifier_builder()
+                    .create()
+                    .map_err(ice(format!("notifier wake/{c}")))?;
+                self._services.push(Box::new(ev));
+                wakes.push((c, n));
+            }
+        }
+        self.pending = Some(PendingEpoch { info, subs, wakes });
+        Ok(())
+    }
+
+    /// Switches to the announced epoch when `tick` reached it; returns its info.
+    fn switch_if_due(&mut self, tick: u64) -> Option<EpochInfo> {
+        if self.pending.as_ref().is_none_or(|p| p.info.tick > tick) {
+            return None;
+        }
+        let p = self.pending.take().expect("checked");
+        let mut old_parents = std::mem::take(&mut self.parents);
+        let mut old_slots = std::mem::take(&mut self.slots);
+        let mut new_subs = p.subs;
+        for j in p.info.parents() {
+            if let Some(pos) = old_parents.iter().position(|(x, _)| *x == j) {
+                self.parents.push(old_parents.swap_remove(pos));
+                self.slots.push(old_slots.swap_remove(pos));
+            } else if let Some(pos) = new_subs.iter().position(|(x, _)| *x == j) {
+                let (id, sub) = new_subs.swap_remove(pos);
+                // what a new parent sent before the epoch belongs to no tick we use
+                let mut keep = None;
+                while let Ok(Some(s)) = sub.receive() {
+                    if s.payload().tick >= tick {
+                        keep = Some(*s.payload());
+                    }
+                }
+                self.parents.push((id, sub));
+                self.slots.push(keep);
+            }
+        }
+        let mut old_wakes = std::mem::take(&mut self.child_wakes);
+        let mut new_wakes = p.wakes;
+        for c in p.info.children() {
+            if let Some(pos) = old_wakes.iter().position(|(x, _)| *x == c) {
+                self.child_wakes.push(old_wakes.swap_remove(pos));
+            } else if let Some(pos) = new_wakes.iter().position(|(x, _)| *x == c) {
+                self.child_wakes.push(new_wakes.swap_remove(pos));
+            }
+        }
+        self.epoch = p.info.epoch;
+        Some(p.info)
+    }
+
+    /// The graph epoch in force.
+    pub fn epoch(&self) -> u32 {
+        self.epoch
+    }
+
     fn send_cmd(&self, msg: CommandMsg) -> Result<(), WireError> {
         self.cmd_pub.send_copy(msg).map_err(ice("sending on cmd"))?;
         self.plant_wake
             .notify()
             .map_err(ice("notifying the plant"))?;
+        Ok(())
+    }
+
+    fn hello(&self) -> CommandMsg {
+        CommandMsg {
+            tick: 0,
+            sender: self.id as u32,
+            flags: FLAG_HELLO,
+            u: [0.0; MAX_INPUT],
+            gamma_hat: 0.0,
+            alpha: 0.0,
+            age: 0,
+            reserved: 0,
+        }
+    }
+
+    /// Drains every parent subscriber into `slots`: in lockstep only messages of tick
+    /// `want` are taken, in real time (`want` None) the newest of each parent.
+    fn drain_parents(&mut self, want: Option<u64>) -> Result<(), WireError> {
+        for (slot, (j, sub)) in self.slots.iter_mut().zip(&self.parents) {
+            while let Some(s) = sub.receive().map_err(ice("receiving a neighbour"))? {
+                let m = *s.payload();
+                let ok_sender = m.sender as usize == *j && finite(&m.xbar) && m.gamma.is_finite();
+                let ok_tick = match want {
+                    Some(k) => m.tick == k,
+                    None => slot.is_none_or(|old| m.tick > old.tick),
+                };
+                if ok_sender && ok_tick {
+                    *slot = Some(m);
+                } else {
+                    self.rejected += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks the plant is alive after a silence; repeats the hello until started.
+    fn after_wait(
+        &self,
+        config: &Config,
+        started: bool,
+        quiet_since: &mut std::time::Instant,
+        silence: Duration,
+        at: &str,
+    ) -> Result<(), WireError> {
+        if !started && quiet_since.elapsed() > Duration::from_millis(20) {
+            // The plant's subscriber may not have existed when we said hello; a hello
+            // is idempotent, so repeat it until the first state arrives.
+            self.send_cmd(self.hello())?;
+        }
+        if quiet_since.elapsed() > silence {
+            let alive = alive_nodes(config)?;
+            if !alive.iter().any(|(n, _)| n == "plant-sim") {
+                return Err(WireError::PeerLost(format!(
+                    "the plant (plant-sim) is not running ({at})"
+                )));
+            }
+            *quiet_since = std::time::Instant::now();
+        }
+        Ok(())
+    }
+
+    fn publish(&self, msg: NeighbourMsg) -> Result<(), WireError> {
+        self.out_pub
+            .send_copy(msg)
+            .map_err(ice("publishing to children"))?;
+        for (_, w) in &self.child_wakes {
+            w.notify().map_err(ice("notifying a child"))?;
+        }
         Ok(())
     }
 
@@ -453,27 +720,15 @@ impl MemberPorts {
         silence: Duration,
         agent: &mut impl LockstepAgent,
     ) -> Result<u64, WireError> {
-        let hello = CommandMsg {
-            tick: 0,
-            sender: self.id as u32,
-            flags: FLAG_HELLO,
-            u: [0.0; MAX_INPUT],
-            gamma_hat: 0.0,
-            alpha: 0.0,
-            age: 0,
-            reserved: 0,
-        };
-        self.send_cmd(hello)?;
+        self.send_cmd(self.hello())?;
         let mut started = false;
         let mut expected: u64 = 0;
         let mut state: Option<[f64; MAX_STATE]> = None;
         let mut published = false;
-        let mut slots: Vec<Option<NeighbourMsg>> = vec![None; self.parents.len()];
-        let mut heard: Vec<NeighbourMsg> = Vec::with_capacity(self.parents.len());
+        let mut heard: Vec<NeighbourMsg> = Vec::new();
         let mut quiet_since = std::time::Instant::now();
         loop {
             check_termination(node)?;
-            // own state
             while let Some(s) = self.state_sub.receive().map_err(ice("receiving state"))? {
                 let m = *s.payload();
                 if m.sender != self.plant_sender || !finite(&m.x) {
@@ -483,42 +738,26 @@ impl MemberPorts {
                 if m.flags & FLAG_STOP != 0 {
                     return Ok(expected);
                 }
-                if m.tick == expected {
-                    state = Some(m.x);
-                    started = true;
-                } else {
+                if m.tick != expected {
                     self.rejected += 1;
+                    continue;
                 }
+                self.note_epoch(node, &m)?;
+                if let Some(info) = self.switch_if_due(expected) {
+                    agent.apply_epoch(&info);
+                }
+                state = Some(m.x);
+                started = true;
                 quiet_since = std::time::Instant::now();
             }
-            // parents
-            for (slot, (j, sub)) in slots.iter_mut().zip(&self.parents) {
-                while let Some(s) = sub.receive().map_err(ice("receiving a neighbour"))? {
-                    let m = *s.payload();
-                    if m.sender as usize != *j || !finite(&m.xbar) || !m.gamma.is_finite() {
-                        self.rejected += 1;
-                        continue;
-                    }
-                    if m.tick == expected {
-                        *slot = Some(m);
-                    } else {
-                        self.rejected += 1;
-                    }
-                }
-            }
+            self.drain_parents(Some(expected))?;
             if let (Some(x), false) = (&state, published) {
-                let msg = agent.publish(expected, x);
-                self.out_pub
-                    .send_copy(msg)
-                    .map_err(ice("publishing to children"))?;
-                for w in &self.child_wakes {
-                    w.notify().map_err(ice("notifying a child"))?;
-                }
+                self.publish(agent.publish(expected, x))?;
                 published = true;
             }
-            if published && slots.iter().all(|s| s.is_some()) {
+            if published && self.slots.iter().all(|s| s.is_some()) {
                 heard.clear();
-                heard.extend(slots.iter_mut().map(|s| s.take().expect("checked")));
+                heard.extend(self.slots.iter_mut().map(|s| s.take().expect("checked")));
                 let x = state.take().expect("published implies state");
                 let cmd = agent.command(&Tick {
                     k: expected,
@@ -532,25 +771,11 @@ impl MemberPorts {
                 continue;
             }
             wait_on(&self.listener, mode, Duration::from_millis(20))?;
-            if !started && quiet_since.elapsed() > Duration::from_millis(20) {
-                // The plant's subscriber may not have existed when we said hello; a hello
-                // is idempotent, so repeat it until the first state arrives.
-                self.send_cmd(hello)?;
-            }
-            if quiet_since.elapsed() > silence {
-                let alive = alive_nodes(config)?;
-                if !alive.iter().any(|(n, _)| n == "plant-sim") {
-                    return Err(WireError::PeerLost(format!(
-                        "the plant (plant-sim) is not running (waiting for tick {expected})"
-                    )));
-                }
-                quiet_since = std::time::Instant::now();
-            }
+            let at = format!("waiting for tick {expected}");
+            self.after_wait(config, started, &mut quiet_since, silence, &at)?;
         }
     }
-}
 
-impl MemberPorts {
     /// Runs against the wall clock until the plant says stop: on every new own state
     /// `x_i(k)` (the newest, when several queued up), publish to the children, then command
     /// at once from the freshest message of each parent. Nobody waits for anybody: a slow
@@ -564,21 +789,10 @@ impl MemberPorts {
         silence: Duration,
         agent: &mut impl LockstepAgent,
     ) -> Result<u64, WireError> {
-        let hello = CommandMsg {
-            tick: 0,
-            sender: self.id as u32,
-            flags: FLAG_HELLO,
-            u: [0.0; MAX_INPUT],
-            gamma_hat: 0.0,
-            alpha: 0.0,
-            age: 0,
-            reserved: 0,
-        };
-        self.send_cmd(hello)?;
+        self.send_cmd(self.hello())?;
         let mut started = false;
         let mut last_tick: Option<u64> = None;
-        let mut latest: Vec<Option<NeighbourMsg>> = vec![None; self.parents.len()];
-        let mut heard: Vec<NeighbourMsg> = Vec::with_capacity(self.parents.len());
+        let mut heard: Vec<NeighbourMsg> = Vec::new();
         let mut commands: u64 = 0;
         let mut quiet_since = std::time::Instant::now();
         loop {
@@ -601,30 +815,17 @@ impl MemberPorts {
                 started = true;
                 quiet_since = std::time::Instant::now();
             }
-            for (slot, (j, sub)) in latest.iter_mut().zip(&self.parents) {
-                while let Some(s) = sub.receive().map_err(ice("receiving a neighbour"))? {
-                    let m = *s.payload();
-                    if m.sender as usize != *j || !finite(&m.xbar) || !m.gamma.is_finite() {
-                        self.rejected += 1;
-                        continue;
-                    }
-                    if slot.is_some_and(|old| m.tick <= old.tick) {
-                        self.rejected += 1;
-                        continue;
-                    }
-                    *slot = Some(m);
+            if let Some(m) = newest {
+                self.note_epoch(node, &m)?;
+                if let Some(info) = self.switch_if_due(m.tick) {
+                    agent.apply_epoch(&info);
                 }
             }
+            self.drain_parents(None)?;
             if let Some(m) = newest {
-                let msg = agent.publish(m.tick, &m.x);
-                self.out_pub
-                    .send_copy(msg)
-                    .map_err(ice("publishing to children"))?;
-                for w in &self.child_wakes {
-                    w.notify().map_err(ice("notifying a child"))?;
-                }
+                self.publish(agent.publish(m.tick, &m.x))?;
                 heard.clear();
-                heard.extend(latest.iter().flatten().copied());
+                heard.extend(self.slots.iter().flatten().copied());
                 let age = heard
                     .iter()
                     .map(|h| m.tick.saturating_sub(h.tick))
@@ -644,18 +845,8 @@ impl MemberPorts {
                 continue;
             }
             wait_on(&self.listener, mode, Duration::from_millis(20))?;
-            if !started && quiet_since.elapsed() > Duration::from_millis(20) {
-                self.send_cmd(hello)?;
-            }
-            if quiet_since.elapsed() > silence {
-                let alive = alive_nodes(config)?;
-                if !alive.iter().any(|(n, _)| n == "plant-sim") {
-                    return Err(WireError::PeerLost(format!(
-                        "the plant (plant-sim) is not running (last tick {last_tick:?})"
-                    )));
-                }
-                quiet_since = std::time::Instant::now();
-            }
+            let at = format!("last tick {last_tick:?}");
+            self.after_wait(config, started, &mut quiet_since, silence, &at)?;
         }
     }
 }
@@ -690,12 +881,7 @@ impl PlantPorts {
                     .map_err(ice(format!("publisher state/{i}")))?,
             );
             services.push(Box::new(s));
-            let ev = wake_service(
-                node,
-                swarm,
-                &i.to_string(),
-                swarm.graph.in_neighbours(i).len() + 1,
-            )?;
+            let ev = wake_service(node, swarm, &i.to_string())?;
             wakes.push(
                 ev.notifier_builder()
                     .create()
@@ -710,7 +896,7 @@ impl PlantPorts {
             .create()
             .map_err(ice("subscriber cmd"))?;
         services.push(Box::new(cmd));
-        let ev = wake_service(node, swarm, "plant", n + 1)?;
+        let ev = wake_service(node, swarm, "plant")?;
         let listener = ev
             .listener_builder()
             .create()
@@ -735,6 +921,7 @@ impl PlantPorts {
         k: u64,
         x: &[f64; MAX_STATE],
         flags: u32,
+        epoch: &EpochInfo,
     ) -> Result<(), WireError> {
         self.state_pubs[i]
             .send_copy(StateMsg {
@@ -742,6 +929,13 @@ impl PlantPorts {
                 sender: self.sender,
                 flags,
                 x: *x,
+                epoch: epoch.epoch,
+                reserved: 0,
+                epoch_tick: epoch.tick,
+                mu2: epoch.mu2,
+                offset: epoch.offset,
+                parents: epoch.parents,
+                children: epoch.children,
             })
             .map_err(ice(format!("sending state/{i}")))?;
         self.wakes[i]
@@ -926,6 +1120,14 @@ pub fn release_swarm(config: &Config) -> Result<bool, WireError> {
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(config) }
         .map_err(ice("removing the management segment"))?;
     Ok(true)
+}
+
+/// Where the plant leaves the validated text of graph epoch `epoch` for the leader, whose
+/// input profile is variable-sized and so does not fit a fixed-size payload.
+pub fn snapshot_path(swarm_name: &str, epoch: u32) -> std::path::PathBuf {
+    std::env::temp_dir()
+        .join(format!("formation-{swarm_name}"))
+        .join(format!("epoch-{epoch}.toml"))
 }
 
 /// Sets up `tracing` for a process: to `log` when given (no colours), else to stderr.
