@@ -22,5 +22,5 @@ while [ $# -gt 0 ]; do
 done
 export BENCH_DATE
 BENCH_DATE=$(date -u '+%Y-%m-%d %H:%M UTC')
-export BENCH_COMMAND="scripts/bench-latency.sh ${args[*]:-}"
+export BENCH_COMMAND="scripts/bench-latency.sh${args[*]:+ ${args[*]}}"
 target/release/bench --out "$out" --markdown "$here/BENCHMARKS.md" "${args[@]}"

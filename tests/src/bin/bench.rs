@@ -49,6 +49,9 @@ struct Cli {
     /// regenerate this markdown report
     #[arg(long)]
     markdown: Option<PathBuf>,
+    /// measure nothing: write the markdown report from the results of an earlier run
+    #[arg(long)]
+    from: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -859,6 +862,54 @@ fn us(v: &Value) -> String {
         .map_or("-".into(), |x| format!("{:.2}", x / 1000.0))
 }
 
+/// The targets, each met or missed as this run measured it.
+fn targets(r: &Value) -> String {
+    let p50 = |t: &str| r["one_hop"][t]["p50_ns"].as_f64().unwrap_or(f64::NAN);
+    let row = |n: u64| {
+        r["swarm"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .find(|w| w["n"].as_u64() == Some(n))
+            .and_then(|w| w["realtime_factor"].as_f64())
+    };
+    let verdict = |ok: bool| if ok { "met" } else { "missed" };
+    let spin = p50("iceoryx2_spin") / p50("shm_pingpong");
+    let mut s = String::from("\n## Targets\n\n| target | measured | |\n|---|---|---|\n");
+    s.push_str(&format!(
+        "| one-hop p50 within 2x of the raw ping-pong (spin) | {spin:.2}x | {} |\n",
+        verdict(spin <= 2.0)
+    ));
+    match row(4) {
+        Some(f) => s.push_str(&format!(
+            "| the 5-agent case in lockstep at least 20x faster than real time | {f:.1}x | {} |\n",
+            verdict(f >= 20.0)
+        )),
+        None => s.push_str(
+            "| the 5-agent case in lockstep at least 20x faster than real time | not run | |\n",
+        ),
+    }
+    match row(64) {
+        Some(f) => s.push_str(&format!(
+            "| 64 followers in lockstep at least real time | {f:.2}x | {} |\n",
+            verdict(f >= 1.0)
+        )),
+        None => s.push_str("| 64 followers in lockstep at least real time | not run | |\n"),
+    }
+    s.push_str("\nThe lockstep targets are missed by the wake-up chain described above: with blocking waits\n");
+    s.push_str("each tick costs a few cross-process wake-ups per agent (context switches / tick), and one\n");
+    s.push_str("wake-up across cores costs about the iceoryx2_blocking one-hop latency on this machine, so the\n");
+    s.push_str("tick cannot be shorter than their chain; batching the plant's wake-ups or spinning on spare\n");
+    s.push_str("cores (`--spin`) would shorten it, the latter at the price of a burnt core per process. The\n");
+    s.push_str("spin-mode gap to the raw cache-line exchange lies in iceoryx2's publish and receive path (both\n");
+    s.push_str("sides otherwise busy-poll alike). `perf record -g -- target/release/bench --samples 300000 ...`\n");
+    s.push_str("puts the user-space time of that phase in `Subscriber::receive` (the polling loop) and in the\n");
+    s.push_str("publisher's `retrieve_returned_chunks`, which every send runs to take back released samples:\n");
+    s.push_str("each iceoryx2 message moves more cache lines between the cores (queue indices, the sample, the\n");
+    s.push_str("returned-sample queue) than the raw exchange's two.\n");
+    s
+}
+
 fn markdown(r: &Value, command: &str) -> String {
     let mut s = String::new();
     let m = &r["machine"];
@@ -945,6 +996,7 @@ fn markdown(r: &Value, command: &str) -> String {
     }
     s.push_str("\nN = 4 is the size of the paper's cases (a leader and four followers, 5 processes and the plant).\n");
     s.push_str("\nWhere the time goes: a lockstep tick is a chain of wake-ups (the plant wakes every agent, each\nagent wakes its children and the plant), so its cost is the context switches per tick above times\nthe cost of one cross-process wake-up (compare iceoryx2_blocking in the one-hop table); on 2 cores\nthe agents also queue for a core. The in-process reference does the same arithmetic without any of\nit, which is the in-process / lockstep ratio. `perf stat -a -e context-switches` over a run shows\nthe same count.\n");
+    s.push_str(&targets(r));
     s.push_str("\n## The same graphs in real time at 1 kHz\n\n");
     s.push_str("A missed tick is an agent-tick whose command was not at the plant by the tick's deadline (the\nprevious command was held); the age is that of the oldest neighbour message behind a command.\n\n");
     s.push_str("| N | agent-ticks | missed ticks | missed % | late commands | plant overruns | age p50 ms | age p99 ms | age max ms |\n|---|---|---|---|---|---|---|---|---|\n");
@@ -987,6 +1039,13 @@ fn main() -> Result<()> {
         }
         Some(Role::FanoutSub { name, k, out }) => return fanout_sub(name, *k, out),
         None => {}
+    }
+    if let (Some(from), Some(md)) = (&cli.from, &cli.markdown) {
+        let results: Value = serde_json::from_str(&std::fs::read_to_string(from)?)?;
+        let command =
+            std::env::var("BENCH_COMMAND").unwrap_or_else(|_| "scripts/bench-latency.sh".into());
+        std::fs::write(md, markdown(&results, &command))?;
+        return Ok(());
     }
     let samples = cli
         .samples
