@@ -109,7 +109,13 @@ fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Resu
     let p = topology::analysis::riccati_p(swarm, swarm.epsilon)?;
     let name = format!("agent-{}", cli.id);
     let config = wire::config(&swarm.name)?;
-    wire::claim_member(&config, &name)?;
+    let cleaned = wire::claim_member(&config, &name)?;
+    if cleaned > 0 {
+        tracing::warn!(
+            cleaned,
+            "removed resources of dead processes of an earlier run"
+        );
+    }
     let node = wire::node(&config, &name)?;
     let mut ports = wire::MemberPorts::open(&node, swarm, cli.id)?;
     let mut me = Wired::<D, N> {

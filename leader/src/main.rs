@@ -108,7 +108,13 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
 
 fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Result<()> {
     let config = wire::config(&swarm.name)?;
-    wire::claim_member(&config, "leader")?;
+    let cleaned = wire::claim_member(&config, "leader")?;
+    if cleaned > 0 {
+        tracing::warn!(
+            cleaned,
+            "removed resources of dead processes of an earlier run"
+        );
+    }
     let node = wire::node(&config, "leader")?;
     let mut ports = wire::MemberPorts::open(&node, swarm, 0)?;
     let mut me = Wired::<D, N> {

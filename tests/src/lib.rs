@@ -153,6 +153,15 @@ impl Procs {
         }
     }
 
+    /// SIGKILLs every process still running (a crash: nothing is cleaned up) and reaps it.
+    pub fn kill9_all(&mut self) {
+        for (_, c) in self.children.iter_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        self.children.clear();
+    }
+
     /// True while the process `label` has not exited.
     pub fn running(&mut self, label: &str) -> bool {
         self.children

@@ -299,3 +299,47 @@ fn the_paper_adaptive_case_converges_in_real_time_at_1_khz() {
         5 * 15_001
     );
 }
+
+#[test]
+fn after_kill_9_of_every_process_a_fresh_start_runs_to_the_end() {
+    let name = unique_name("kill9");
+    let dir = TempDir::new(&name);
+    let graph = write_graph(&dir, &shipped("paper-static.toml"), &name, Some(600.0));
+    let mut procs = Procs::new(&graph);
+    let first = dir.join("first");
+    spawn_swarm(&mut procs, &graph, &first);
+    await_log(
+        &first.join("plant-sim.log"),
+        "every agent joined",
+        Duration::from_secs(30),
+    );
+    procs.kill9_all();
+    assert!(
+        !shm_files(&name).is_empty(),
+        "a crash leaves shared memory behind"
+    );
+    // the same swarm again, shorter: it cleans what the dead left and runs to the end
+    let text = std::fs::read_to_string(&graph)
+        .unwrap()
+        .replace("duration = 600", "duration = 5");
+    std::fs::write(&graph, text).unwrap();
+    let second = dir.join("second");
+    spawn_swarm(&mut procs, &graph, &second);
+    for (label, s) in procs.wait_all(Duration::from_secs(120)) {
+        assert!(s.success(), "{label} failed after the crash: {s}");
+    }
+    assert_eq!(summary(&second)["ticks"], 5000);
+    // whoever of the second swarm came first cleaned up after the dead
+    let logs: String = std::fs::read_dir(&second)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
+        .map(|e| std::fs::read_to_string(e.path()).unwrap_or_default())
+        .collect();
+    assert!(
+        logs.contains("removed resources of dead processes"),
+        "{logs}"
+    );
+    drop(procs);
+    assert!(shm_files(&name).is_empty(), "left: {:?}", shm_files(&name));
+}

@@ -1096,15 +1096,16 @@ impl PlantPorts {
 
 /// Refuses to start a second process under this node name in this swarm (e.g. two
 /// `agent --id 3`), which would cross channels with the first.
-pub fn claim_member(config: &Config, node_name: &str) -> Result<(), WireError> {
-    cleanup_dead_nodes(config)?;
+/// Returns how many dead nodes' resources it removed on the way.
+pub fn claim_member(config: &Config, node_name: &str) -> Result<usize, WireError> {
+    let cleaned = cleanup_dead_nodes(config)?;
     let alive = alive_nodes(config)?;
     if let Some((n, pid)) = alive.iter().find(|(n, _)| n == node_name) {
         return Err(WireError::PeerLost(format!(
             "{n} of this swarm is already running (pid {pid}); stop it first"
         )));
     }
-    Ok(())
+    Ok(cleaned)
 }
 
 /// Releases a finished swarm's shared memory: removes what dead nodes left and, when no
