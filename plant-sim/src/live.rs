@@ -53,7 +53,6 @@ pub struct LiveGraph {
     pub current: Swarm,
     announced: Option<(Swarm, u32, u64)>,
     epoch: u32,
-    epoch_tick: u64,
     last_text: String,
     events: Option<Receiver<()>>,
     last_event: Option<Instant>,
@@ -62,6 +61,14 @@ pub struct LiveGraph {
     pub epochs: Vec<EpochRecord>,
     /// edits refused
     pub rejected: Vec<RejectedEdit>,
+    /// every agent's part of the newest epoch, computed once per epoch, not per tick
+    infos: Vec<EpochInfo>,
+}
+
+fn infos_of(swarm: &Swarm, epoch: u32, tick: u64) -> Vec<EpochInfo> {
+    (0..=swarm.n())
+        .map(|i| EpochInfo::for_agent(swarm, i, epoch, tick))
+        .collect()
 }
 
 impl LiveGraph {
@@ -100,22 +107,19 @@ impl LiveGraph {
             current: swarm.clone(),
             announced: None,
             epoch: 0,
-            epoch_tick: 0,
             last_text,
             events,
             last_event: None,
             _watcher: watcher,
             epochs: Vec::new(),
             rejected: Vec::new(),
+            infos: infos_of(swarm, 0, 0),
         }
     }
 
     /// Agent `i`'s part of the newest epoch (announced or in force).
-    pub fn info_for(&self, i: usize) -> EpochInfo {
-        match &self.announced {
-            Some((s, e, tick)) => EpochInfo::for_agent(s, i, *e, *tick),
-            None => EpochInfo::for_agent(&self.current, i, self.epoch, self.epoch_tick),
-        }
+    pub fn info_for(&self, i: usize) -> &EpochInfo {
+        &self.infos[i]
     }
 
     /// The epoch in force.
@@ -149,7 +153,6 @@ impl LiveGraph {
             tracing::info!(epoch, tick, "graph epoch {epoch} in force from tick {tick}");
             self.current = next;
             self.epoch = epoch;
-            self.epoch_tick = tick;
             return true;
         }
         false
@@ -222,6 +225,7 @@ impl LiveGraph {
             return self.reject(t, format!("cannot hand the edit out: {e}"));
         }
         tracing::info!(epoch, tick, "valid graph edit, announced for tick {tick}");
+        self.infos = infos_of(&next, epoch, tick);
         self.announced = Some((next, epoch, tick));
     }
 }

@@ -54,20 +54,54 @@ pub(crate) fn connect(
     Ok((config, node, ports))
 }
 
-/// The progress bar the plant owns (hidden when asked, or when stderr is no terminal).
-pub(crate) fn progress_bar(ticks: u64, show: bool) -> ProgressBar {
-    let bar = if show {
-        ProgressBar::new(ticks + 1)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} t = {msg} ({per_sec}, eta {eta})",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar
+/// What the plant shows while it runs: the progress bar it owns (hidden when asked, or
+/// when stderr is no terminal) and a log line every 5 simulated seconds (for the log
+/// reader, and for the live-edit tests, which act at simulated times).
+pub(crate) struct Progress {
+    bar: ProgressBar,
+    ticks: u64,
+    every_5s: u64,
+    dt: f64,
+    duration: f64,
+}
+
+impl Progress {
+    pub(crate) fn new(swarm: &Swarm, show: bool) -> Self {
+        let ticks = swarm.ticks();
+        let bar = if show {
+            ProgressBar::new(ticks + 1)
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} t = {msg} ({per_sec}, eta {eta})",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Self {
+            bar,
+            ticks,
+            every_5s: ((5.0 / swarm.dt).round() as u64).max(1),
+            dt: swarm.dt,
+            duration: swarm.duration,
+        }
+    }
+
+    pub(crate) fn tick(&self, k: u64) {
+        if k.is_multiple_of(self.every_5s) {
+            tracing::info!("sim time {} s", (k / self.every_5s) * 5);
+        }
+        if k.is_multiple_of(256) || k == self.ticks {
+            self.bar.set_position(k + 1);
+            self.bar
+                .set_message(format!("{:.2} s / {} s", k as f64 * self.dt, self.duration));
+        }
+    }
+
+    pub(crate) fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
 }
 
 /// A state padded to the wire's fixed size.
@@ -94,8 +128,7 @@ fn run<const D: usize, const N: usize>(
     let mut alpha = vec![None; n + 1];
     let ticks = swarm.ticks();
     let mut live = crate::live::LiveGraph::watch(swarm);
-    let every_5s = ((5.0 / swarm.dt).round() as u64).max(1);
-    let bar = progress_bar(ticks, opts.progress);
+    let bar = Progress::new(swarm, opts.progress);
     let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
     let start = Instant::now();
     for k in 0..=ticks {
@@ -104,7 +137,7 @@ fn run<const D: usize, const N: usize>(
             rec.offsets_from(&live.current);
         }
         for i in 0..=n {
-            ports.send_state(i, k, &pad(&plant.x[i]), 0, &live.info_for(i))?;
+            ports.send_state(i, k, &pad(&plant.x[i]), 0, live.info_for(i))?;
         }
         ports.collect_commands(
             &node,
@@ -154,18 +187,7 @@ fn run<const D: usize, const N: usize>(
             alpha: &alpha,
             epoch: live.epoch(),
         })?;
-        if k.is_multiple_of(every_5s) {
-            // for the log reader (and the live-edit tests, which act at simulated times)
-            tracing::info!("sim time {} s", (k / every_5s) * 5);
-        }
-        if k.is_multiple_of(256) || k == ticks {
-            bar.set_position(k + 1);
-            bar.set_message(format!(
-                "{:.2} s / {} s",
-                k as f64 * swarm.dt,
-                swarm.duration
-            ));
-        }
+        bar.tick(k);
         if k == ticks {
             break;
         }
@@ -173,14 +195,14 @@ fn run<const D: usize, const N: usize>(
         tick_ns.push(tick_start.elapsed().as_nanos() as u64);
     }
     let wall = start.elapsed().as_secs_f64();
-    bar.finish_and_clear();
+    bar.finish();
     for i in 0..=n {
         ports.send_state(
             i,
             ticks + 1,
             &[0.0; MAX_STATE],
             wire::FLAG_STOP,
-            &live.info_for(i),
+            live.info_for(i),
         )?;
     }
     crate::live::remove_snapshots(&swarm.name);

@@ -12,7 +12,7 @@ use serde::Serialize;
 use topology::wire::{self, CommandMsg, MAX_STATE};
 use topology::Swarm;
 
-use crate::lockstep::{connect, pad, progress_bar, LockstepOptions};
+use crate::lockstep::{connect, pad, LockstepOptions, Progress};
 use crate::plant::Plant;
 use crate::record::{Recorder, Summary, TickView, TickWall};
 
@@ -100,8 +100,7 @@ fn run<const D: usize, const N: usize>(
     let mut alpha: Vec<Option<f64>> = vec![None; n + 1];
     let ticks = swarm.ticks();
     let mut live = crate::live::LiveGraph::watch(swarm);
-    let every_5s = ((5.0 / swarm.dt).round() as u64).max(1);
-    let bar = progress_bar(ticks, opts.progress);
+    let bar = Progress::new(swarm, opts.progress);
     let period = Duration::from_secs_f64(swarm.dt);
     let mut overruns = 0u64;
     let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
@@ -116,7 +115,7 @@ fn run<const D: usize, const N: usize>(
             rec.offsets_from(&live.current);
         }
         for i in 0..=n {
-            ports.send_state(i, k, &pad(&plant.x[i]), 0, &live.info_for(i))?;
+            ports.send_state(i, k, &pad(&plant.x[i]), 0, live.info_for(i))?;
         }
         let deadline = (t0 + period * (k as u32 + 1)).max(now);
         ports.collect_until(&node, k, deadline, &mut latest, &mut late)?;
@@ -147,18 +146,7 @@ fn run<const D: usize, const N: usize>(
             alpha: &alpha,
             epoch: live.epoch(),
         })?;
-        if k.is_multiple_of(every_5s) {
-            // for the log reader (and the live-edit tests, which act at simulated times)
-            tracing::info!("sim time {} s", (k / every_5s) * 5);
-        }
-        if k.is_multiple_of(256) || k == ticks {
-            bar.set_position(k + 1);
-            bar.set_message(format!(
-                "{:.2} s / {} s",
-                k as f64 * swarm.dt,
-                swarm.duration
-            ));
-        }
+        bar.tick(k);
         tick_ns.push(now.elapsed().as_nanos() as u64);
         if k == ticks {
             break;
@@ -166,14 +154,14 @@ fn run<const D: usize, const N: usize>(
         plant.step(&applied, swarm.dt);
     }
     let wall = t0.elapsed().as_secs_f64();
-    bar.finish_and_clear();
+    bar.finish();
     for i in 0..=n {
         ports.send_state(
             i,
             ticks + 1,
             &[0.0; MAX_STATE],
             wire::FLAG_STOP,
-            &live.info_for(i),
+            live.info_for(i),
         )?;
     }
     crate::live::remove_snapshots(&swarm.name);

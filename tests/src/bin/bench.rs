@@ -569,10 +569,13 @@ fn socket_echo(udp: bool, name: &str, peer: &str) -> Result<()> {
 // ---------------------------------------------------------------------------------------
 // fan-out: the leader's message to K subscribers, blocking on one event that wakes all
 
-fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
-    let name = format!("bench-{}-fan{k}", std::process::id());
-    let config = wire::config(&name)?;
-    let node = wire::node(&config, "leader")?;
+type FanServices = (
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, NeighbourMsg, ()>,
+    iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
+);
+
+/// The fan-out's services, with the same settings on both sides (opening requires it).
+fn fan_services(node: &Node<ipc::Service>, k: usize) -> Result<FanServices> {
     let svc = node
         .service_builder(&ServiceName::new("bench/fan")?)
         .publish_subscribe::<NeighbourMsg>()
@@ -590,6 +593,14 @@ fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
         .max_nodes(k + 1)
         .open_or_create()
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    Ok((svc, ev))
+}
+
+fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
+    let name = format!("bench-{}-fan{k}", std::process::id());
+    let config = wire::config(&name)?;
+    let node = wire::node(&config, "leader")?;
+    let (svc, ev) = fan_services(&node, k)?;
     let tx = svc
         .publisher_builder()
         .create()
@@ -660,23 +671,7 @@ fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
 fn fanout_sub(name: &str, k: usize, out: &Path) -> Result<()> {
     let config = wire::config(name)?;
     let node = wire::node(&config, &format!("sub-{}", std::process::id()))?;
-    let svc = node
-        .service_builder(&ServiceName::new("bench/fan")?)
-        .publish_subscribe::<NeighbourMsg>()
-        .max_publishers(1)
-        .max_subscribers(k)
-        .max_nodes(k + 1)
-        .subscriber_max_buffer_size(8)
-        .open_or_create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let ev = node
-        .service_builder(&ServiceName::new("bench/fan-ev")?)
-        .event()
-        .max_notifiers(1)
-        .max_listeners(k)
-        .max_nodes(k + 1)
-        .open_or_create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let (svc, ev) = fan_services(&node, k)?;
     let rx = svc
         .subscriber_builder()
         .create()
