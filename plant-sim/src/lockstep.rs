@@ -104,6 +104,31 @@ impl Progress {
     }
 }
 
+/// The end of a run: tells every agent to stop, removes the epoch snapshots and hands
+/// the record of live edits to the summary.
+pub(crate) fn stop_all<const D: usize, const N: usize>(
+    ports: &wire::PlantPorts,
+    ticks: u64,
+    live: &mut crate::live::LiveGraph,
+    rec: &mut Recorder<D, N>,
+) -> Result<(), WireError> {
+    for i in 0..ports.agents() {
+        ports.send_state(
+            i,
+            ticks + 1,
+            &[0.0; MAX_STATE],
+            wire::FLAG_STOP,
+            live.info_for(i),
+        )?;
+    }
+    crate::live::remove_snapshots(&live.current.name);
+    rec.set_live_record(
+        std::mem::take(&mut live.epochs),
+        std::mem::take(&mut live.rejected),
+    );
+    Ok(())
+}
+
 /// A state padded to the wire's fixed size.
 pub(crate) fn pad<const N: usize>(x: &SVector<f64, N>) -> [f64; MAX_STATE] {
     let mut a = [0.0; MAX_STATE];
@@ -196,20 +221,7 @@ fn run<const D: usize, const N: usize>(
     }
     let wall = start.elapsed().as_secs_f64();
     bar.finish();
-    for i in 0..=n {
-        ports.send_state(
-            i,
-            ticks + 1,
-            &[0.0; MAX_STATE],
-            wire::FLAG_STOP,
-            live.info_for(i),
-        )?;
-    }
-    crate::live::remove_snapshots(&swarm.name);
-    rec.set_live_record(
-        std::mem::take(&mut live.epochs),
-        std::mem::take(&mut live.rejected),
-    );
+    stop_all(&ports, ticks, &mut live, &mut rec)?;
     let summary = rec.finish(
         &live.current,
         "lockstep",

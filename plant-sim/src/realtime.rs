@@ -9,10 +9,10 @@ use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
 use serde::Serialize;
-use topology::wire::{self, CommandMsg, MAX_STATE};
+use topology::wire::{self, CommandMsg};
 use topology::Swarm;
 
-use crate::lockstep::{connect, pad, LockstepOptions, Progress};
+use crate::lockstep::{connect, pad, stop_all, LockstepOptions, Progress};
 use crate::plant::Plant;
 use crate::record::{Recorder, Summary, TickView, TickWall};
 
@@ -155,20 +155,7 @@ fn run<const D: usize, const N: usize>(
     }
     let wall = t0.elapsed().as_secs_f64();
     bar.finish();
-    for i in 0..=n {
-        ports.send_state(
-            i,
-            ticks + 1,
-            &[0.0; MAX_STATE],
-            wire::FLAG_STOP,
-            live.info_for(i),
-        )?;
-    }
-    crate::live::remove_snapshots(&swarm.name);
-    rec.set_live_record(
-        std::mem::take(&mut live.epochs),
-        std::mem::take(&mut live.rejected),
-    );
+    stop_all(&ports, ticks, &mut live, &mut rec)?;
     let dt_ms = swarm.dt * 1e3;
     let agents: Vec<AgentTiming> = (0..=n)
         .map(|i| {

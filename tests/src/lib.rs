@@ -13,12 +13,16 @@ pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// A binary of the workspace, from the same profile as the running test.
+/// A binary of the workspace, from the same profile as the running executable: beside it
+/// (the `bench` binary) or one folder up (test executables live in `target/<profile>/deps`).
 pub fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    // target/<profile>/deps/<test> -> target/<profile>/<name>
-    let dir = exe.parent().and_then(Path::parent).expect("target dir");
-    let path = dir.join(name);
+    let exe = std::env::current_exe().expect("executable path");
+    let here = exe.parent().expect("executable folder");
+    let path = [here, here.parent().unwrap_or(here)]
+        .iter()
+        .map(|d| d.join(name))
+        .find(|p| p.exists())
+        .unwrap_or_else(|| here.join(name));
     assert!(
         path.exists(),
         "{} is not built: run `cargo build --release --bins` first (scripts/test.sh does)",

@@ -914,6 +914,11 @@ impl PlantPorts {
         })
     }
 
+    /// Number of agents the plant serves, the leader included.
+    pub fn agents(&self) -> usize {
+        self.n + 1
+    }
+
     /// Sends agent `i` its state of tick `k` (or the stop message).
     pub fn send_state(
         &self,

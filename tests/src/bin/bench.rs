@@ -19,6 +19,7 @@ use clap::{Parser, Subcommand};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
 use serde_json::{json, Value};
+use swarm_tests::{spawn_swarm_with, Procs};
 use topology::generate::RandomSwarm;
 use topology::wire::{self, NeighbourMsg, MAX_STATE};
 use topology::Protocol;
@@ -711,12 +712,8 @@ fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
     g.duration = seconds;
     let graph = dir.join(format!("{name}.toml"));
     std::fs::write(&graph, g.to_toml())?;
-    let bin = std::env::current_exe()?
-        .parent()
-        .map(Path::to_path_buf)
-        .context("bin dir")?;
     let ip = dir.join(format!("ip-{n}"));
-    let st = Command::new(bin.join("plant-sim"))
+    let st = Command::new(swarm_tests::bin("plant-sim"))
         .arg("in-process")
         .arg(&graph)
         .arg("--out")
@@ -729,14 +726,14 @@ fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
     let ip_s: Value = serde_json::from_str(&std::fs::read_to_string(ip.join("summary.json"))?)?;
     let ls = dir.join(format!("ls-{n}"));
     let ctxt_before = context_switches();
-    run_processes(&bin, &graph, &ls, false)?;
+    run_processes(&graph, &ls, false)?;
     let ctxt = context_switches().saturating_sub(ctxt_before);
     let ls_s: Value = serde_json::from_str(&std::fs::read_to_string(ls.join("summary.json"))?)?;
     let same =
         std::fs::read(ip.join("trajectory.csv"))? == std::fs::read(ls.join("trajectory.csv"))?;
     // the same graph against the wall clock at 1 kHz
     let rt = dir.join(format!("rt-{n}"));
-    run_processes(&bin, &graph, &rt, true)?;
+    run_processes(&graph, &rt, true)?;
     let rt_s: Value = serde_json::from_str(&std::fs::read_to_string(rt.join("summary.json"))?)?;
     let r = &rt_s["realtime"];
     Ok(json!({
@@ -760,63 +757,21 @@ fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
     }))
 }
 
-/// Runs plant-sim, the leader and every agent of `graph` into `out` and waits for all.
-fn run_processes(bin: &Path, graph: &Path, out: &Path, realtime: bool) -> Result<()> {
-    let swarm = topology::Swarm::load(graph)?;
-    std::fs::create_dir_all(out)?;
-    let rt: &[&str] = if realtime { &["--realtime"] } else { &[] };
-    let log = |p: &str| out.join(format!("{p}.log"));
-    let mut procs = Guard(Vec::new());
-    procs.0.push(
-        Command::new(bin.join("plant-sim"))
-            .arg("run")
-            .arg(graph)
-            .arg("--out")
-            .arg(out)
-            .arg("--no-progress")
-            .args(rt)
-            .arg("--log")
-            .arg(log("plant-sim"))
-            .stdout(Stdio::null())
-            .spawn()?,
-    );
-    procs.0.push(
-        Command::new(bin.join("leader"))
-            .arg("--graph")
-            .arg(graph)
-            .args(rt)
-            .arg("--log")
-            .arg(log("leader"))
-            .spawn()?,
-    );
-    for f in &swarm.followers {
-        procs.0.push(
-            Command::new(bin.join("agent"))
-                .arg("--graph")
-                .arg(graph)
-                .arg("--id")
-                .arg(f.id.to_string())
-                .args(rt)
-                .arg("--log")
-                .arg(log(&format!("agent-{}", f.id)))
-                .spawn()?,
-        );
-    }
-    for c in procs.0.iter_mut() {
-        let s = c.wait()?;
+/// Runs plant-sim, the leader and every agent of `graph` into `out` and waits for all;
+/// the guard stops and reaps them and frees the swarm's shared memory whatever happens.
+fn run_processes(graph: &Path, out: &Path, realtime: bool) -> Result<()> {
+    let extra: &[&str] = if realtime { &["--realtime"] } else { &[] };
+    let mut procs = Procs::new(graph);
+    spawn_swarm_with(&mut procs, graph, out, extra);
+    for (label, s) in procs.wait_all(Duration::from_secs(3600)) {
         if !s.success() {
             bail!(
-                "a process of {} failed ({s}); logs in {}",
+                "{label} of {} failed ({s}); logs in {}",
                 graph.display(),
                 out.display()
             );
         }
     }
-    let _ = Command::new(bin.join("plant-sim"))
-        .arg("clean")
-        .arg(graph)
-        .stdout(Stdio::null())
-        .status();
     Ok(())
 }
 
