@@ -2,27 +2,36 @@
 # Spawn a local formation swarm: one plant-sim, one leader and one agent process per
 # follower, talking over iceoryx2 as the graph file says.
 #
-#   scripts/swarm.sh [--in-process | --realtime] GRAPH [--out DIR] [--no-plots]
+#   scripts/swarm.sh [--in-process | --realtime] [--restart on-failure] GRAPH [--out DIR] [--no-plots]
 #
 # --in-process runs the single-process reference instead (same laws, same order, no IPC).
 # --realtime steps against the wall clock (also `mode = "realtime"` in the graph file);
 # the default is lockstep, deterministic and as fast as the processes go.
 # The run directory (default runs/<name>-<time>) gets trajectory.csv, summary.json and a
 # log per process. Ctrl-C stops every process this script started and frees the swarm's
-# shared memory.
+# shared memory. --restart on-failure supervises the leader and the agents: one that dies
+# while the plant runs is started again (backoff 0.5 s doubling to 8 s, reset after 30 s
+# up; it gives up after 10 quick failures in a row) and rejoins the running swarm.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
+usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime] [--restart on-failure] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
 
-in_process=0 graph="" out="" plots=1 rt=()
+in_process=0 graph="" out="" plots=1 rt=() restart=no
 while [ $# -gt 0 ]; do
   case "$1" in
     --in-process) in_process=1 ;;
     --realtime) rt=(--realtime) ;;
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
     --no-plots) plots=0 ;;
-    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    --restart)
+      [ $# -ge 2 ] || usage
+      case "$2" in
+        on-failure|no) restart=$2 ;;
+        *) echo "swarm.sh: --restart $2: use --restart on-failure (or no, the default)" >&2; exit 2 ;;
+      esac
+      shift ;;
+    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
     -*) echo "swarm.sh: unknown option $1" >&2; usage ;;
     *) [ -z "$graph" ] || usage; graph=$1 ;;
   esac
@@ -78,10 +87,44 @@ progress=()
 "$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" "${progress[@]}" ${rt[@]+"${rt[@]}"} > "$out/plant-sim.out" &
 plant=$!
 pids+=("$plant")
-"$bin/leader" --graph "$graph" --log "$out/leader.log" ${rt[@]+"${rt[@]}"} 2> "$out/leader.err" &
+# Runs one member of the swarm; with --restart on-failure starts it again when it dies
+# while the plant runs. SIGTERM to the supervisor is passed on to the member.
+member() {
+  local label=$1; shift
+  if [ "$restart" = no ]; then
+    exec "$@" 2> "$out/$label.err"
+  fi
+  local child="" backoff=0.5 quick=0 restarts=0 rc started
+  trap '[ -n "$child" ] && kill -TERM "$child" 2>/dev/null; [ -n "$child" ] && wait "$child"; exit 143' TERM INT
+  while :; do
+    started=$SECONDS
+    "$@" 2>> "$out/$label.err" &
+    child=$!
+    rc=0; wait "$child" || rc=$?
+    child=""
+    [ "$rc" -eq 0 ] && return 0
+    if ! kill -0 "$plant" 2>/dev/null; then
+      # the run is over: a member restarted late finds no plant; the plant's record has it
+      [ "$restarts" -gt 0 ] && return 0
+      return "$rc"
+    fi
+    if (( SECONDS - started > 30 )); then backoff=0.5; quick=0; fi
+    quick=$((quick + 1))
+    if [ "$quick" -gt 10 ]; then
+      echo "swarm.sh: $label failed 10 times in a row (exit $rc); giving up on it" >&2
+      return "$rc"
+    fi
+    echo "swarm.sh: $label exited with $rc; restarting it in ${backoff} s" >&2
+    sleep "$backoff"
+    backoff=$(awk -v b="$backoff" 'BEGIN { b *= 2; print (b > 8 ? 8 : b) }')
+    restarts=$((restarts + 1))
+  done
+}
+
+member leader "$bin/leader" --graph "$graph" --log "$out/leader.log" ${rt[@]+"${rt[@]}"} &
 pids+=("$!")
 for id in $("$bin/topology" followers "$graph"); do
-  "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" ${rt[@]+"${rt[@]}"} 2> "$out/agent-$id.err" &
+  member "agent-$id" "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" ${rt[@]+"${rt[@]}"} &
   pids+=("$!")
 done
 echo "swarm $name: plant-sim (pid $plant), leader and $(( ${#pids[@]} - 2 )) agents; run directory $out" >&2

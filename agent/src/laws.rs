@@ -116,6 +116,21 @@ pub fn p_from<const N: usize>(p: &nalgebra::DMatrix<f64>) -> SMatrix<f64, N, N> 
     SMatrix::<f64, N, N>::from_fn(|r, c| p[(r, c)])
 }
 
+/// A state `tau` seconds on with zero input: what a follower assumes of a leader it lost
+/// (SPEC.md is silent on faults; README "When processes crash"). For the double integrator
+/// (`N = 2 D`) the position moves on at the last velocity, `p + tau v`; a single
+/// integrator stays put. The plant integrates a dead leader with exactly this input, so
+/// the prediction is exact and the formation holds about the real leader.
+pub fn coast<const D: usize, const N: usize>(x: &SVector<f64, N>, tau: f64) -> SVector<f64, N> {
+    let mut out = *x;
+    if N == 2 * D {
+        for k in 0..D {
+            out[k] += tau * x[D + k];
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,6 +138,15 @@ mod tests {
     use proptest::prelude::*;
 
     const RHO: OddRatio = OddRatio { num: 5, den: 7 };
+
+    #[test]
+    fn coasting_moves_a_double_integrator_at_its_velocity_and_leaves_a_single_one() {
+        let x = nalgebra::Vector4::new(1.0, -2.0, 0.5, 0.25);
+        let c = coast::<2, 4>(&x, 2.0);
+        assert_eq!(c, nalgebra::Vector4::new(2.0, -1.5, 0.5, 0.25));
+        let y = Vector2::new(3.0, 4.0);
+        assert_eq!(coast::<2, 2>(&y, 5.0), y);
+    }
 
     proptest! {
         #[test]

@@ -61,10 +61,19 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
 
     fn command(&mut self, t: &Tick<'_>) -> CommandMsg {
         self.inbox.clear();
-        self.inbox.extend(t.parents.iter().map(|m| Neighbour {
-            id: m.sender as usize,
-            xbar: state::<N>(&m.xbar),
-            gamma: m.gamma,
+        let (k, dt) = (t.k, self.dt);
+        self.inbox.extend(t.parents.iter().map(|m| {
+            let id = m.sender as usize;
+            let mut xbar = state::<N>(&m.xbar);
+            if id == 0 && t.held.contains(&0) {
+                // the leader is lost: fly about its last state, predicted with zero input
+                xbar = agent::laws::coast::<D, N>(&xbar, (k - m.tick.min(k)) as f64 * dt);
+            }
+            Neighbour {
+                id,
+                xbar,
+                gamma: m.gamma,
+            }
         }));
         let gamma_hat = self.follower.gamma_hat();
         let alpha = self.follower.alpha();

@@ -1,7 +1,9 @@
 //! The plant simulator: the exact zero-order-hold integration of every agent under its
 //! own saturation ([`plant`]), the run directory every mode writes ([`record`]), and the
-//! single-process reference run ([`reference`]).
+//! single-process reference run ([`reference`]), and what the plant does when agents die
+//! ([`faults`]).
 
+pub mod faults;
 pub mod live;
 pub mod lockstep;
 pub mod plant;

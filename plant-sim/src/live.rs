@@ -208,6 +208,9 @@ impl LiveGraph {
         if next.delta != old.delta || next.leader.gamma != old.leader.gamma {
             restart.push("the input bounds".to_string());
         }
+        if next.faults != old.faults {
+            restart.push("[faults]".to_string());
+        }
         if !restart.is_empty() {
             return self.reject(
                 t,

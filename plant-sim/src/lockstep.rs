@@ -1,6 +1,8 @@
 //! The plant process in lockstep: publish tick k to every agent, wait for every command of
 //! tick k, record, step. Deterministic, so its record equals the in-process reference's
-//! byte for byte (only `wall_seconds` and `mode` differ in the summary).
+//! byte for byte (only `wall_seconds` and `mode` differ in the summary), as long as no
+//! process dies: a dead agent is given up at once, a silent one after `command_timeout`,
+//! and the run goes on under the `[faults]` policies ([`crate::faults`]).
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -10,6 +12,7 @@ use nalgebra::SVector;
 use topology::wire::{self, CommandMsg, WaitMode, WireError, MAX_STATE};
 use topology::Swarm;
 
+use crate::faults::{self, Input, Liveness};
 use crate::plant::Plant;
 use crate::record::{Recorder, Summary, TickView, TickWall};
 
@@ -156,52 +159,68 @@ fn run<const D: usize, const N: usize>(
     let bar = Progress::new(swarm, opts.progress);
     let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
     let start = Instant::now();
+    let mut health = Liveness::new(swarm);
+    let mut expect = vec![true; n + 1];
+    let mut heard: Vec<usize> = Vec::with_capacity(2 * (n + 1));
+    let command_timeout = Duration::from_secs_f64(swarm.faults.command_timeout);
     for k in 0..=ticks {
         let tick_start = Instant::now();
         if live.poll(k, 2) {
             rec.offsets_from(&live.current);
+            health.set_graph(&live.current.graph, k);
         }
         for i in 0..=n {
             ports.send_state(i, k, &pad(&plant.x[i]), 0, live.info_for(i))?;
         }
+        for (i, e) in expect.iter_mut().enumerate() {
+            *e = health.expected(i);
+        }
+        heard.clear();
+        let mut warned = Duration::ZERO;
         ports.collect_commands(
             &node,
             k,
             opts.mode,
             &mut cmds,
-            Duration::from_secs(2),
-            |missing| {
+            &mut expect,
+            &mut heard,
+            Duration::from_millis(50),
+            |waited, missing| {
+                // the deadline: a dead agent is given up at once, a silent one after
+                // command_timeout; then the dead_follower policy flies it
                 let alive = wire::alive_nodes(&config)?;
-                let name = |i: usize| {
-                    if i == 0 {
-                        "leader".to_string()
-                    } else {
-                        format!("agent-{i}")
+                let mut give_up = Vec::new();
+                for &i in missing {
+                    if !alive.iter().any(|(a, _)| *a == faults::name(i)) {
+                        health.lose(i, k, true);
+                        give_up.push(i);
+                    } else if waited > command_timeout {
+                        health.lose(i, k, false);
+                        give_up.push(i);
                     }
-                };
-                let dead: Vec<String> = missing
-                    .iter()
-                    .map(|&i| name(i))
-                    .filter(|nm| !alive.iter().any(|(a, _)| a == nm))
-                    .collect();
-                if dead.is_empty() {
-                    tracing::warn!(tick = k, ?missing, "still waiting for commands");
-                    Ok(())
-                } else {
-                    Err(WireError::PeerLost(format!(
-                    "{} not running at tick {k} (t = {:.3} s): lockstep cannot go on without it",
-                    dead.join(", "),
-                    k as f64 * swarm.dt
-                )))
                 }
+                if waited > warned + Duration::from_secs(1) {
+                    warned = waited;
+                    tracing::info!(tick = k, ?missing, "waiting for commands");
+                }
+                Ok(give_up)
             },
         )?;
+        for &i in &heard {
+            health.heard(i, k);
+        }
         for i in 0..=n {
-            let c = cmds[i].expect("collect_commands fills every slot");
-            commanded[i] = SVector::from_fn(|r, _| c.u[r]);
+            match (cmds[i], health.input(i)) {
+                (Some(c), _) => {
+                    commanded[i] = SVector::from_fn(|r, _| c.u[r]);
+                    gamma_hat[i] = c.gamma_hat;
+                    alpha[i] = (c.flags & wire::FLAG_HAS_ALPHA != 0).then_some(c.alpha);
+                }
+                (None, Input::Zero) => commanded[i] = SVector::zeros(),
+                // held: the last command (and the last gamma_hat, alpha it reported)
+                (None, _) => {}
+            }
             applied[i] = plant.saturate(i, &commanded[i]);
-            gamma_hat[i] = c.gamma_hat;
-            alpha[i] = (c.flags & wire::FLAG_HAS_ALPHA != 0).then_some(c.alpha);
         }
         rec.tick(&TickView {
             k,
@@ -222,6 +241,7 @@ fn run<const D: usize, const N: usize>(
     let wall = start.elapsed().as_secs_f64();
     bar.finish();
     stop_all(&ports, ticks, &mut live, &mut rec)?;
+    rec.set_faults(health.events);
     let summary = rec.finish(
         &live.current,
         "lockstep",

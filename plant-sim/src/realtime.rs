@@ -2,7 +2,9 @@
 //! agents do. Each agent's newest command is held (zero-order hold) until a newer one
 //! arrives; a command that is not there by its tick's deadline is a missed tick, and one
 //! that arrives after it is late. The agents act on the freshest neighbour data they have,
-//! and report its age, so the record says how far the run was from lockstep.
+//! and report its age, so the record says how far the run was from lockstep. An agent
+//! whose process is gone, or that stays quiet past `command_timeout`, is flown by the
+//! `[faults]` policy until it is heard again ([`crate::faults`]).
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -12,6 +14,7 @@ use serde::Serialize;
 use topology::wire::{self, CommandMsg};
 use topology::Swarm;
 
+use crate::faults::{self, Health, Input, Liveness};
 use crate::lockstep::{connect, pad, stop_all, LockstepOptions, Progress};
 use crate::plant::Plant;
 use crate::record::{Recorder, Summary, TickView, TickWall};
@@ -52,6 +55,11 @@ pub struct RealtimeReport {
     pub agents: Vec<AgentTiming>,
 }
 
+/// How long an agent may be quiet before the plant reads the node list for it.
+const QUIET: Duration = Duration::from_millis(20);
+/// At most one read of the node list per this period.
+const CHECK_EVERY: Duration = Duration::from_millis(50);
+
 /// How far ahead a real-time epoch is announced: 50 ms, time for every agent to open its
 /// ports to new neighbours before the switch.
 fn realtime_lead(dt: f64) -> u64 {
@@ -77,7 +85,7 @@ fn run<const D: usize, const N: usize>(
     out: &Path,
     opts: &LockstepOptions,
 ) -> anyhow::Result<Summary> {
-    let (_config, node, mut ports) = connect(swarm, opts)?;
+    let (config, node, mut ports) = connect(swarm, opts)?;
     let n = swarm.n();
     let mut plant = Plant::<D, N>::from_swarm(swarm);
     let mut rec = Recorder::<D, N>::create(out, swarm)?;
@@ -104,7 +112,12 @@ fn run<const D: usize, const N: usize>(
     let period = Duration::from_secs_f64(swarm.dt);
     let mut overruns = 0u64;
     let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
+    let mut health = Liveness::new(swarm);
+    let mut heard: Vec<usize> = Vec::with_capacity(2 * (n + 1));
+    let command_timeout = Duration::from_secs_f64(swarm.faults.command_timeout);
     let t0 = Instant::now();
+    let mut last_heard = vec![t0; n + 1];
+    let mut last_check = t0;
     for k in 0..=ticks {
         let due = t0 + period * k as u32;
         let now = Instant::now();
@@ -113,12 +126,36 @@ fn run<const D: usize, const N: usize>(
         }
         if live.poll(k, realtime_lead(swarm.dt)) {
             rec.offsets_from(&live.current);
+            health.set_graph(&live.current.graph, k);
         }
         for i in 0..=n {
             ports.send_state(i, k, &pad(&plant.x[i]), 0, live.info_for(i))?;
         }
         let deadline = (t0 + period * (k as u32 + 1)).max(now);
-        ports.collect_until(&node, k, deadline, &mut latest, &mut late)?;
+        heard.clear();
+        ports.collect_until(&node, k, deadline, &mut latest, &mut late, &mut heard)?;
+        let after = Instant::now();
+        for &i in &heard {
+            last_heard[i] = after;
+            health.heard(i, k);
+        }
+        // Liveness: an agent quiet for a few periods is looked up in the node list (at
+        // most every 50 ms): gone means dead; alive but quiet past command_timeout, silent.
+        let quiet: Vec<usize> = (0..=n)
+            .filter(|&i| health.health(i) != Health::Dead)
+            .filter(|&i| after - last_heard[i] > QUIET)
+            .collect();
+        if !quiet.is_empty() && after - last_check > CHECK_EVERY {
+            last_check = after;
+            let alive = wire::alive_nodes(&config)?;
+            for i in quiet {
+                if !alive.iter().any(|(a, _)| *a == faults::name(i)) {
+                    health.lose(i, k, true);
+                } else if after - last_heard[i] > command_timeout {
+                    health.lose(i, k, false);
+                }
+            }
+        }
         for i in 0..=n {
             match latest[i] {
                 Some(c) if c.tick == k => {}
@@ -134,6 +171,9 @@ fn run<const D: usize, const N: usize>(
                 commanded[i] = SVector::from_fn(|r, _| c.u[r]);
                 gamma_hat[i] = c.gamma_hat;
                 alpha[i] = (c.flags & wire::FLAG_HAS_ALPHA != 0).then_some(c.alpha);
+            }
+            if health.input(i) == Input::Zero {
+                commanded[i] = SVector::zeros();
             }
             applied[i] = plant.saturate(i, &commanded[i]);
         }
@@ -156,6 +196,7 @@ fn run<const D: usize, const N: usize>(
     let wall = t0.elapsed().as_secs_f64();
     bar.finish();
     stop_all(&ports, ticks, &mut live, &mut rec)?;
+    rec.set_faults(health.events);
     let dt_ms = swarm.dt * 1e3;
     let agents: Vec<AgentTiming> = (0..=n)
         .map(|i| {

@@ -115,6 +115,10 @@ pub struct Summary {
     pub epochs: Vec<crate::live::EpochRecord>,
     /// graph edits refused during the run
     pub rejected_edits: Vec<crate::live::RejectedEdit>,
+    /// the `[faults]` policies the run flew with
+    pub fault_policy: topology::FaultPolicy,
+    /// agents that died, went silent, came back, or were cut off from the leader
+    pub faults: Vec<crate::faults::FaultEvent>,
 }
 
 /// "Stays below `tol` from some tick to the end": remembers the last tick at or above it.
@@ -177,6 +181,7 @@ pub struct Recorder<const D: usize, const N: usize> {
     final_alpha: Vec<Option<f64>>,
     epochs: Vec<crate::live::EpochRecord>,
     rejected_edits: Vec<crate::live::RejectedEdit>,
+    faults: Vec<crate::faults::FaultEvent>,
 }
 
 impl<const D: usize, const N: usize> Recorder<D, N> {
@@ -188,6 +193,11 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
     ) {
         self.epochs = epochs;
         self.rejected_edits = rejected_edits;
+    }
+
+    /// Hands the fault events of the run to the summary.
+    pub fn set_faults(&mut self, faults: Vec<crate::faults::FaultEvent>) {
+        self.faults = faults;
     }
 
     /// Takes the formation offsets of `swarm` for `e_i` (a new graph epoch).
@@ -240,6 +250,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             final_alpha: vec![None; n + 1],
             epochs: Vec::new(),
             rejected_edits: Vec::new(),
+            faults: Vec::new(),
         })
     }
 
@@ -348,6 +359,8 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             tick_wall_us,
             epochs: std::mem::take(&mut self.epochs),
             rejected_edits: std::mem::take(&mut self.rejected_edits),
+            fault_policy: swarm.faults,
+            faults: std::mem::take(&mut self.faults),
         };
         let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
         std::fs::write(self.dir.join("summary.json"), json + "\n")?;
@@ -381,6 +394,16 @@ pub fn describe(s: &Summary) -> String {
             if f.saturated { " (saturated)" } else { "" },
             f.final_alpha
                 .map_or(String::new(), |a| format!(", alpha {a:.4}"))
+        )
+        .ok();
+    }
+    for e in &s.faults {
+        writeln!(
+            out,
+            "  fault at t = {:.3} s: {} {}",
+            e.t,
+            crate::faults::name(e.agent),
+            e.event
         )
         .ok();
     }

@@ -198,6 +198,14 @@ impl Drop for Procs {
             let _ = c.wait();
         }
         if let Some(g) = &self.graph {
+            // What a script started for this test (its supervisors and members name the
+            // test's own graph file) would outlive the killed script: stop it too, twice,
+            // since a supervisor may restart a member between the listing and its own end.
+            for _ in 0..2 {
+                for pid in pids_mentioning(&g.to_string_lossy()) {
+                    kill9(pid);
+                }
+            }
             let _ = Command::new(bin("plant-sim"))
                 .arg("clean")
                 .arg(g)
@@ -279,6 +287,33 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json"))
         .unwrap_or_else(|e| panic!("{}/summary.json: {e}", dir.display()));
     serde_json::from_str(&text).expect("summary.json is JSON")
+}
+
+/// SIGKILL to `pid`: a crash, nothing cleaned up. Only for processes a test started.
+pub fn kill9(pid: u32) {
+    signal(pid, libc::SIGKILL);
+}
+
+/// Sends `sig` (SIGSTOP, SIGCONT, ...) to `pid`, a process the test started.
+pub fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) has no memory effects on this process.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+/// The pid of the swarm member `label` (`leader`, `agent-3`) of the run in `out`: the one
+/// process whose command line names its log there, however it was started.
+pub fn member_pid(out: &Path, label: &str) -> u32 {
+    let log = out.join(format!("{label}.log"));
+    let pids = pids_mentioning(&log.to_string_lossy());
+    assert_eq!(
+        pids.len(),
+        1,
+        "processes writing {}: {pids:?}",
+        log.display()
+    );
+    pids[0]
 }
 
 /// True when a process with this pid exists (and is not a zombie).

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 use toml::Spanned;
 
@@ -168,6 +168,55 @@ pub struct FollowerSpec {
     pub alpha0: f64,
 }
 
+/// What the plant applies to a follower whose process died or went silent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeadFollower {
+    /// Keep applying its last command: the zero-order hold the real-time plant applies
+    /// to any late command anyway, so one rule covers a slow agent and a dead one.
+    HoldLast,
+    /// Apply zero input: the vehicle coasts at its last velocity.
+    Zero,
+}
+
+/// What a follower does with a neighbour that is dead or silent past `neighbour_timeout`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SilentNeighbour {
+    /// Leave it out of `zeta_i` and of the observer (the graph without that node).
+    Drop,
+    /// Keep using its last message.
+    Hold,
+}
+
+/// The `[faults]` section: how the swarm flies on when processes die. The leader is
+/// never dropped: a follower that loses it keeps the formation relative to the leader's
+/// last state, propagated with zero input (what the plant does to a dead leader).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FaultPolicy {
+    /// the plant's rule for a dead follower's input
+    pub dead_follower: DeadFollower,
+    /// wall-clock seconds a neighbour may stay silent before `silent_neighbour` applies
+    pub neighbour_timeout: f64,
+    /// a follower's rule for a dead or silent neighbour
+    pub silent_neighbour: SilentNeighbour,
+    /// wall-clock seconds the plant waits for a live but silent agent before it applies
+    /// `dead_follower` and goes on (lockstep); more than `neighbour_timeout`, so that an
+    /// agent waiting out a dead neighbour is not taken for a silent one itself
+    pub command_timeout: f64,
+}
+
+impl Default for FaultPolicy {
+    fn default() -> Self {
+        Self {
+            dead_follower: DeadFollower::HoldLast,
+            neighbour_timeout: 0.5,
+            silent_neighbour: SilentNeighbour::Drop,
+            command_timeout: 2.0,
+        }
+    }
+}
+
 /// A validated swarm description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Swarm {
@@ -193,6 +242,8 @@ pub struct Swarm {
     pub allow_violations: bool,
     /// run against the wall clock (`mode = "realtime"`) instead of in lockstep
     pub realtime: bool,
+    /// what happens when processes die (`[faults]`)
+    pub faults: FaultPolicy,
     /// `mu1` of eq. 4
     pub mu1: f64,
     /// `rho` of eq. 4
@@ -396,6 +447,7 @@ struct RawFile {
     allow_violations: Option<bool>,
     mode: Option<Spanned<String>>,
     observer: Option<Spanned<RawObserver>>,
+    faults: Option<RawFaults>,
     #[serde(rename = "static")]
     static_section: Option<Spanned<RawStatic>>,
     leader: Spanned<RawLeader>,
@@ -411,6 +463,15 @@ struct RawObserver {
     mu1: Option<Spanned<f64>>,
     rho: Option<Spanned<String>>,
     seed: Option<Spanned<i64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFaults {
+    dead_follower: Option<DeadFollower>,
+    neighbour_timeout: Option<Spanned<f64>>,
+    silent_neighbour: Option<SilentNeighbour>,
+    command_timeout: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -664,6 +725,38 @@ impl Validator<'_> {
                 false
             }
         };
+
+        // -- faults
+        let mut faults = FaultPolicy::default();
+        if let Some(f) = &raw.faults {
+            if let Some(d) = f.dead_follower {
+                faults.dead_follower = d;
+            }
+            if let Some(s) = f.silent_neighbour {
+                faults.silent_neighbour = s;
+            }
+            if let Some(t) = &f.neighbour_timeout {
+                faults.neighbour_timeout = self.positive(t, "faults.neighbour_timeout");
+            }
+            if let Some(t) = &f.command_timeout {
+                faults.command_timeout = self.positive(t, "faults.command_timeout");
+            }
+            if faults.command_timeout <= faults.neighbour_timeout {
+                let span = f
+                    .command_timeout
+                    .as_ref()
+                    .or(f.neighbour_timeout.as_ref())
+                    .map(|t| t.span())
+                    .unwrap_or(0..0);
+                self.err(
+                    span,
+                    format!(
+                        "faults.command_timeout = {} s must be longer than faults.neighbour_timeout = {} s: the plant would take an agent that waits out a dead neighbour for a silent one; raise command_timeout (twice neighbour_timeout is a good choice)",
+                        faults.command_timeout, faults.neighbour_timeout
+                    ),
+                );
+            }
+        }
 
         // -- observer (eq. 4)
         let (mut mu1, mut rho, mut seed) = (1.0, OddRatio { num: 5, den: 7 }, 0u64);
@@ -967,6 +1060,7 @@ impl Validator<'_> {
             record_every,
             allow_violations: self.allow,
             realtime,
+            faults,
             mu1,
             rho,
             seed,

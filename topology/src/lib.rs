@@ -14,7 +14,10 @@ pub mod riccati;
 #[cfg(feature = "ipc")]
 pub mod wire;
 
-pub use config::{ConfigError, Diagnostic, FollowerSpec, LeaderInput, Model, Mu2, Protocol, Swarm};
+pub use config::{
+    ConfigError, DeadFollower, Diagnostic, FaultPolicy, FollowerSpec, LeaderInput, Model, Mu2,
+    Protocol, SilentNeighbour, Swarm,
+};
 pub use graph::{Edge, Graph};
 
 /// Runs `$body` with `const D` (inputs) and `const N` (states) bound to the sizes of

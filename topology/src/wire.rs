@@ -10,7 +10,7 @@
 //!   every sample is followed by a notification on the receiver's own wake event, on which
 //!   the receiver blocks. Receivers always drain and tolerate spurious wake-ups.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
@@ -20,6 +20,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use thiserror::Error;
 
+use crate::config::{FaultPolicy, SilentNeighbour};
 use crate::Swarm;
 
 /// A node of a swarm process (re-exported so that users need not depend on iceoryx2).
@@ -386,13 +387,20 @@ pub enum WaitMode {
     Spin,
 }
 
+/// Blocks on `listener` for up to `timeout`. A signal that interrupts the wait (SIGCONT
+/// after a stop, SIGCHLD) counts as a spurious wake-up: termination requests are seen by
+/// [`check_termination`], which every loop calls.
+fn timed_wait(listener: &Listener<Svc>, timeout: Duration, what: &str) -> Result<(), WireError> {
+    match listener.timed_wait(|_| {}, timeout) {
+        Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(ice(what)(e)),
+    }
+}
+
 /// Waits on `listener` for up to `timeout` (or polls once in spin mode).
 fn wait_on(listener: &Listener<Svc>, mode: WaitMode, timeout: Duration) -> Result<(), WireError> {
     match mode {
-        WaitMode::Blocking => listener
-            .timed_wait(|_| {}, timeout)
-            .map(|_| ())
-            .map_err(ice("waiting on the wake event")),
+        WaitMode::Blocking => timed_wait(listener, timeout, "waiting on the wake event"),
         WaitMode::Spin => {
             listener
                 .try_wait(|_| {})
@@ -409,9 +417,8 @@ pub struct MemberPorts {
     id: usize,
     plant_sender: u32,
     state_sub: Subscriber<Svc, StateMsg, ()>,
-    parents: Vec<(usize, Subscriber<Svc, NeighbourMsg, ()>)>,
-    /// the newest message of each parent, aligned with `parents`
-    slots: Vec<Option<NeighbourMsg>>,
+    /// the in-neighbours in force, in increasing id
+    parents: Vec<Parent>,
     out_pub: Publisher<Svc, NeighbourMsg, ()>,
     child_wakes: Vec<(usize, Notifier<Svc>)>,
     /// the graph epoch in force
@@ -420,6 +427,10 @@ pub struct MemberPorts {
     pending: Option<PendingEpoch>,
     /// the swarm file the ports were sized from (its name and N)
     sizing: Swarm,
+    /// what to do with a dead or silent parent
+    faults: FaultPolicy,
+    /// when the node list was last read for dead parents
+    last_check: Instant,
     cmd_pub: Publisher<Svc, CommandMsg, ()>,
     plant_wake: Notifier<Svc>,
     listener: Listener<Svc>,
@@ -427,6 +438,46 @@ pub struct MemberPorts {
     pub rejected: u64,
     // kept alive with the ports
     _services: Vec<Box<dyn std::any::Any>>,
+}
+
+/// One in-neighbour: its subscriber, what it sent, and whether it is treated as lost.
+struct Parent {
+    id: usize,
+    sub: Subscriber<Svc, NeighbourMsg, ()>,
+    /// lockstep: its message of the tick being computed; real time: its newest
+    slot: Option<NeighbourMsg>,
+    /// the newest message it ever sent (what `hold` keeps using)
+    last: Option<NeighbourMsg>,
+    /// when its newest message arrived
+    heard_at: Option<Instant>,
+    /// dead or silent past the timeout: not waited for, dropped or held by the policy
+    lost: bool,
+}
+
+impl Parent {
+    fn new(id: usize, sub: Subscriber<Svc, NeighbourMsg, ()>) -> Self {
+        Self {
+            id,
+            sub,
+            slot: None,
+            last: None,
+            heard_at: None,
+            lost: false,
+        }
+    }
+
+    fn name(&self) -> String {
+        member_name(self.id)
+    }
+}
+
+/// The node name of agent `id`: `leader` for 0, else `agent-<id>`.
+pub fn member_name(id: usize) -> String {
+    if id == 0 {
+        "leader".to_string()
+    } else {
+        format!("agent-{id}")
+    }
 }
 
 struct PendingEpoch {
@@ -442,10 +493,16 @@ pub struct Tick<'a> {
     /// own state `x_i(k)`
     pub x: &'a [f64; MAX_STATE],
     /// the parents' messages, in increasing id: all of tick k in lockstep; in real time
-    /// the freshest of each parent heard so far (parents never heard are left out)
+    /// the freshest of each parent heard so far (parents never heard are left out). A
+    /// lost parent is left out, or held at its last message (see `held`).
     pub parents: &'a [NeighbourMsg],
-    /// ticks since the agent's previous command (1 in lockstep; more in real time when
-    /// the agent missed a state): the internal states advance by `gap * dt`
+    /// the ids of the parents in `parents` that are lost and held at their last message:
+    /// the leader always (an agent predicts it forward, see `agent`), the others under
+    /// `silent_neighbour = "hold"`
+    pub held: &'a [usize],
+    /// ticks since the agent's previous command (1 in lockstep, unless the agent fell
+    /// behind or just joined; more in real time when the agent missed a state): the
+    /// internal states advance by `gap * dt`
     pub gap: u64,
 }
 
@@ -464,6 +521,13 @@ pub trait LockstepAgent {
 fn finite(xs: &[f64]) -> bool {
     xs.iter().all(|x| x.is_finite())
 }
+
+/// How long a parent may be quiet before the node list is read to see whether it died:
+/// short, because reading the list is cheap next to the tick it saves, and a live parent
+/// is never dropped for it (only a dead one, or one silent past `neighbour_timeout`).
+const DEAD_CHECK_AFTER: Duration = Duration::from_millis(20);
+/// At most one read of the node list per this period.
+const DEAD_CHECK_EVERY: Duration = Duration::from_millis(50);
 
 impl MemberPorts {
     /// Opens (or creates) every port agent `id` needs, sized from the graph. The parents
@@ -485,7 +549,7 @@ impl MemberPorts {
                 .buffer_size(4)
                 .create()
                 .map_err(ice(format!("subscriber out/{j}")))?;
-            parents.push((j, sub));
+            parents.push(Parent::new(j, sub));
             services.push(Box::new(s));
         }
         let out = out_service(node, swarm, id)?;
@@ -527,13 +591,14 @@ impl MemberPorts {
             id,
             plant_sender: plant_id(swarm),
             state_sub,
-            slots: vec![None; parents.len()],
             parents,
             out_pub,
             child_wakes,
             epoch: 0,
             pending: None,
             sizing: swarm.clone(),
+            faults: swarm.faults,
+            last_check: Instant::now(),
             cmd_pub,
             plant_wake,
             listener,
@@ -557,7 +622,7 @@ impl MemberPorts {
         }
         let mut subs = Vec::new();
         for j in info.parents() {
-            if !self.parents.iter().any(|(p, _)| *p == j) {
+            if !self.parents.iter().any(|p| p.id == j) {
                 let svc = out_service(node, &self.sizing, j)?;
                 let sub = svc
                     .subscriber_builder()
@@ -591,23 +656,23 @@ impl MemberPorts {
         }
         let p = self.pending.take().expect("checked");
         let mut old_parents = std::mem::take(&mut self.parents);
-        let mut old_slots = std::mem::take(&mut self.slots);
         let mut new_subs = p.subs;
         for j in p.info.parents() {
-            if let Some(pos) = old_parents.iter().position(|(x, _)| *x == j) {
+            if let Some(pos) = old_parents.iter().position(|x| x.id == j) {
                 self.parents.push(old_parents.swap_remove(pos));
-                self.slots.push(old_slots.swap_remove(pos));
             } else if let Some(pos) = new_subs.iter().position(|(x, _)| *x == j) {
                 let (id, sub) = new_subs.swap_remove(pos);
                 // what a new parent sent before the epoch belongs to no tick we use
-                let mut keep = None;
-                while let Ok(Some(s)) = sub.receive() {
+                let mut parent = Parent::new(id, sub);
+                parent.heard_at = Some(Instant::now());
+                while let Ok(Some(s)) = parent.sub.receive() {
                     if s.payload().tick >= tick {
-                        keep = Some(*s.payload());
+                        parent.slot = Some(*s.payload());
+                        parent.last = parent.slot;
+                        parent.heard_at = Some(Instant::now());
                     }
                 }
-                self.parents.push((id, sub));
-                self.slots.push(keep);
+                self.parents.push(parent);
             }
         }
         let mut old_wakes = std::mem::take(&mut self.child_wakes);
@@ -649,25 +714,121 @@ impl MemberPorts {
         }
     }
 
-    /// Drains every parent subscriber into `slots`: in lockstep only messages of tick
-    /// `want` are taken, in real time (`want` None) the newest of each parent.
+    /// Drains every parent subscriber: in lockstep (`want` = tick k) a message of tick k
+    /// or later fills the slot, in real time (`want` None) any newer message does. A
+    /// message from a lost parent brings it back.
     fn drain_parents(&mut self, want: Option<u64>) -> Result<(), WireError> {
-        for (slot, (j, sub)) in self.slots.iter_mut().zip(&self.parents) {
-            while let Some(s) = sub.receive().map_err(ice("receiving a neighbour"))? {
+        for p in &mut self.parents {
+            while let Some(s) = p.sub.receive().map_err(ice("receiving a neighbour"))? {
                 let m = *s.payload();
-                let ok_sender = m.sender as usize == *j && finite(&m.xbar) && m.gamma.is_finite();
+                let ok_sender = m.sender as usize == p.id && finite(&m.xbar) && m.gamma.is_finite();
                 let ok_tick = match want {
-                    Some(k) => m.tick == k,
-                    None => slot.is_none_or(|old| m.tick > old.tick),
+                    Some(k) => m.tick >= k,
+                    None => p.slot.is_none_or(|old| m.tick > old.tick),
                 };
-                if ok_sender && ok_tick {
-                    *slot = Some(m);
-                } else {
+                if !(ok_sender && ok_tick) {
                     self.rejected += 1;
+                    continue;
                 }
+                if p.lost {
+                    p.lost = false;
+                    tracing::info!(
+                        neighbour = p.id,
+                        tick = m.tick,
+                        "neighbour {} is back; using it again",
+                        p.name()
+                    );
+                }
+                p.slot = Some(m);
+                p.last = Some(m);
+                p.heard_at = Some(Instant::now());
             }
         }
         Ok(())
+    }
+
+    /// Marks parent `pos` lost and says what the policy does with it.
+    fn lose(&mut self, pos: usize, why: &str) {
+        let policy = self.faults.silent_neighbour;
+        let p = &mut self.parents[pos];
+        p.lost = true;
+        let what = if p.id == 0 {
+            "keeping the formation about its last state, predicted with zero input"
+        } else if policy == SilentNeighbour::Hold {
+            "holding its last message (silent_neighbour = \"hold\")"
+        } else {
+            "dropping it from zeta (silent_neighbour = \"drop\")"
+        };
+        tracing::warn!(neighbour = p.id, "neighbour {} {why}: {what}", p.name());
+    }
+
+    /// Finds parents that are dead (their node is gone) or silent past the timeout among
+    /// those the agent is still waiting for (`quiet` tells which), and marks them lost.
+    fn check_parents(
+        &mut self,
+        config: &Config,
+        quiet: impl Fn(&Parent) -> Option<Duration>,
+    ) -> Result<(), WireError> {
+        let timeout = Duration::from_secs_f64(self.faults.neighbour_timeout);
+        let soonest = timeout.min(DEAD_CHECK_AFTER);
+        // the common case, every tick while parents are on their way: nothing to do
+        if !self
+            .parents
+            .iter()
+            .any(|p| !p.lost && quiet(p).is_some_and(|q| q > soonest))
+        {
+            return Ok(());
+        }
+        let waiting: Vec<(usize, Duration)> = self
+            .parents
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| !p.lost)
+            .filter_map(|(pos, p)| quiet(p).map(|q| (pos, q)))
+            .collect();
+        for &(pos, q) in &waiting {
+            if q > timeout {
+                self.lose(pos, &format!("silent for {:.3} s", q.as_secs_f64()));
+            }
+        }
+        let suspects: Vec<usize> = waiting
+            .iter()
+            .filter(|(pos, q)| *q > DEAD_CHECK_AFTER && !self.parents[*pos].lost)
+            .map(|(pos, _)| *pos)
+            .collect();
+        if suspects.is_empty() || self.last_check.elapsed() < DEAD_CHECK_EVERY {
+            return Ok(());
+        }
+        self.last_check = Instant::now();
+        let alive = alive_nodes(config)?;
+        for pos in suspects {
+            let name = self.parents[pos].name();
+            if !alive.iter().any(|(n, _)| *n == name) {
+                self.lose(pos, "is dead (its process is gone)");
+            }
+        }
+        Ok(())
+    }
+
+    /// What the agent uses of its parents now: the slots of the live ones (taken in
+    /// lockstep), the last message of the lost ones the policy holds.
+    fn gather(&mut self, take: bool, heard: &mut Vec<NeighbourMsg>, held: &mut Vec<usize>) {
+        heard.clear();
+        held.clear();
+        let hold = self.faults.silent_neighbour == SilentNeighbour::Hold;
+        for p in &mut self.parents {
+            if p.lost {
+                if let (true, Some(m)) = (p.id == 0 || hold, p.last) {
+                    heard.push(m);
+                    held.push(p.id);
+                }
+                if take {
+                    p.slot = None;
+                }
+            } else if let Some(m) = if take { p.slot.take() } else { p.slot } {
+                heard.push(m);
+            }
+        }
     }
 
     /// Checks the plant is alive after a silence; repeats the hello until started.
@@ -675,7 +836,7 @@ impl MemberPorts {
         &self,
         config: &Config,
         started: bool,
-        quiet_since: &mut std::time::Instant,
+        quiet_since: &mut Instant,
         silence: Duration,
         at: &str,
     ) -> Result<(), WireError> {
@@ -691,7 +852,7 @@ impl MemberPorts {
                     "the plant (plant-sim) is not running ({at})"
                 )));
             }
-            *quiet_since = std::time::Instant::now();
+            *quiet_since = Instant::now();
         }
         Ok(())
     }
@@ -707,8 +868,14 @@ impl MemberPorts {
     }
 
     /// Runs the lockstep protocol until the plant says stop: per tick, wait for `x_i(k)`,
-    /// publish to the children, wait for every parent's tick-k message, send the command.
-    /// Publishing before waiting is what keeps cycles of the graph free of deadlock.
+    /// publish to the children, wait for every live parent's tick-k message, send the
+    /// command. Publishing before waiting is what keeps cycles of the graph free of
+    /// deadlock. A parent that dies, or stays silent past `neighbour_timeout`, is no longer
+    /// waited for (the policy drops or holds it) until it is heard again.
+    ///
+    /// The first state decides the tick: a process started into a running swarm (a
+    /// rejoin) adopts the plant's tick, and one the plant left behind (it was silent)
+    /// jumps to the newest.
     ///
     /// `silence` bounds how long the plant may stay silent before the agent checks whether
     /// it is still alive; a dead plant ends the run with [`WireError::PeerLost`].
@@ -723,10 +890,13 @@ impl MemberPorts {
         self.send_cmd(self.hello())?;
         let mut started = false;
         let mut expected: u64 = 0;
+        let mut last_cmd: Option<u64> = None;
         let mut state: Option<[f64; MAX_STATE]> = None;
-        let mut published = false;
+        let mut published: Option<Instant> = None;
         let mut heard: Vec<NeighbourMsg> = Vec::new();
-        let mut quiet_since = std::time::Instant::now();
+        let mut held: Vec<usize> = Vec::new();
+        let mut quiet_since = Instant::now();
+        let mut commands = 0u64;
         loop {
             check_termination(node)?;
             while let Some(s) = self.state_sub.receive().map_err(ice("receiving state"))? {
@@ -736,11 +906,25 @@ impl MemberPorts {
                     continue;
                 }
                 if m.flags & FLAG_STOP != 0 {
-                    return Ok(expected);
+                    return Ok(commands);
                 }
-                if m.tick != expected {
+                if m.tick < expected || (m.tick == expected && state.is_some()) {
                     self.rejected += 1;
                     continue;
+                }
+                if m.tick > expected {
+                    if last_cmd.is_some() {
+                        tracing::warn!(
+                            from = expected,
+                            to = m.tick,
+                            "the plant went on without this agent; resuming at tick {}",
+                            m.tick
+                        );
+                    } else if !started {
+                        tracing::info!(tick = m.tick, "joining a running swarm at tick {}", m.tick);
+                    }
+                    expected = m.tick;
+                    published = None;
                 }
                 self.note_epoch(node, &m)?;
                 if let Some(info) = self.switch_if_due(expected) {
@@ -748,29 +932,39 @@ impl MemberPorts {
                 }
                 state = Some(m.x);
                 started = true;
-                quiet_since = std::time::Instant::now();
+                quiet_since = Instant::now();
             }
             self.drain_parents(Some(expected))?;
-            if let (Some(x), false) = (&state, published) {
+            if let (Some(x), None) = (&state, published) {
                 self.publish(agent.publish(expected, x))?;
-                published = true;
+                published = Some(Instant::now());
             }
-            if published && self.slots.iter().all(|s| s.is_some()) {
-                heard.clear();
-                heard.extend(self.slots.iter_mut().map(|s| s.take().expect("checked")));
-                let x = state.take().expect("published implies state");
-                let cmd = agent.command(&Tick {
-                    k: expected,
-                    x: &x,
-                    parents: &heard,
-                    gap: 1,
-                });
-                self.send_cmd(cmd)?;
-                expected += 1;
-                published = false;
-                continue;
+            if let Some(since) = published {
+                let k = expected;
+                let ready = |p: &Parent| p.lost || p.slot.is_some_and(|m| m.tick >= k);
+                if !self.parents.iter().all(ready) {
+                    let waited = since.elapsed();
+                    self.check_parents(config, |p| (!ready(p)).then_some(waited))?;
+                }
+                if self.parents.iter().all(ready) {
+                    self.gather(true, &mut heard, &mut held);
+                    let x = state.take().expect("published implies state");
+                    let cmd = agent.command(&Tick {
+                        k,
+                        x: &x,
+                        parents: &heard,
+                        held: &held,
+                        gap: last_cmd.map_or(1, |t| k - t),
+                    });
+                    self.send_cmd(cmd)?;
+                    last_cmd = Some(k);
+                    commands += 1;
+                    expected += 1;
+                    published = None;
+                    continue;
+                }
             }
-            wait_on(&self.listener, mode, Duration::from_millis(20))?;
+            wait_on(&self.listener, mode, Duration::from_millis(10))?;
             let at = format!("waiting for tick {expected}");
             self.after_wait(config, started, &mut quiet_since, silence, &at)?;
         }
@@ -780,7 +974,8 @@ impl MemberPorts {
     /// `x_i(k)` (the newest, when several queued up), publish to the children, then command
     /// at once from the freshest message of each parent. Nobody waits for anybody: a slow
     /// parent shows up as older data (`CommandMsg::age`), a slow agent as missed ticks at
-    /// the plant.
+    /// the plant. A parent that died, or is silent past `neighbour_timeout`, is dropped or
+    /// held by the policy until it is heard again.
     pub fn run_realtime(
         &mut self,
         node: &Node<Svc>,
@@ -790,11 +985,12 @@ impl MemberPorts {
         agent: &mut impl LockstepAgent,
     ) -> Result<u64, WireError> {
         self.send_cmd(self.hello())?;
-        let mut started = false;
+        let mut started: Option<Instant> = None;
         let mut last_tick: Option<u64> = None;
         let mut heard: Vec<NeighbourMsg> = Vec::new();
+        let mut held: Vec<usize> = Vec::new();
         let mut commands: u64 = 0;
-        let mut quiet_since = std::time::Instant::now();
+        let mut quiet_since = Instant::now();
         loop {
             check_termination(node)?;
             let mut newest: Option<StateMsg> = None;
@@ -811,9 +1007,12 @@ impl MemberPorts {
                     self.rejected += 1;
                     continue;
                 }
+                if started.is_none() && m.tick > 0 {
+                    tracing::info!(tick = m.tick, "joining a running swarm at tick {}", m.tick);
+                }
                 newest = Some(m);
-                started = true;
-                quiet_since = std::time::Instant::now();
+                started.get_or_insert_with(Instant::now);
+                quiet_since = Instant::now();
             }
             if let Some(m) = newest {
                 self.note_epoch(node, &m)?;
@@ -822,12 +1021,16 @@ impl MemberPorts {
                 }
             }
             self.drain_parents(None)?;
+            if let Some(since) = started {
+                // a parent never heard counts as quiet since this agent started
+                self.check_parents(config, |p| Some(p.heard_at.unwrap_or(since).elapsed()))?;
+            }
             if let Some(m) = newest {
                 self.publish(agent.publish(m.tick, &m.x))?;
-                heard.clear();
-                heard.extend(self.slots.iter().flatten().copied());
+                self.gather(false, &mut heard, &mut held);
                 let age = heard
                     .iter()
+                    .filter(|h| !held.contains(&(h.sender as usize)))
                     .map(|h| m.tick.saturating_sub(h.tick))
                     .max()
                     .unwrap_or(0);
@@ -836,6 +1039,7 @@ impl MemberPorts {
                     k: m.tick,
                     x: &m.x,
                     parents: &heard,
+                    held: &held,
                     gap,
                 });
                 cmd.age = u32::try_from(age).unwrap_or(u32::MAX);
@@ -846,7 +1050,7 @@ impl MemberPorts {
             }
             wait_on(&self.listener, mode, Duration::from_millis(20))?;
             let at = format!("last tick {last_tick:?}");
-            self.after_wait(config, started, &mut quiet_since, silence, &at)?;
+            self.after_wait(config, started.is_some(), &mut quiet_since, silence, &at)?;
         }
     }
 }
@@ -994,18 +1198,23 @@ impl PlantPorts {
     /// Real time: takes every command that has arrived, keeping the newest per agent in
     /// `latest` (index = agent id), until `deadline`. Returns the commands that arrived
     /// for ticks before `k` (late: their deadline had passed).
+    /// `heard` gets the id of every agent heard (command or hello), in arrival order.
     pub fn collect_until(
         &mut self,
         node: &Node<Svc>,
         k: u64,
-        deadline: std::time::Instant,
+        deadline: Instant,
         latest: &mut [Option<CommandMsg>],
         late: &mut [u64],
+        heard: &mut Vec<usize>,
     ) -> Result<(), WireError> {
         loop {
             while let Some(s) = self.cmd_sub.receive().map_err(ice("receiving commands"))? {
                 let m = *s.payload();
                 if m.flags & FLAG_HELLO != 0 {
+                    if (m.sender as usize) <= self.n {
+                        heard.push(m.sender as usize);
+                    }
                     continue;
                 }
                 let i = m.sender as usize;
@@ -1021,12 +1230,13 @@ impl PlantPorts {
                 if m.tick < k {
                     late[i] += 1;
                 }
+                heard.push(i);
                 if latest[i].is_none_or(|old| m.tick >= old.tick) {
                     latest[i] = Some(m);
                 }
             }
             check_termination(node)?;
-            let now = std::time::Instant::now();
+            let now = Instant::now();
             if now >= deadline {
                 return Ok(());
             }
@@ -1038,38 +1248,49 @@ impl PlantPorts {
             let left = deadline - now;
             // the listener's timeout is coarse; wake a little early and poll the rest
             if left > Duration::from_micros(200) {
-                self.listener
-                    .timed_wait(|_| {}, left - Duration::from_micros(150))
-                    .map_err(ice("waiting for commands"))?;
+                timed_wait(
+                    &self.listener,
+                    left - Duration::from_micros(150),
+                    "waiting for commands",
+                )?;
             } else {
                 std::hint::spin_loop();
             }
         }
     }
 
-    /// Collects every agent's command of tick `k` into `out` (index = agent id). Rejects
-    /// and counts wrong senders, stale ticks and non-finite numbers; late hellos are
-    /// ignored. `on_silence` is called when nothing arrived for `silence`, with the ids
-    /// still missing; it decides whether to keep waiting (Ok) or give up (Err).
+    /// Collects the commands of tick `k` into `out` (index = agent id) until every agent
+    /// marked in `expect` has sent its own. Rejects and counts wrong senders, stale ticks
+    /// and non-finite numbers; a command of tick k from an agent not expected (one that
+    /// rejoins) is taken too. `heard` gets the id of every agent heard (command or hello).
+    /// While agents are missing, `on_wait` is called every `every` with the time waited
+    /// and the missing ids, and returns those to stop waiting for (dead or silent); an
+    /// error from it ends the wait.
+    #[allow(clippy::too_many_arguments)]
     pub fn collect_commands(
         &mut self,
         node: &Node<Svc>,
         k: u64,
         mode: WaitMode,
         out: &mut [Option<CommandMsg>],
-        silence: Duration,
-        mut on_silence: impl FnMut(&[usize]) -> Result<(), WireError>,
+        expect: &mut [bool],
+        heard: &mut Vec<usize>,
+        every: Duration,
+        mut on_wait: impl FnMut(Duration, &[usize]) -> Result<Vec<usize>, WireError>,
     ) -> Result<(), WireError> {
         out.iter_mut().for_each(|o| *o = None);
-        let mut missing = self.n + 1;
-        let mut quiet_since = std::time::Instant::now();
+        let start = Instant::now();
+        let mut last_call = start;
         loop {
             while let Some(s) = self.cmd_sub.receive().map_err(ice("receiving commands"))? {
                 let m = *s.payload();
+                let i = m.sender as usize;
                 if m.flags & FLAG_HELLO != 0 {
+                    if i <= self.n {
+                        heard.push(i);
+                    }
                     continue;
                 }
-                let i = m.sender as usize;
                 if i > self.n
                     || m.tick != k
                     || !finite(&m.u)
@@ -1079,21 +1300,22 @@ impl PlantPorts {
                     self.rejected += 1;
                     continue;
                 }
-                if out[i].is_none() {
-                    missing -= 1;
-                }
                 out[i] = Some(m);
-                quiet_since = std::time::Instant::now();
+                heard.push(i);
             }
-            if missing == 0 {
+            if (0..=self.n).all(|i| !expect[i] || out[i].is_some()) {
                 return Ok(());
             }
             check_termination(node)?;
-            wait_on(&self.listener, mode, Duration::from_millis(50))?;
-            if quiet_since.elapsed() > silence {
-                let ids: Vec<usize> = (0..=self.n).filter(|&i| out[i].is_none()).collect();
-                on_silence(&ids)?;
-                quiet_since = std::time::Instant::now();
+            wait_on(&self.listener, mode, Duration::from_millis(10))?;
+            if last_call.elapsed() >= every {
+                last_call = Instant::now();
+                let missing: Vec<usize> = (0..=self.n)
+                    .filter(|&i| expect[i] && out[i].is_none())
+                    .collect();
+                for i in on_wait(start.elapsed(), &missing)? {
+                    expect[i] = false;
+                }
             }
         }
     }

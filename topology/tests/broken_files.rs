@@ -20,6 +20,16 @@ const CASES: &[(&str, &str, &str)] = &[
     ("edge-syntax", "57:40", "write \"j -> i\""),
     ("edge-unknown-agent", "57:50", "agents are 0 (leader) to 4"),
     ("epsilon-out-of-range", "7:11", "must be in (0, 1]"),
+    (
+        "faults-timeouts",
+        "14:19",
+        "must be longer than faults.neighbour_timeout",
+    ),
+    (
+        "faults-policy",
+        "13:17",
+        "unknown variant `freeze`, expected `hold_last` or `zero`",
+    ),
     ("gamma-not-below-delta", "29:15", "Assumption 2"),
     ("id-out-of-range", "50:6", "must be exactly 1..=4"),
     ("missing-field", "1:1", "missing field `epsilon`; add it"),

@@ -1,0 +1,261 @@
+//! What the plant knows about its agents' health, and what it does about it: who is
+//! alive, dead or silent, which followers are cut off from the leader, and the input it
+//! applies in their place. Pure bookkeeping, so that the rules are tested without
+//! processes; the lockstep and real-time loops feed it what they see on the wire.
+
+use serde::Serialize;
+use topology::{DeadFollower, Graph, Swarm};
+
+/// One entry of `faults` in `summary.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FaultEvent {
+    /// simulated time, s
+    pub t: f64,
+    /// agent id (0 = leader)
+    pub agent: usize,
+    /// `dead` (its process is gone), `silent` (alive, but no command within
+    /// `command_timeout`), `rejoined` (a dead one is back), `back` (a silent one answers
+    /// again), `cut_off` (every path from the leader runs through a dead or silent agent),
+    /// `reconnected` (a path is back)
+    pub event: &'static str,
+}
+
+/// The health of one agent as the plant sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Health {
+    /// commands arrive; the plant waits for them in lockstep
+    Alive,
+    /// its process is gone
+    Dead,
+    /// its process lives but it does not answer
+    Silent,
+}
+
+/// What the plant applies to an agent this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Input {
+    /// the command it sent (or, in real time, the newest it has)
+    Commanded,
+    /// its last command again
+    HoldLast,
+    /// zero
+    Zero,
+}
+
+/// The plant's record of who is alive.
+#[derive(Debug, Clone)]
+pub struct Liveness {
+    health: Vec<Health>,
+    cut_off: Vec<bool>,
+    graph: Graph,
+    dead_follower: DeadFollower,
+    dt: f64,
+    /// every event so far, in order
+    pub events: Vec<FaultEvent>,
+}
+
+impl Liveness {
+    /// Everyone alive, on the graph of `swarm`.
+    pub fn new(swarm: &Swarm) -> Self {
+        let n = swarm.n();
+        Self {
+            health: vec![Health::Alive; n + 1],
+            cut_off: vec![false; n + 1],
+            graph: swarm.graph.clone(),
+            dead_follower: swarm.faults.dead_follower,
+            dt: swarm.dt,
+            events: Vec::new(),
+        }
+    }
+
+    /// The health of agent `i`.
+    pub fn health(&self, i: usize) -> Health {
+        self.health[i]
+    }
+
+    /// True when the plant waits for agent `i`'s command (lockstep).
+    pub fn expected(&self, i: usize) -> bool {
+        self.health[i] == Health::Alive
+    }
+
+    /// True when agent `i` is dead or silent.
+    pub fn lost(&self, i: usize) -> bool {
+        self.health[i] != Health::Alive
+    }
+
+    /// What to apply to agent `i`: its command while alive; for a lost leader zero (the
+    /// plant integrates it unforced, which is what its followers predict); for a lost
+    /// follower the `dead_follower` policy.
+    pub fn input(&self, i: usize) -> Input {
+        match (self.health[i], i) {
+            (Health::Alive, _) => Input::Commanded,
+            (_, 0) => Input::Zero,
+            _ => match self.dead_follower {
+                DeadFollower::HoldLast => Input::HoldLast,
+                DeadFollower::Zero => Input::Zero,
+            },
+        }
+    }
+
+    fn push(&mut self, k: u64, agent: usize, event: &'static str) {
+        let t = k as f64 * self.dt;
+        tracing::warn!(
+            agent,
+            tick = k,
+            "fault: {} {event} at t = {t:.3} s",
+            name(agent)
+        );
+        self.events.push(FaultEvent { t, agent, event });
+    }
+
+    /// Agent `i` was found dead (`dead`) or silent at tick `k`. No-op when it is
+    /// already lost that way.
+    pub fn lose(&mut self, i: usize, k: u64, dead: bool) {
+        let h = if dead { Health::Dead } else { Health::Silent };
+        if self.health[i] == h {
+            return;
+        }
+        self.health[i] = h;
+        self.push(k, i, if dead { "dead" } else { "silent" });
+        self.update_cut_off(k);
+    }
+
+    /// Agent `i` was heard at tick `k` (a command or a hello): a lost one is back.
+    pub fn heard(&mut self, i: usize, k: u64) {
+        let event = match self.health[i] {
+            Health::Alive => return,
+            Health::Dead => "rejoined",
+            Health::Silent => "back",
+        };
+        self.health[i] = Health::Alive;
+        self.push(k, i, event);
+        self.update_cut_off(k);
+    }
+
+    /// A new graph epoch took effect at tick `k`: who is cut off may change.
+    pub fn set_graph(&mut self, graph: &Graph, k: u64) {
+        self.graph = graph.clone();
+        self.update_cut_off(k);
+    }
+
+    /// The followers that are alive but have no path from the leader through live
+    /// followers. The leader counts as the root even when dead: its children keep the
+    /// formation about its last state, so a dead leader is its own event, not N cut-offs.
+    pub fn cut_off(&self) -> Vec<usize> {
+        (1..self.health.len())
+            .filter(|&i| self.cut_off[i])
+            .collect()
+    }
+
+    fn update_cut_off(&mut self, k: u64) {
+        let n = self.health.len() - 1;
+        let mut reached = vec![false; n + 1];
+        reached[0] = true;
+        let mut stack = vec![0usize];
+        while let Some(j) = stack.pop() {
+            for c in self.graph.children(j) {
+                if c <= n && !reached[c] && self.health[c] == Health::Alive {
+                    reached[c] = true;
+                    stack.push(c);
+                }
+            }
+        }
+        for (i, &r) in reached.iter().enumerate().skip(1) {
+            let now = self.health[i] == Health::Alive && !r;
+            if now != self.cut_off[i] {
+                self.cut_off[i] = now;
+                self.push(k, i, if now { "cut_off" } else { "reconnected" });
+            }
+        }
+    }
+}
+
+/// The node name of agent `i`, as its process registers it.
+pub fn name(i: usize) -> String {
+    topology::wire::member_name(i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn chain() -> Swarm {
+        // 0 -> 1 -> 2 -> 3, and 0 -> 4
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../graphs/paper-adaptive.toml"
+        ))
+        .unwrap()
+        .replace(
+            r#"edges = ["0 -> 1", "1 -> 2", "2 -> 3", "1 -> 4", "2 -> 4"]"#,
+            r#"edges = ["0 -> 1", "1 -> 2", "2 -> 3", "0 -> 4"]"#,
+        );
+        Swarm::parse(&text, std::path::Path::new("chain.toml")).unwrap()
+    }
+
+    fn events(l: &Liveness) -> Vec<(usize, &'static str)> {
+        l.events.iter().map(|e| (e.agent, e.event)).collect()
+    }
+
+    #[test]
+    fn a_dead_follower_cuts_off_those_behind_it_and_a_rejoin_reconnects_them() {
+        let s = chain();
+        let mut l = Liveness::new(&s);
+        l.lose(2, 100, true);
+        assert_eq!(l.cut_off(), vec![3]);
+        assert!(!l.expected(2) && l.expected(3));
+        assert_eq!(events(&l), vec![(2, "dead"), (3, "cut_off")]);
+        assert_eq!(l.events[0].t, 100.0 * s.dt);
+        l.lose(2, 101, true); // seen again: no new event
+        assert_eq!(l.events.len(), 2);
+        l.heard(2, 200);
+        assert!(l.cut_off().is_empty());
+        assert_eq!(events(&l)[2..], [(2, "rejoined"), (3, "reconnected")]);
+        l.heard(2, 201); // alive already: nothing
+        assert_eq!(l.events.len(), 4);
+    }
+
+    #[test]
+    fn a_silent_agent_comes_back_and_the_policy_decides_its_input() {
+        let mut s = chain();
+        let mut l = Liveness::new(&s);
+        l.lose(4, 5, false);
+        assert_eq!(l.health(4), Health::Silent);
+        assert_eq!(l.input(4), Input::HoldLast);
+        assert_eq!(l.input(1), Input::Commanded);
+        l.heard(4, 6);
+        assert_eq!(events(&l), vec![(4, "silent"), (4, "back")]);
+        s.faults.dead_follower = DeadFollower::Zero;
+        let mut l = Liveness::new(&s);
+        l.lose(4, 5, true);
+        assert_eq!(l.input(4), Input::Zero);
+    }
+
+    #[test]
+    fn a_dead_leader_gets_zero_input_and_cuts_off_nobody() {
+        let s = chain();
+        let mut l = Liveness::new(&s);
+        l.lose(0, 10, true);
+        assert_eq!(l.input(0), Input::Zero);
+        assert!(l.cut_off().is_empty());
+        assert_eq!(events(&l), vec![(0, "dead")]);
+    }
+
+    #[test]
+    fn a_new_graph_can_reconnect_a_cut_off_follower() {
+        let s = chain();
+        let mut l = Liveness::new(&s);
+        l.lose(1, 10, true);
+        assert_eq!(l.cut_off(), vec![2, 3]);
+        let g = Graph::new(
+            s.n(),
+            s.graph
+                .edges()
+                .iter()
+                .copied()
+                .chain([topology::Edge { from: 0, to: 2 }]),
+        );
+        l.set_graph(&g, 20);
+        assert!(l.cut_off().is_empty());
+    }
+}
