@@ -31,7 +31,7 @@ while [ $# -gt 0 ]; do
         *) echo "swarm.sh: --restart $2: use --restart on-failure (or no, the default)" >&2; exit 2 ;;
       esac
       shift ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     -*) echo "swarm.sh: unknown option $1" >&2; usage ;;
     *) [ -z "$graph" ] || usage; graph=$1 ;;
   esac
@@ -115,7 +115,9 @@ member() {
       return "$rc"
     fi
     echo "swarm.sh: $label exited with $rc; restarting it in ${backoff} s" >&2
-    sleep "$backoff"
+    sleep "$backoff" & child=$!   # waited on, so that SIGTERM cuts the backoff short
+    wait "$child" || true
+    child=""
     backoff=$(awk -v b="$backoff" 'BEGIN { b *= 2; print (b > 8 ? 8 : b) }')
     restarts=$((restarts + 1))
   done

@@ -189,6 +189,24 @@ pub enum SilentNeighbour {
     Hold,
 }
 
+impl fmt::Display for DeadFollower {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            DeadFollower::HoldLast => "hold_last",
+            DeadFollower::Zero => "zero",
+        })
+    }
+}
+
+impl fmt::Display for SilentNeighbour {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            SilentNeighbour::Drop => "drop",
+            SilentNeighbour::Hold => "hold",
+        })
+    }
+}
+
 /// The `[faults]` section: how the swarm flies on when processes die. The leader is
 /// never dropped: a follower that loses it keeps the formation relative to the leader's
 /// last state, propagated with zero input (what the plant does to a dead leader).

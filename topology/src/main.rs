@@ -59,6 +59,12 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
+    // `topology check g.toml | head` must end quietly when head does, as Unix tools do,
+    // not panic on the closed pipe: restore the default SIGPIPE that Rust ignores.
+    // SAFETY: called first thing, before any thread or any output exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     if let Cmd::Random {
         n,
@@ -167,6 +173,11 @@ fn check(swarm: &Swarm) -> ExitCode {
         .map(|e| format!("{}->{}", e.from, e.to))
         .collect();
     println!("  edges ({} directed): {}", edges.len(), edges.join(", "));
+    let f = &swarm.faults;
+    println!(
+        "  faults: dead_follower {}, neighbour_timeout {} s, silent_neighbour {}, command_timeout {} s",
+        f.dead_follower, f.neighbour_timeout, f.silent_neighbour, f.command_timeout
+    );
     println!("assumptions");
     println!(
         "  2 (gamma < Delta): {}",

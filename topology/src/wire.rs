@@ -9,6 +9,11 @@
 //! - events `wake/<i>` and `wake/plant`: subscribers cannot block in iceoryx2 0.10, so
 //!   every sample is followed by a notification on the receiver's own wake event, on which
 //!   the receiver blocks. Receivers always drain and tolerate spurious wake-ups.
+//!
+//! Liveness needs no service of its own: a peer is dead when its node is gone from
+//! iceoryx2's node list ([`alive_nodes`]), silent when nothing came within a deadline
+//! (`[faults]` of the graph file). A process that starts into a running swarm adopts the
+//! tick of the first state it gets, and is waited for again once it is heard.
 
 use std::time::{Duration, Instant};
 
