@@ -116,7 +116,7 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
 
 fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Result<()> {
     let p = topology::analysis::riccati_p(swarm, swarm.epsilon)?;
-    let name = format!("agent-{}", cli.id);
+    let name = wire::member_name(cli.id);
     let config = wire::config(&swarm.name)?;
     let cleaned = wire::claim_member(&config, &name)?;
     if cleaned > 0 {

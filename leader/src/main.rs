@@ -108,14 +108,15 @@ impl<const D: usize, const N: usize> LockstepAgent for Wired<D, N> {
 
 fn run<const D: usize, const N: usize>(swarm: &Swarm, cli: &Cli) -> anyhow::Result<()> {
     let config = wire::config(&swarm.name)?;
-    let cleaned = wire::claim_member(&config, "leader")?;
+    let name = wire::member_name(0);
+    let cleaned = wire::claim_member(&config, &name)?;
     if cleaned > 0 {
         tracing::warn!(
             cleaned,
             "removed resources of dead processes of an earlier run"
         );
     }
-    let node = wire::node(&config, "leader")?;
+    let node = wire::node(&config, &name)?;
     let mut ports = wire::MemberPorts::open(&node, swarm, 0)?;
     let mut me = Wired::<D, N> {
         profile: Profile::new(&swarm.leader.input, swarm.leader.gamma, &swarm.leader.p),

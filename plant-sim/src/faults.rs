@@ -78,11 +78,6 @@ impl Liveness {
         self.health[i] == Health::Alive
     }
 
-    /// True when agent `i` is dead or silent.
-    pub fn lost(&self, i: usize) -> bool {
-        self.health[i] != Health::Alive
-    }
-
     /// What to apply to agent `i`: its command while alive; for a lost leader zero (the
     /// plant integrates it unforced, which is what its followers predict); for a lost
     /// follower the `dead_follower` policy.
@@ -103,7 +98,7 @@ impl Liveness {
             agent,
             tick = k,
             "fault: {} {event} at t = {t:.3} s",
-            name(agent)
+            topology::wire::member_name(agent)
         );
         self.events.push(FaultEvent { t, agent, event });
     }
@@ -168,11 +163,6 @@ impl Liveness {
             }
         }
     }
-}
-
-/// The node name of agent `i`, as its process registers it.
-pub fn name(i: usize) -> String {
-    topology::wire::member_name(i)
 }
 
 #[cfg(test)]

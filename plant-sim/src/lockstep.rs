@@ -12,7 +12,7 @@ use nalgebra::SVector;
 use topology::wire::{self, CommandMsg, WaitMode, WireError, MAX_STATE};
 use topology::Swarm;
 
-use crate::faults::{self, Input, Liveness};
+use crate::faults::{Input, Liveness};
 use crate::plant::Plant;
 use crate::record::{Recorder, Summary, TickView, TickWall};
 
@@ -191,7 +191,7 @@ fn run<const D: usize, const N: usize>(
                 let alive = wire::alive_nodes(&config)?;
                 let mut give_up = Vec::new();
                 for &i in missing {
-                    if !alive.iter().any(|(a, _)| *a == faults::name(i)) {
+                    if !wire::running(&alive, &wire::member_name(i)) {
                         health.lose(i, k, true);
                         give_up.push(i);
                     } else if waited > command_timeout {

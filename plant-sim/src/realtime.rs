@@ -14,7 +14,7 @@ use serde::Serialize;
 use topology::wire::{self, CommandMsg};
 use topology::Swarm;
 
-use crate::faults::{self, Health, Input, Liveness};
+use crate::faults::{Health, Input, Liveness};
 use crate::lockstep::{connect, pad, stop_all, LockstepOptions, Progress};
 use crate::plant::Plant;
 use crate::record::{Recorder, Summary, TickView, TickWall};
@@ -149,7 +149,7 @@ fn run<const D: usize, const N: usize>(
             last_check = after;
             let alive = wire::alive_nodes(&config)?;
             for i in quiet {
-                if !alive.iter().any(|(a, _)| *a == faults::name(i)) {
+                if !wire::running(&alive, &wire::member_name(i)) {
                     health.lose(i, k, true);
                 } else if after - last_heard[i] > command_timeout {
                     health.lose(i, k, false);

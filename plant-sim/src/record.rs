@@ -402,7 +402,7 @@ pub fn describe(s: &Summary) -> String {
             out,
             "  fault at t = {:.3} s: {} {}",
             e.t,
-            crate::faults::name(e.agent),
+            topology::wire::member_name(e.agent),
             e.event
         )
         .ok();

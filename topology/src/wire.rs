@@ -267,6 +267,11 @@ pub fn alive_nodes(config: &Config) -> Result<Vec<(String, i32)>, WireError> {
     Ok(out)
 }
 
+/// True when `name` is among the live nodes `alive` (from [`alive_nodes`]).
+pub fn running(alive: &[(String, i32)], name: &str) -> bool {
+    alive.iter().any(|(n, _)| n == name)
+}
+
 /// Removes what dead nodes of this swarm left behind (a crashed or SIGKILLed run), and
 /// returns how many dead nodes were cleaned.
 pub fn cleanup_dead_nodes(config: &Config) -> Result<usize, WireError> {
@@ -808,7 +813,7 @@ impl MemberPorts {
         let alive = alive_nodes(config)?;
         for pos in suspects {
             let name = self.parents[pos].name();
-            if !alive.iter().any(|(n, _)| *n == name) {
+            if !running(&alive, &name) {
                 self.lose(pos, "is dead (its process is gone)");
             }
         }
@@ -852,7 +857,7 @@ impl MemberPorts {
         }
         if quiet_since.elapsed() > silence {
             let alive = alive_nodes(config)?;
-            if !alive.iter().any(|(n, _)| n == "plant-sim") {
+            if !running(&alive, "plant-sim") {
                 return Err(WireError::PeerLost(format!(
                     "the plant (plant-sim) is not running ({at})"
                 )));
