@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Communication latency and swarm scaling, with baselines measured in the same run:
 #
-#   scripts/bench-latency.sh [--quick] [--out FILE.json] [more bench options]
+#   scripts/bench-latency.sh [--quick] [--out FILE.json] [--markdown FILE.md] [more bench options]
 #
-# Writes the JSON (default bench.json) and regenerates BENCHMARKS.md. --quick takes under
-# two minutes. Not part of the test suite (a benchmark is not a test).
+# Writes the JSON (default bench.json). A full run also regenerates the generated part of
+# BENCHMARKS.md (the published figures); --quick (under two minutes) leaves BENCHMARKS.md
+# alone unless --markdown names a file. Not part of the test suite (a benchmark is not a
+# test).
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$here"
@@ -12,15 +14,21 @@ cd "$here"
 cargo build --release --quiet --bins
 ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
 out=bench.json
+md="$here/BENCHMARKS.md"
+quick=0
 args=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out=$2; shift ;;
+    --markdown) md=$2; quick_md=1; shift ;;
+    --quick) quick=1; args+=("$1") ;;
     *) args+=("$1") ;;
   esac
   shift
 done
+# a quick run must not replace the published full run
+if [ "$quick" = 1 ] && [ "${quick_md:-0}" = 0 ]; then md=""; fi
 export BENCH_DATE
 BENCH_DATE=$(date -u '+%Y-%m-%d %H:%M UTC')
 export BENCH_COMMAND="scripts/bench-latency.sh${args[*]:+ ${args[*]}}"
-target/release/bench --out "$out" --markdown "$here/BENCHMARKS.md" "${args[@]}"
+target/release/bench --out "$out" ${md:+--markdown "$md"} ${args[@]+"${args[@]}"}

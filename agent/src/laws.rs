@@ -3,19 +3,16 @@
 //! `D` is the number of inputs (the spatial dimension), `N` the state dimension (`2 D` for a
 //! double integrator, `D` for a single integrator). Nothing here does IO or keeps state;
 //! [`crate::Follower`] strings these together in the order of SPEC.md "Discrete time".
+//! The dynamics every process shares (saturation, the formation frame `xbar`, the
+//! zero-order-hold step) are `topology::math::dynamics`, where the plant takes them too.
 
 use nalgebra::{SMatrix, SVector};
-use topology::config::OddRatio;
+use topology::OddRatio;
 
 /// Below this norm `B^T P zeta_i` counts as zero in `f_i` / `g_i` (SPEC.md): `B^T P` has
 /// fewer rows than columns, so "zeta_i != 0" alone would switch on the full `gamma_i f_i`
 /// term on rounding noise of an exact consensus.
 pub const F_ZERO_THRESHOLD: f64 = 1e-12;
-
-/// Elementwise saturation `sat_bound(s)_k = sign(s_k) min(|s_k|, bound)` (eq. 1, 2).
-pub fn sat<const D: usize>(s: &SVector<f64, D>, bound: f64) -> SVector<f64, D> {
-    s.map(|x| x.clamp(-bound, bound))
-}
 
 /// The real odd-ratio power `pow_rho(s) = sign(s) |s|^rho` of eq. 4. With rho a ratio of
 /// odd integers this is the real odd root, defined for negative `s` too.
@@ -41,19 +38,6 @@ pub fn observer_rhs(
         s += gamma_i - g;
     }
     -mu1 * pow_rho(s, rho)
-}
-
-/// The follower's state in the formation frame, `xbar_i = [p_i - p_di; v_i]` (eq. 25).
-/// The first `D` state components are the position in both models.
-pub fn xbar<const D: usize, const N: usize>(
-    x: &SVector<f64, N>,
-    offset: &SVector<f64, D>,
-) -> SVector<f64, N> {
-    let mut xb = *x;
-    for k in 0..D {
-        xb[k] -= offset[k];
-    }
-    xb
 }
 
 /// Consensus error seen by follower i (eq. 5, 15 with eq. 25):
@@ -116,37 +100,14 @@ pub fn p_from<const N: usize>(p: &nalgebra::DMatrix<f64>) -> SMatrix<f64, N, N> 
     SMatrix::<f64, N, N>::from_fn(|r, c| p[(r, c)])
 }
 
-/// A state `tau` seconds on with zero input: what a follower assumes of a leader it lost
-/// (SPEC.md is silent on faults; README "When processes crash"). For the double integrator
-/// (`N = 2 D`) the position moves on at the last velocity, `p + tau v`; a single
-/// integrator stays put. The plant integrates a dead leader with exactly this input, so
-/// the prediction is exact and the formation holds about the real leader.
-pub fn coast<const D: usize, const N: usize>(x: &SVector<f64, N>, tau: f64) -> SVector<f64, N> {
-    let mut out = *x;
-    if N == 2 * D {
-        for k in 0..D {
-            out[k] += tau * x[D + k];
-        }
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use nalgebra::Vector2;
     use proptest::prelude::*;
+    use topology::math::dynamics::{sat, xbar};
 
     const RHO: OddRatio = OddRatio { num: 5, den: 7 };
-
-    #[test]
-    fn coasting_moves_a_double_integrator_at_its_velocity_and_leaves_a_single_one() {
-        let x = nalgebra::Vector4::new(1.0, -2.0, 0.5, 0.25);
-        let c = coast::<2, 4>(&x, 2.0);
-        assert_eq!(c, nalgebra::Vector4::new(2.0, -1.5, 0.5, 0.25));
-        let y = Vector2::new(3.0, 4.0);
-        assert_eq!(coast::<2, 2>(&y, 5.0), y);
-    }
 
     proptest! {
         #[test]

@@ -1,12 +1,14 @@
-//! A follower of the swarm: the paper's control laws ([`laws`]) and the controller value
-//! ([`Follower`]) that runs them tick by tick. The same controller runs in the in-process
-//! reference and in the `agent` process, so the two agree to the last digit.
+//! A follower of the swarm: the paper's control laws ([`laws`]), the controller value
+//! ([`Follower`]) that runs them tick by tick, and that controller on the wire protocol
+//! ([`member::FollowerMember`]). The same controller runs in the in-process reference and
+//! in the `agent` process, so the two agree to the last digit.
 
 pub mod laws;
+pub mod member;
 
 use nalgebra::{DMatrix, SMatrix, SVector};
-use topology::config::OddRatio;
-use topology::{Protocol, Swarm};
+use topology::math::dynamics;
+use topology::{OddRatio, Protocol, Swarm};
 
 /// What a follower hears from one neighbour at tick k: its formation-frame state and its
 /// estimate of gamma (the leader sends `x_0` and the true `gamma`).
@@ -87,7 +89,7 @@ impl<const D: usize, const N: usize> Follower<D, N> {
 
     /// `xbar_i` of the follower's own state (eq. 25): what it publishes to its children.
     pub fn xbar(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
-        laws::xbar(x, &self.offset)
+        dynamics::xbar(x, &self.offset)
     }
 
     /// `gamma_hat_i(k)`, the follower's estimate of the leader's input bound.
@@ -101,11 +103,6 @@ impl<const D: usize, const N: usize> Follower<D, N> {
             Law::Adaptive => Some(self.alpha),
             Law::Static { .. } => None,
         }
-    }
-
-    /// The law in force.
-    pub fn law(&self) -> Law {
-        self.law
     }
 
     /// Replaces `mu2` (a new graph epoch recomputes "auto").

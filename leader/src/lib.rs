@@ -1,6 +1,9 @@
 //! The leader's input `u_0(t)`: the profiles of the graph file, evaluated at `t_k` and
-//! saturated at gamma (SPEC.md "Discrete time"). The leader is autonomous: its input
-//! depends only on time and its own state, never on the followers.
+//! saturated at gamma (SPEC.md "Discrete time"), and the leader on the wire protocol
+//! ([`member::LeaderMember`]). The leader is autonomous: its input depends only on time
+//! and its own state, never on the followers.
+
+pub mod member;
 
 use nalgebra::SVector;
 use topology::LeaderInput;

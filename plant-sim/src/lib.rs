@@ -1,16 +1,14 @@
 //! The plant simulator: the exact zero-order-hold integration of every agent under its
-//! own saturation ([`plant`]), the run directory every mode writes ([`record`]), and the
-//! single-process reference run ([`reference`]), and what the plant does when agents die
-//! ([`faults`]).
+//! own saturation ([`plant`]), the run directory every mode writes ([`record`]), the
+//! single-process reference run ([`reference`]), the plant of a swarm of processes on any
+//! link ([`run`]), live edits of the graph file ([`live`]) and the figures ([`plot`]).
 
-pub mod faults;
 pub mod live;
-pub mod lockstep;
 pub mod plant;
 pub mod plot;
-pub mod realtime;
 pub mod record;
 pub mod reference;
+pub mod run;
 
 pub use record::{describe, Summary};
 pub use reference::{run_in_process, RunError};

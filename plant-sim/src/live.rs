@@ -8,12 +8,12 @@ use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
 
 use notify::{RecursiveMode, Watcher};
-use serde::Serialize;
-use topology::wire::{snapshot_path, EpochInfo};
+use serde::{Deserialize, Serialize};
 use topology::{Edge, Swarm};
+use wire::{EpochInfo, LeaderEpoch};
 
 /// A graph epoch that took effect, as `summary.json` lists it.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct EpochRecord {
     /// epoch number (the initial graph is 0)
     pub epoch: u32,
@@ -34,7 +34,7 @@ pub struct EpochRecord {
 }
 
 /// An edit that was refused, and why.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct RejectedEdit {
     /// simulated time the edit was seen, s
     pub t: f64,
@@ -45,6 +45,21 @@ pub struct RejectedEdit {
 /// Quiet time after the last file event before the file is read: editors write in
 /// several steps (truncate, write, rename) and a half-written file is no edit.
 const SETTLE: Duration = Duration::from_millis(150);
+
+/// What a poll of the graph file changed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Change {
+    /// nothing
+    None,
+    /// a valid edit became an epoch, announced for a later tick; `leader` is the leader's
+    /// new input when the edit changed it (to be handed to the leader now)
+    Announced {
+        /// the leader's part, if the edit changed its input
+        leader: Option<LeaderEpoch>,
+    },
+    /// an announced epoch took effect at this tick: `current` is the new graph
+    Switched,
+}
 
 /// The plant's view of the graph file while a swarm runs.
 pub struct LiveGraph {
@@ -117,9 +132,9 @@ impl LiveGraph {
         }
     }
 
-    /// Agent `i`'s part of the newest epoch (announced or in force).
-    pub fn info_for(&self, i: usize) -> &EpochInfo {
-        &self.infos[i]
+    /// Every agent's part of the newest epoch (announced or in force), index = agent id.
+    pub fn infos(&self) -> &[EpochInfo] {
+        &self.infos
     }
 
     /// The epoch in force.
@@ -128,9 +143,8 @@ impl LiveGraph {
     }
 
     /// Called at the start of tick `k`. Reads a settled edit (announcing it for tick
-    /// `k + lead`), and switches to an announced epoch whose tick has come; returns true
-    /// on a switch, when `current` is the new graph.
-    pub fn poll(&mut self, k: u64, lead: u64) -> bool {
+    /// `k + lead`), and switches to an announced epoch whose tick has come.
+    pub fn poll(&mut self, k: u64, lead: u64) -> Change {
         if let Some(rx) = &self.events {
             while rx.try_recv().is_ok() {
                 self.last_event = Some(Instant::now());
@@ -141,7 +155,9 @@ impl LiveGraph {
             .is_some_and(|t| t.elapsed() >= SETTLE && self.announced.is_none())
         {
             self.last_event = None;
-            self.read_edit(k, lead);
+            if let Some(leader) = self.read_edit(k, lead) {
+                return Change::Announced { leader };
+            }
         }
         if self
             .announced
@@ -153,9 +169,9 @@ impl LiveGraph {
             tracing::info!(epoch, tick, "graph epoch {epoch} in force from tick {tick}");
             self.current = next;
             self.epoch = epoch;
-            return true;
+            return Change::Switched;
         }
-        false
+        Change::None
     }
 
     fn reject(&mut self, t: f64, error: String) {
@@ -164,19 +180,24 @@ impl LiveGraph {
         self.rejected.push(RejectedEdit { t, error });
     }
 
-    fn read_edit(&mut self, k: u64, lead: u64) {
+    /// Reads and checks an edit; `Some` when it became an epoch, with the leader's new
+    /// input if it changed.
+    fn read_edit(&mut self, k: u64, lead: u64) -> Option<Option<LeaderEpoch>> {
         let t = k as f64 * self.current.dt;
         let Ok(text) = std::fs::read_to_string(&self.path) else {
             // a rename in progress; the next event brings the file back
-            return;
+            return None;
         };
         if text == self.last_text {
-            return;
+            return None;
         }
         self.last_text = text.clone();
         let next = match Swarm::parse(&text, &self.path) {
             Ok(s) => s,
-            Err(e) => return self.reject(t, e.to_string()),
+            Err(e) => {
+                self.reject(t, e.to_string());
+                return None;
+            }
         };
         let old = &self.current;
         let mut restart = Vec::new();
@@ -202,7 +223,7 @@ impl LiveGraph {
         if next.name != old.name {
             restart.push(format!("name ({:?} -> {:?})", old.name, next.name));
         }
-        if next.dt != old.dt || next.duration != old.duration || next.realtime != old.realtime {
+        if next.dt != old.dt || next.duration != old.duration || next.mode != old.mode {
             restart.push("dt, duration or mode".to_string());
         }
         if next.delta != old.delta || next.leader.gamma != old.leader.gamma {
@@ -212,7 +233,7 @@ impl LiveGraph {
             restart.push("[faults]".to_string());
         }
         if !restart.is_empty() {
-            return self.reject(
+            self.reject(
                 t,
                 format!(
                     "{}: {} cannot change while the swarm runs: restart the swarm for that (edges, offsets, the leader's input and mu2 can change live)",
@@ -220,33 +241,19 @@ impl LiveGraph {
                     restart.join(", ")
                 ),
             );
+            return None;
         }
         let tick = k + lead;
         let epoch = self.epoch + 1;
-        // the leader rebuilds its input profile from exactly this text
-        if let Err(e) = write_snapshot(&next.name, epoch, &text) {
-            return self.reject(t, format!("cannot hand the edit out: {e}"));
-        }
         tracing::info!(epoch, tick, "valid graph edit, announced for tick {tick}");
+        let leader = (next.leader.input != old.leader.input).then(|| LeaderEpoch {
+            epoch,
+            tick,
+            input: next.leader.input.clone(),
+        });
         self.infos = infos_of(&next, epoch, tick);
         self.announced = Some((next, epoch, tick));
-    }
-}
-
-fn write_snapshot(swarm_name: &str, epoch: u32, text: &str) -> std::io::Result<()> {
-    let p = snapshot_path(swarm_name, epoch);
-    if let Some(dir) = p.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    let tmp = p.with_extension("tmp");
-    std::fs::write(&tmp, text)?;
-    std::fs::rename(tmp, p)
-}
-
-/// Removes a finished swarm's epoch snapshots.
-pub fn remove_snapshots(swarm_name: &str) {
-    if let Some(dir) = snapshot_path(swarm_name, 0).parent() {
-        let _ = std::fs::remove_dir_all(dir);
+        Some(leader)
     }
 }
 

@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use topology::Swarm;
+use link_iceoryx2::shell::{init_logging, quiet_sigpipe};
+use link_iceoryx2::{IoxPlant, WaitMode};
+use topology::{Mode, Swarm};
 
 #[derive(Parser)]
 #[command(version, about = "The plant simulator of a formation swarm")]
@@ -49,6 +51,15 @@ enum Cmd {
         #[arg(long)]
         log: Option<PathBuf>,
     },
+    /// Write the iceoryx2 config of GRAPH's swarm to DIR/config/iceoryx2.toml, so that the
+    /// iceoryx2 tools run from DIR (`iox2 service list`, `iox2 node list`) see the swarm.
+    Iox2Config {
+        /// the graph file
+        graph: PathBuf,
+        /// the folder to write config/iceoryx2.toml into
+        #[arg(long, default_value = ".")]
+        dir: PathBuf,
+    },
     /// Run the whole swarm in this process (the reference every mode is checked against).
     InProcess {
         /// the graph file
@@ -60,6 +71,7 @@ enum Cmd {
 }
 
 fn main() -> std::process::ExitCode {
+    quiet_sigpipe();
     match real_main() {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -82,22 +94,36 @@ fn real_main() -> anyhow::Result<()> {
         }
         Cmd::Clean { graph } => {
             let swarm = Swarm::load(&graph)?;
-            let config = topology::wire::config(&swarm.name)?;
-            let cleaned = topology::wire::cleanup_dead_nodes(&config)?;
+            let config = link_iceoryx2::config(&swarm.name)?;
+            let cleaned = link_iceoryx2::cleanup_dead_nodes(&config)?;
             if cleaned > 0 {
                 println!(
                     "removed the resources of {cleaned} dead process(es) of swarm {:?}",
                     swarm.name
                 );
             }
-            if !topology::wire::release_swarm(&config)? {
-                let alive = topology::wire::alive_nodes(&config)?;
+            if !link_iceoryx2::release_swarm(&config)? {
+                let alive = link_iceoryx2::alive_nodes(&config)?;
                 let who: Vec<String> = alive
                     .iter()
                     .map(|(n, p)| format!("{n} (pid {p})"))
                     .collect();
                 println!("swarm {:?} is running: {}", swarm.name, who.join(", "));
             }
+        }
+        Cmd::Iox2Config { graph, dir } => {
+            let swarm = Swarm::load(&graph)?;
+            let path = dir.join("config").join("iceoryx2.toml");
+            std::fs::create_dir_all(dir.join("config"))
+                .with_context(|| format!("creating {}", dir.join("config").display()))?;
+            std::fs::write(&path, link_iceoryx2::config_toml(&swarm.name)?)
+                .with_context(|| format!("writing {}", path.display()))?;
+            println!(
+                "wrote {}: run the iox2 tools from {} to see swarm {:?}",
+                path.display(),
+                dir.display(),
+                swarm.name
+            );
         }
         Cmd::Run {
             graph,
@@ -108,30 +134,32 @@ fn real_main() -> anyhow::Result<()> {
             no_progress,
             log,
         } => {
-            topology::wire::init_logging(log.as_deref()).context("opening the log file")?;
+            init_logging(log.as_deref()).context("opening the log file")?;
             let swarm = Swarm::load(&graph)?;
             for w in &swarm.warnings {
                 tracing::warn!("{w}");
                 eprintln!("warning: {w}");
             }
             raise_fd_limit();
-            let opts = plant_sim::lockstep::LockstepOptions {
-                mode: if spin {
-                    topology::wire::WaitMode::Spin
-                } else {
-                    topology::wire::WaitMode::Blocking
-                },
+            let mode = if realtime || swarm.mode == Mode::Realtime {
+                Mode::Realtime
+            } else {
+                Mode::Lockstep
+            };
+            let opts = plant_sim::run::RunOptions {
+                mode,
                 startup_timeout: std::time::Duration::from_secs_f64(startup_timeout),
                 progress: !no_progress,
             };
-            let run = if realtime || swarm.realtime {
-                plant_sim::realtime::run_plant
+            let wait = if spin {
+                WaitMode::Spin
             } else {
-                plant_sim::lockstep::run_plant
+                WaitMode::Blocking
             };
-            let summary = run(&swarm, &out, &opts)
+            let summary = connect(&swarm, wait)
+                .and_then(|link| plant_sim::run::run_plant(&swarm, link, &out, &opts))
                 .inspect_err(|e| tracing::error!("{e:#}"))
-                .with_context(|| format!("lockstep run of {}", graph.display()))?;
+                .with_context(|| format!("{mode} run of {}", graph.display()))?;
             tracing::info!("run finished");
             print!("{}", plant_sim::describe(&summary));
             println!("  run directory: {}", out.display());
@@ -148,6 +176,21 @@ fn real_main() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// Claims the swarm's name (refusing a second live plant of it, cleaning what dead
+/// processes of an earlier run left) and opens the plant's link.
+fn connect(swarm: &Swarm, wait: WaitMode) -> anyhow::Result<IoxPlant> {
+    let config = link_iceoryx2::config(&swarm.name)?;
+    let cleaned = link_iceoryx2::claim_swarm(&config, &swarm.name)?;
+    if cleaned > 0 {
+        tracing::warn!(
+            cleaned,
+            "removed resources of dead processes of an earlier run"
+        );
+    }
+    let node = link_iceoryx2::node(&config, link_iceoryx2::PLANT_NODE)?;
+    Ok(IoxPlant::open(node, config, swarm, wait)?)
 }
 
 /// Each port costs a few file descriptors and the plant has two per agent: lift the soft

@@ -8,7 +8,6 @@ use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use serde_json::Value;
 use thiserror::Error;
 
 /// Why a run directory could not be drawn.
@@ -78,29 +77,13 @@ fn input_err(path: &Path, msg: impl ToString) -> PlotError {
 
 fn load(dir: &Path) -> Result<Run, PlotError> {
     let sp = dir.join("summary.json");
-    let s: Value =
-        serde_json::from_str(&std::fs::read_to_string(&sp).map_err(|e| input_err(&sp, e))?)
-            .map_err(|e| input_err(&sp, e))?;
-    let num = |k: &str| {
-        s[k].as_f64().ok_or_else(|| {
-            input_err(
-                &sp,
-                format!("no number {k:?}: re-run to get a current summary.json"),
-            )
-        })
-    };
-    let n = num("n")? as usize;
-    let dim = num("dim")? as usize;
-    let edges = s["edges"]
-        .as_array()
-        .ok_or_else(|| input_err(&sp, "no \"edges\""))?
-        .iter()
-        .filter_map(|e| Some((e[0].as_u64()? as usize, e[1].as_u64()? as usize)))
-        .collect();
+    let s = crate::record::Summary::load(dir).map_err(|e| input_err(&sp, e))?;
+    let (n, dim) = (s.n, s.dim);
+    let edges = s.edges.iter().map(|e| (e[0], e[1])).collect();
     let mut offsets = vec![vec![0.0; dim]; n + 1];
-    for f in s["followers"].as_array().into_iter().flatten() {
-        if let (Some(id), Some(o)) = (f["id"].as_u64(), f["offset"].as_array()) {
-            offsets[id as usize] = o.iter().filter_map(Value::as_f64).collect();
+    for f in &s.followers {
+        if let Some(o) = offsets.get_mut(f.id) {
+            *o = f.offset.clone();
         }
     }
     let tp = dir.join("trajectory.csv");
@@ -135,11 +118,11 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
         a.alpha.push(f(acol).unwrap_or(f64::NAN));
     }
     Ok(Run {
-        name: s["name"].as_str().unwrap_or("?").to_string(),
-        protocol: s["protocol"].as_str().unwrap_or("?").to_string(),
+        name: s.name,
+        protocol: s.protocol,
         dim,
-        gamma: num("gamma")?,
-        delta: num("delta")?,
+        gamma: s.gamma,
+        delta: s.delta,
         edges,
         offsets,
         agents,

@@ -7,15 +7,28 @@ use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use topology::math::dynamics;
+
+use std::collections::BTreeMap;
+
 use nalgebra::SVector;
-use serde::Serialize;
-use topology::{Model, Protocol, Swarm};
+use serde::{Deserialize, Serialize};
+use topology::{Mode, Model, Protocol, Swarm};
+use wire::faults::FaultEvent;
+use wire::reject::Rejected;
+use wire::CommandMsg;
+
+use crate::live::{EpochRecord, RejectedEdit};
+use crate::plant::Plant;
+
+/// The plant's name as a receiver in `summary.json`'s `rejected`.
+pub const PLANT_RECEIVER: &str = "plant-sim";
 
 /// Tolerance of "gamma converged" in `summary.json`.
 pub const GAMMA_TOL: f64 = 1e-3;
 
 /// One follower's line of the summary.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct FollowerSummary {
     /// agent id
     pub id: usize,
@@ -33,7 +46,7 @@ pub struct FollowerSummary {
 
 /// Wall-clock time of one lockstep tick (publish states to collect every command and
 /// step), in microseconds.
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct TickWall {
     /// median
     pub p50: f64,
@@ -59,14 +72,51 @@ impl TickWall {
     }
 }
 
-/// `summary.json`.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+/// One agent's real-time record.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct AgentTiming {
+    /// agent id (0 = leader)
+    pub id: usize,
+    /// ticks whose command was not there by the deadline (the previous one was held)
+    pub missed_ticks: u64,
+    /// commands that arrived after their deadline
+    pub late_commands: u64,
+    /// age of the neighbour data behind the commands, ms (microsecond resolution): median
+    pub age_ms_p50: f64,
+    /// 99th percentile
+    pub age_ms_p99: f64,
+    /// largest
+    pub age_ms_max: f64,
+}
+
+/// The real-time part of `summary.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RealtimeReport {
+    /// ticks the plant itself started late (its own work overran the period)
+    pub plant_overruns: u64,
+    /// missed ticks summed over all agents
+    pub missed_ticks: u64,
+    /// late commands summed over all agents
+    pub late_commands: u64,
+    /// neighbour-data age over every follower command, ms: median
+    pub age_ms_p50: f64,
+    /// 99th percentile
+    pub age_ms_p99: f64,
+    /// largest
+    pub age_ms_max: f64,
+    /// per agent
+    pub agents: Vec<AgentTiming>,
+}
+
+/// `summary.json`: everything a run's record says, written once, at the end, by the one
+/// process that saw every state.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[allow(non_snake_case)]
 pub struct Summary {
     /// swarm name
     pub name: String,
-    /// "in-process" or "lockstep"
-    pub mode: String,
+    /// how the run was flown
+    pub mode: Mode,
     /// "static" or "adaptive"
     pub protocol: String,
     /// number of followers
@@ -107,18 +157,103 @@ pub struct Summary {
     pub wall_seconds: f64,
     /// simulated ticks per wall-clock second
     pub ticks_per_second: f64,
-    /// samples a receiver rejected (wrong sender, stale tick, non-finite): 0 in-process
+    /// samples the plant refused (wrong sender, stale tick, non-finite, ...): 0 in-process
     pub rejected_samples: u64,
-    /// wall time per tick, lockstep only (null in-process)
+    /// the refusals per receiver and reason
+    pub rejected: BTreeMap<String, Rejected>,
+    /// wall time per tick, processes only (null in-process)
     pub tick_wall_us: Option<TickWall>,
     /// graph epochs that took effect during the run (live edits)
-    pub epochs: Vec<crate::live::EpochRecord>,
+    pub epochs: Vec<EpochRecord>,
     /// graph edits refused during the run
-    pub rejected_edits: Vec<crate::live::RejectedEdit>,
+    pub rejected_edits: Vec<RejectedEdit>,
     /// the `[faults]` policies the run flew with
     pub fault_policy: topology::FaultPolicy,
     /// agents that died, went silent, came back, or were cut off from the leader
-    pub faults: Vec<crate::faults::FaultEvent>,
+    pub faults: Vec<FaultEvent>,
+    /// missed ticks, late commands and data ages of a real-time run (null otherwise)
+    pub realtime: Option<RealtimeReport>,
+}
+
+impl Summary {
+    /// Reads a run directory's `summary.json`.
+    pub fn load(dir: &Path) -> Result<Self, String> {
+        let path = dir.join("summary.json");
+        let text =
+            std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        serde_json::from_str(&text).map_err(|e| {
+            format!(
+                "{}: {e}: not a summary of this version; run the swarm again to get one",
+                path.display()
+            )
+        })
+    }
+}
+
+/// How a run went, beyond what the recorder saw tick by tick: what [`Recorder::finish`]
+/// adds to the summary.
+#[derive(Debug, Clone, Default)]
+pub struct RunFacts {
+    /// wall-clock time of the run, s
+    pub wall_seconds: f64,
+    /// refusals per receiver
+    pub rejected: BTreeMap<String, Rejected>,
+    /// wall time per tick (processes only)
+    pub tick_wall_us: Option<TickWall>,
+    /// epochs that took effect
+    pub epochs: Vec<EpochRecord>,
+    /// edits refused
+    pub rejected_edits: Vec<RejectedEdit>,
+    /// fault events
+    pub faults: Vec<FaultEvent>,
+    /// the real-time report
+    pub realtime: Option<RealtimeReport>,
+}
+
+/// The values of one tick that every mode computes and the record keeps, index = agent
+/// id (0 = leader): the commands as the agents sent them, the inputs as the plant applies
+/// them, and the internal states the agents reported.
+#[derive(Debug, Clone)]
+pub struct TickState<const D: usize> {
+    /// `u_i(k)` as commanded
+    pub commanded: Vec<SVector<f64, D>>,
+    /// `sat(u_i(k))` as applied
+    pub applied: Vec<SVector<f64, D>>,
+    /// `gamma_hat_i(k)` (gamma for the leader)
+    pub gamma_hat: Vec<f64>,
+    /// `alpha_i(k)`, None for the leader and the static protocol
+    pub alpha: Vec<Option<f64>>,
+}
+
+impl<const D: usize> TickState<D> {
+    /// Zero commands, the initial internal states of the file.
+    pub fn new(swarm: &Swarm) -> Self {
+        let n = swarm.n();
+        let mut gamma_hat = vec![swarm.leader.gamma; n + 1];
+        for f in &swarm.followers {
+            gamma_hat[f.id] = f.gamma0;
+        }
+        Self {
+            commanded: vec![SVector::zeros(); n + 1],
+            applied: vec![SVector::zeros(); n + 1],
+            gamma_hat,
+            alpha: vec![None; n + 1],
+        }
+    }
+
+    /// Takes agent `i`'s command message.
+    pub fn take(&mut self, i: usize, c: &CommandMsg) {
+        self.commanded[i] = SVector::from_fn(|r, _| c.u[r]);
+        self.gamma_hat[i] = c.gamma_hat;
+        self.alpha[i] = c.alpha();
+    }
+
+    /// Step 3's input: every command saturated with its agent's own bound.
+    pub fn saturate<const N: usize>(&mut self, plant: &Plant<D, N>) {
+        for i in 0..self.commanded.len() {
+            self.applied[i] = plant.saturate(i, &self.commanded[i]);
+        }
+    }
 }
 
 /// "Stays below `tol` from some tick to the end": remembers the last tick at or above it.
@@ -143,24 +278,6 @@ impl Settle {
     }
 }
 
-/// The values of one tick that the record needs, index = agent id (0 = leader).
-pub struct TickView<'a, const D: usize, const N: usize> {
-    /// tick k
-    pub k: u64,
-    /// `x_i(k)`
-    pub x: &'a [SVector<f64, N>],
-    /// `u_i(k)` as commanded
-    pub commanded: &'a [SVector<f64, D>],
-    /// `sat(u_i(k))` as applied
-    pub applied: &'a [SVector<f64, D>],
-    /// `gamma_hat_i(k)` (gamma for the leader)
-    pub gamma_hat: &'a [f64],
-    /// `alpha_i(k)`, None for the leader and the static protocol
-    pub alpha: &'a [Option<f64>],
-    /// the graph epoch in force at tick k
-    pub epoch: u32,
-}
-
 /// Writes `trajectory.csv` as the run goes and folds every tick into the summary.
 pub struct Recorder<const D: usize, const N: usize> {
     dir: PathBuf,
@@ -179,27 +296,9 @@ pub struct Recorder<const D: usize, const N: usize> {
     max_abs_input: Vec<f64>,
     saturated: Vec<bool>,
     final_alpha: Vec<Option<f64>>,
-    epochs: Vec<crate::live::EpochRecord>,
-    rejected_edits: Vec<crate::live::RejectedEdit>,
-    faults: Vec<crate::faults::FaultEvent>,
 }
 
 impl<const D: usize, const N: usize> Recorder<D, N> {
-    /// Hands the record of live graph edits to the summary.
-    pub fn set_live_record(
-        &mut self,
-        epochs: Vec<crate::live::EpochRecord>,
-        rejected_edits: Vec<crate::live::RejectedEdit>,
-    ) {
-        self.epochs = epochs;
-        self.rejected_edits = rejected_edits;
-    }
-
-    /// Hands the fault events of the run to the summary.
-    pub fn set_faults(&mut self, faults: Vec<crate::faults::FaultEvent>) {
-        self.faults = faults;
-    }
-
     /// Takes the formation offsets of `swarm` for `e_i` (a new graph epoch).
     pub fn offsets_from(&mut self, swarm: &Swarm) {
         for f in &swarm.followers {
@@ -248,67 +347,66 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             max_abs_input: vec![0.0; n + 1],
             saturated: vec![false; n + 1],
             final_alpha: vec![None; n + 1],
-            epochs: Vec::new(),
-            rejected_edits: Vec::new(),
-            faults: Vec::new(),
         })
     }
 
     /// Folds tick `k` into the summary and writes its rows when it is a recorded tick.
-    pub fn tick(&mut self, v: &TickView<'_, D, N>) -> io::Result<()> {
-        let x0 = v.x[0];
+    /// `x` are the states `x_i(k)` and `ts` the tick's commands and internal states;
+    /// `epoch` is the graph epoch in force.
+    pub fn tick(
+        &mut self,
+        k: u64,
+        x: &[SVector<f64, N>],
+        ts: &TickState<D>,
+        epoch: u32,
+    ) -> io::Result<()> {
+        let x0 = x[0];
         let mut max_e: f64 = 0.0;
         let mut max_g: f64 = 0.0;
-        for i in 1..v.x.len() {
-            let xb = agent::laws::xbar(&v.x[i], &self.offsets[i]);
+        for (i, xi) in x.iter().enumerate().skip(1) {
+            let xb = dynamics::xbar(xi, &self.offsets[i]);
             let e = (xb - x0).norm();
             self.final_errors[i] = e;
             max_e = max_e.max(e);
-            max_g = max_g.max((v.gamma_hat[i] - self.gamma).abs());
-            let amax = v.commanded[i].amax();
+            max_g = max_g.max((ts.gamma_hat[i] - self.gamma).abs());
+            let amax = ts.commanded[i].amax();
             if amax > self.max_abs_input[i] || amax.is_nan() {
                 self.max_abs_input[i] = amax;
             }
             if amax > self.delta {
                 self.saturated[i] = true;
             }
-            self.final_alpha[i] = v.alpha[i];
+            self.final_alpha[i] = ts.alpha[i];
         }
-        self.settle_01.observe(v.k, max_e, 0.1);
-        self.settle_001.observe(v.k, max_e, 0.01);
-        self.settle_gamma.observe(v.k, max_g, GAMMA_TOL);
-        if v.k.is_multiple_of(self.record_every) || v.k == self.last_tick {
-            let t = v.k as f64 * self.dt;
-            for i in 0..v.x.len() {
+        self.settle_01.observe(k, max_e, 0.1);
+        self.settle_001.observe(k, max_e, 0.01);
+        self.settle_gamma.observe(k, max_g, GAMMA_TOL);
+        if k.is_multiple_of(self.record_every) || k == self.last_tick {
+            let t = k as f64 * self.dt;
+            for (i, xi) in x.iter().enumerate() {
                 self.line.clear();
                 write!(self.line, "{t},{i}").ok();
-                for c in v.x[i].iter() {
+                for c in xi.iter() {
                     write!(self.line, ",{c}").ok();
                 }
-                for c in v.applied[i].iter() {
+                for c in ts.applied[i].iter() {
                     write!(self.line, ",{c}").ok();
                 }
-                write!(self.line, ",{}", v.gamma_hat[i]).ok();
-                match v.alpha[i] {
+                write!(self.line, ",{}", ts.gamma_hat[i]).ok();
+                match ts.alpha[i] {
                     Some(a) => write!(self.line, ",{a}").ok(),
                     None => write!(self.line, ",").ok(),
                 };
-                writeln!(self.line, ",{}", v.epoch).ok();
+                writeln!(self.line, ",{epoch}").ok();
                 self.csv.write_all(self.line.as_bytes())?;
             }
         }
         Ok(())
     }
 
-    /// Flushes the trajectory and writes `summary.json`.
-    pub fn finish(
-        mut self,
-        swarm: &Swarm,
-        mode: &str,
-        wall_seconds: f64,
-        rejected_samples: u64,
-        tick_wall_us: Option<TickWall>,
-    ) -> io::Result<Summary> {
+    /// Flushes the trajectory and writes `summary.json`, once, with every section:
+    /// `swarm` is the graph in force at the end, `facts` what the run adds.
+    pub fn finish(mut self, swarm: &Swarm, mode: Mode, facts: RunFacts) -> io::Result<Summary> {
         self.csv.flush()?;
         let p = topology::analysis::riccati_p(swarm, swarm.epsilon)
             .map_err(|e| io::Error::other(e.to_string()))?;
@@ -323,9 +421,10 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             })
             .collect();
         let ticks = swarm.ticks();
+        let wall_seconds = facts.wall_seconds;
         let summary = Summary {
             name: swarm.name.clone(),
-            mode: mode.to_string(),
+            mode,
             protocol: swarm.protocol.to_string(),
             n: swarm.n(),
             dim: swarm.dim,
@@ -355,12 +454,14 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             } else {
                 0.0
             },
-            rejected_samples,
-            tick_wall_us,
-            epochs: std::mem::take(&mut self.epochs),
-            rejected_edits: std::mem::take(&mut self.rejected_edits),
+            rejected_samples: facts.rejected.get(PLANT_RECEIVER).map_or(0, |r| r.total()),
+            rejected: facts.rejected,
+            tick_wall_us: facts.tick_wall_us,
+            epochs: facts.epochs,
+            rejected_edits: facts.rejected_edits,
             fault_policy: swarm.faults,
-            faults: std::mem::take(&mut self.faults),
+            faults: facts.faults,
+            realtime: facts.realtime,
         };
         let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
         std::fs::write(self.dir.join("summary.json"), json + "\n")?;
@@ -402,8 +503,8 @@ pub fn describe(s: &Summary) -> String {
             out,
             "  fault at t = {:.3} s: {} {}",
             e.t,
-            topology::wire::member_name(e.agent),
-            e.event
+            wire::member_name(e.agent),
+            e.event.as_str()
         )
         .ok();
     }

@@ -10,15 +10,18 @@ use leader::Profile;
 use nalgebra::SVector;
 use topology::Swarm;
 
-use crate::plant::{split_pv, Plant};
-use crate::record::{Recorder, Summary, TickView};
+use topology::math::dynamics::split_pv;
+use topology::Mode;
+
+use crate::plant::Plant;
+use crate::record::{Recorder, RunFacts, Summary, TickState};
 
 /// Why a run could not be completed.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// The swarm's Riccati equation has no usable solution.
     #[error("{0}")]
-    Riccati(#[from] topology::riccati::RiccatiError),
+    Riccati(#[from] topology::math::riccati::RiccatiError),
     /// The run directory could not be written.
     #[error("cannot write the run directory {path}: {source}")]
     Io {
@@ -59,10 +62,7 @@ pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<
         };
         n + 1
     ];
-    let mut commanded = vec![SVector::<f64, D>::zeros(); n + 1];
-    let mut applied = commanded.clone();
-    let mut gamma_hat = vec![gamma; n + 1];
-    let mut alpha = vec![None; n + 1];
+    let mut ts = TickState::<D>::new(swarm);
     let mut inbox: Vec<Neighbour<N>> = Vec::with_capacity(n + 1);
     let ticks = swarm.ticks();
     let start = Instant::now();
@@ -79,37 +79,30 @@ pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<
         }
         // 2. every agent computes its input from tick-k values
         let (p0, v0) = split_pv::<D, N>(&plant.x[0]);
-        commanded[0] = profile.input(t, &p0, &v0);
+        ts.commanded[0] = profile.input(t, &p0, &v0);
         for f in followers.iter_mut() {
             let i = f.id;
             inbox.clear();
             inbox.extend(parents[i].iter().map(|&j| msgs[j]));
-            gamma_hat[i] = f.gamma_hat();
-            alpha[i] = f.alpha();
-            commanded[i] = f.command(&plant.x[i], &inbox);
+            ts.gamma_hat[i] = f.gamma_hat();
+            ts.alpha[i] = f.alpha();
+            ts.commanded[i] = f.command(&plant.x[i], &inbox);
         }
-        for i in 0..=n {
-            applied[i] = plant.saturate(i, &commanded[i]);
-        }
-        rec.tick(&TickView {
-            k,
-            x: &plant.x,
-            commanded: &commanded,
-            applied: &applied,
-            gamma_hat: &gamma_hat,
-            alpha: &alpha,
-            epoch: 0,
-        })
-        .map_err(io)?;
+        ts.saturate(&plant);
+        rec.tick(k, &plant.x, &ts, 0).map_err(io)?;
         if k == ticks {
             break;
         }
         // 3. the plant steps; 4. followers advance their internal states
-        plant.step(&applied, swarm.dt);
+        plant.step(&ts.applied, swarm.dt);
         for f in followers.iter_mut() {
             f.advance(swarm.dt);
         }
     }
     let wall = start.elapsed().as_secs_f64();
-    rec.finish(swarm, "in-process", wall, 0, None).map_err(io)
+    let facts = RunFacts {
+        wall_seconds: wall,
+        ..RunFacts::default()
+    };
+    rec.finish(swarm, Mode::InProcess, facts).map_err(io)
 }

@@ -234,7 +234,7 @@ fn an_agent_with_an_id_the_file_lacks_exits_1_clearly() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(
-        stderr.contains("has no follower 9: its followers are 1..=4"),
+        stderr.contains("has no follower 9: its followers are 1 to 4"),
         "{stderr}"
     );
     assert!(!stderr.contains("panicked"));

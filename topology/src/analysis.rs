@@ -4,8 +4,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::config::{Model, Protocol, Swarm};
-use crate::riccati::{self, RiccatiError};
+use crate::graph_file::{Model, Protocol, Swarm};
+use crate::math::riccati::{self, RiccatiError};
 
 /// `(A, B)` of one agent of this swarm's model.
 pub fn plant_matrices(model: Model, dim: usize) -> (DMatrix<f64>, DMatrix<f64>) {

@@ -1,24 +1,24 @@
-//! The swarm's description and its analysis: the graph file ([`config`]), graph algebra
-//! ([`graph`]), the low-gain Riccati solver ([`riccati`]) and the checks of
-//! `topology check` ([`analysis`]). Every process of a swarm reads the same file through
-//! this crate, so they agree on what the swarm is.
-//!
-//! With the `ipc` feature, [`wire`] holds the iceoryx2 contract (payloads, service names)
-//! that the process binaries share.
+//! The swarm's description and its math: the graph file and its checks ([`graph_file`]),
+//! the math every process shares ([`math`]: graph algebra, the low-gain Riccati solver,
+//! saturation and the exact zero-order-hold step), the checks of `topology check`
+//! ([`analysis`]) and random swarms ([`generate`]). Every process of a swarm reads the same
+//! file through this crate, so they agree on what the swarm is.
 
 pub mod analysis;
-pub mod config;
 pub mod generate;
-pub mod graph;
-pub mod riccati;
-#[cfg(feature = "ipc")]
-pub mod wire;
+pub mod graph_file;
+pub mod math;
 
-pub use config::{
-    ConfigError, DeadFollower, Diagnostic, FaultPolicy, FollowerSpec, LeaderInput, Model, Mu2,
-    Protocol, SilentNeighbour, Swarm,
+pub use graph_file::{
+    ConfigError, DeadFollower, Diagnostic, FaultPolicy, FollowerSpec, LeaderInput, Mode, Model,
+    Mu2, OddRatio, Protocol, SilentNeighbour, Swarm,
 };
-pub use graph::{Edge, Graph};
+pub use math::graph::{Edge, Graph};
+
+/// Agents a swarm can have, the leader included: ids 0 (the leader) to `MAX_AGENTS - 1`.
+/// The wire format addresses agents by bitmaps of this many bits, and the graph file
+/// refuses more followers than fit.
+pub const MAX_AGENTS: usize = 256;
 
 /// Runs `$body` with `const D` (inputs) and `const N` (states) bound to the sizes of
 /// `$model` and `$dim`, so that the control code can use statically sized nalgebra types

@@ -31,7 +31,7 @@ const CASES: &[(&str, &str, &str)] = &[
         "unknown variant `freeze`, expected `hold_last` or `zero`",
     ),
     ("gamma-not-below-delta", "29:15", "Assumption 2"),
-    ("id-out-of-range", "50:6", "must be exactly 1..=4"),
+    ("id-out-of-range", "50:6", "must be exactly 1 to 4"),
     ("missing-field", "1:1", "missing field `epsilon`; add it"),
     ("mu2-too-small", "18:7", "use a number >= 2.891693"),
     ("negative-dt", "8:6", "greater than 0"),

@@ -18,11 +18,12 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::*;
+use link_iceoryx2 as iox;
 use serde_json::{json, Value};
 use swarm_tests::{spawn_swarm_with, Procs};
 use topology::generate::RandomSwarm;
-use topology::wire::{self, NeighbourMsg, MAX_STATE};
 use topology::Protocol;
+use wire::{NeighbourMsg, MAX_STATE};
 
 #[derive(Parser)]
 #[command(about = "Latency and scaling benchmarks of the formation swarm")]
@@ -121,28 +122,39 @@ fn unpin() {
     }
 }
 
-fn msg(tick: u64) -> NeighbourMsg {
-    NeighbourMsg {
-        tick,
-        sender: 1,
-        flags: 0,
-        xbar: [0.5; MAX_STATE],
-        gamma: 1.0,
+/// The swarm's neighbour message as a bench payload. The swarm's own link wraps its
+/// messages the same way (crate `link-iceoryx2`); the bench measures iceoryx2 itself, so
+/// it opens its own services with its own type.
+#[derive(Debug, Clone, Copy)]
+#[repr(transparent)]
+struct Msg(NeighbourMsg);
+
+// SAFETY: NeighbourMsg is repr(C) plain old data (bytemuck::Pod): no pointers, no padding,
+// the same layout in both processes of a ping-pong, which run the same binary.
+unsafe impl ZeroCopySend for Msg {
+    unsafe fn type_name() -> &'static str {
+        "formation-bench::NeighbourMsg"
     }
 }
 
-fn as_bytes(m: &NeighbourMsg) -> &[u8] {
-    // SAFETY: NeighbourMsg is repr(C), plain old data without padding holes that matter here.
-    unsafe {
-        std::slice::from_raw_parts(
-            (m as *const NeighbourMsg).cast::<u8>(),
-            std::mem::size_of::<NeighbourMsg>(),
-        )
-    }
+fn msg(tick: u64) -> Msg {
+    Msg(NeighbourMsg::new(1, tick, [0.5; MAX_STATE], 1.0))
+}
+
+fn as_bytes(m: &Msg) -> &[u8] {
+    bytemuck::bytes_of(&m.0)
 }
 
 fn tick_of(bytes: &[u8]) -> u64 {
     u64::from_ne_bytes(bytes[..8].try_into().expect("8 bytes"))
+}
+
+/// Err when a termination request (SIGINT, SIGTERM) arrived for this node.
+fn terminated(node: &iox::SwarmNode) -> Result<()> {
+    match node.wait(Duration::ZERO) {
+        Ok(()) => Ok(()),
+        Err(_) => bail!("interrupted by a termination signal"),
+    }
 }
 
 /// One transport's measurement, deferred so that the list reads as a table.
@@ -189,19 +201,19 @@ fn hist() -> Histogram<u64> {
 
 struct IoxPort {
     node: Node<ipc::Service>,
-    tx: iceoryx2::port::publisher::Publisher<ipc::Service, NeighbourMsg, ()>,
-    rx: iceoryx2::port::subscriber::Subscriber<ipc::Service, NeighbourMsg, ()>,
+    tx: iceoryx2::port::publisher::Publisher<ipc::Service, Msg, ()>,
+    rx: iceoryx2::port::subscriber::Subscriber<ipc::Service, Msg, ()>,
     notify: iceoryx2::port::notifier::Notifier<ipc::Service>,
     listen: iceoryx2::port::listener::Listener<ipc::Service>,
     _keep: Vec<Box<dyn std::any::Any>>,
 }
 
 fn iox_port(name: &str, me: &str, other: &str) -> Result<IoxPort> {
-    let config = wire::config(name)?;
-    let node = wire::node(&config, me)?;
+    let config = iox::config(name)?;
+    let node = iox::node(&config, me)?;
     let pubsub = |dir: &str| -> Result<_> {
         node.service_builder(&ServiceName::new(&format!("bench/{dir}"))?)
-            .publish_subscribe::<NeighbourMsg>()
+            .publish_subscribe::<Msg>()
             .max_publishers(1)
             .max_subscribers(1)
             .subscriber_max_buffer_size(4)
@@ -256,7 +268,7 @@ fn iox_port(name: &str, me: &str, other: &str) -> Result<IoxPort> {
 }
 
 impl IoxPort {
-    fn send(&self, m: NeighbourMsg, blocking: bool) -> Result<()> {
+    fn send(&self, m: Msg, blocking: bool) -> Result<()> {
         self.tx.send_copy(m).map_err(|e| anyhow::anyhow!("{e:?}"))?;
         if blocking {
             self.notify.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
@@ -265,7 +277,7 @@ impl IoxPort {
     }
 
     /// The next message, waiting up to `timeout`.
-    fn recv(&self, blocking: bool, timeout: Duration) -> Result<Option<NeighbourMsg>> {
+    fn recv(&self, blocking: bool, timeout: Duration) -> Result<Option<Msg>> {
         let deadline = Instant::now() + timeout;
         loop {
             if let Some(s) = self.rx.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
@@ -322,7 +334,7 @@ fn iox_pingpong(blocking: bool, warmup: usize, samples: usize) -> Result<Histogr
         port.send(msg(i as u64), blocking)?;
         loop {
             match port.recv(blocking, Duration::from_secs(5))? {
-                Some(m) if m.tick == i as u64 => break,
+                Some(m) if m.0.tick == i as u64 => break,
                 Some(_) => continue,
                 None => bail!("lost message {i}"),
             }
@@ -335,16 +347,16 @@ fn iox_pingpong(blocking: bool, warmup: usize, samples: usize) -> Result<Histogr
     // the echo exits on the stop message; only then is nothing of this pair alive
     child.0[0].wait()?;
     drop(port);
-    let _ = wire::release_swarm(&wire::config(&name)?);
+    let _ = iox::release_swarm(&iox::config(&name)?);
     Ok(h)
 }
 
 fn iox_echo(name: &str, blocking: bool) -> Result<()> {
     let port = iox_port(name, "pong", "ping")?;
     loop {
-        wire::check_termination(&port.node)?;
+        terminated(&port.node)?;
         if let Some(m) = port.recv(blocking, Duration::from_millis(100))? {
-            if m.tick == u64::MAX - 1 {
+            if m.0.tick == u64::MAX - 1 {
                 return Ok(());
             }
             port.send(m, blocking)?;
@@ -361,13 +373,34 @@ struct Line {
     _pad: [u8; 56],
 }
 
+/// A message buffer in the shared mapping. One process writes it and the other reads it,
+/// in turns that the `seq` atomics order (a release store after the write, an acquire load
+/// before the read); the `UnsafeCell` is what makes writing through the shared reference
+/// to the mapping sound.
+#[repr(transparent)]
+struct Bytes(std::cell::UnsafeCell<[u8; 128]>);
+
+impl Bytes {
+    fn write(&self, src: &[u8]) {
+        let n = src.len().min(128);
+        // SAFETY: the buffer is 128 bytes of our live mapping; the peer does not touch it
+        // until the release store that follows this write.
+        unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), self.0.get().cast::<u8>(), n) };
+    }
+
+    fn read(&self) -> [u8; 128] {
+        // SAFETY: as in `write`: read only after the acquire load of the peer's store.
+        unsafe { self.0.get().read() }
+    }
+}
+
 #[repr(C)]
 struct Shared {
     ping: Line,
     pong: Line,
     ready: Line,
-    payload_ping: [u8; 128],
-    payload_pong: [u8; 128],
+    payload_ping: Bytes,
+    payload_pong: Bytes,
 }
 
 fn map_shared(path: &Path, create: bool) -> Result<&'static Shared> {
@@ -397,13 +430,6 @@ fn map_shared(path: &Path, create: bool) -> Result<&'static Shared> {
     }
 }
 
-fn write_payload(dst: &[u8; 128], m: &NeighbourMsg) {
-    let src = as_bytes(m);
-    // SAFETY: the destination is inside our shared mapping and large enough; the peer only
-    // reads it after the release store that follows.
-    unsafe { std::ptr::copy_nonoverlapping(src.as_ptr(), dst.as_ptr() as *mut u8, src.len()) };
-}
-
 fn shm_pingpong(warmup: usize, samples: usize) -> Result<Histogram<u64>> {
     let path = PathBuf::from(format!("/dev/shm/formation-bench-{}", std::process::id()));
     let sh = map_shared(&path, true)?;
@@ -425,13 +451,13 @@ fn shm_pingpong(warmup: usize, samples: usize) -> Result<Histogram<u64>> {
     let mut m = msg(0);
     for i in 1..=(warmup + samples) as u64 {
         let t0 = Instant::now();
-        m.tick = i;
-        write_payload(&sh.payload_ping, &m);
+        m.0.tick = i;
+        sh.payload_ping.write(as_bytes(&m));
         sh.ping.seq.store(i, Ordering::Release);
         while sh.pong.seq.load(Ordering::Acquire) != i {
             std::hint::spin_loop();
         }
-        if tick_of(&sh.payload_pong) != i {
+        if tick_of(&sh.payload_pong.read()) != i {
             bail!("shm payload mismatch");
         }
         if i as usize > warmup {
@@ -454,12 +480,8 @@ fn shm_echo(path: &str) -> Result<()> {
         }
         if s != last {
             // copy the payload back, as a subscriber that reads the message would
-            let mut buf = [0u8; 128];
-            buf.copy_from_slice(&sh.payload_ping);
-            // SAFETY: see write_payload.
-            unsafe {
-                std::ptr::copy_nonoverlapping(buf.as_ptr(), sh.payload_pong.as_ptr() as *mut u8, 72)
-            };
+            let buf = sh.payload_ping.read();
+            sh.payload_pong.write(&buf[..72]);
             sh.pong.seq.store(s, Ordering::Release);
             last = s;
         }
@@ -492,7 +514,7 @@ fn socket_pingpong(udp: bool, warmup: usize, samples: usize) -> Result<Histogram
         let (_, peer) = sock.recv_from(&mut buf).context("udp echo hello")?;
         for i in 0..total as u64 {
             let mut mm = m;
-            mm.tick = i;
+            mm.0.tick = i;
             let t0 = Instant::now();
             sock.send_to(as_bytes(&mm), peer)?;
             let n = sock.recv(&mut buf)?;
@@ -524,7 +546,7 @@ fn socket_pingpong(udp: bool, warmup: usize, samples: usize) -> Result<Histogram
         let peer = dir.join("pong.sock");
         for i in 0..total as u64 {
             let mut mm = m;
-            mm.tick = i;
+            mm.0.tick = i;
             let t0 = Instant::now();
             sock.send_to(as_bytes(&mm), &peer)?;
             let n = sock.recv(&mut buf)?;
@@ -571,7 +593,7 @@ fn socket_echo(udp: bool, name: &str, peer: &str) -> Result<()> {
 // fan-out: the leader's message to K subscribers, blocking on one event that wakes all
 
 type FanServices = (
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, NeighbourMsg, ()>,
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, Msg, ()>,
     iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
 );
 
@@ -579,7 +601,7 @@ type FanServices = (
 fn fan_services(node: &Node<ipc::Service>, k: usize) -> Result<FanServices> {
     let svc = node
         .service_builder(&ServiceName::new("bench/fan")?)
-        .publish_subscribe::<NeighbourMsg>()
+        .publish_subscribe::<Msg>()
         .max_publishers(1)
         .max_subscribers(k)
         .max_nodes(k + 1)
@@ -599,8 +621,8 @@ fn fan_services(node: &Node<ipc::Service>, k: usize) -> Result<FanServices> {
 
 fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
     let name = format!("bench-{}-fan{k}", std::process::id());
-    let config = wire::config(&name)?;
-    let node = wire::node(&config, "leader")?;
+    let config = iox::config(&name)?;
+    let node = iox::node(&config, "leader")?;
     let (svc, ev) = fan_services(&node, k)?;
     let tx = svc
         .publisher_builder()
@@ -637,7 +659,7 @@ fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
     // paced at the swarm's rate (1 kHz) so that the subscribers keep up, as in a swarm
     for i in 0..samples {
         let mut m = msg(mono_ns());
-        m.flags = 0;
+        m.0.flags = 0;
         tx.send_copy(m).map_err(|e| anyhow::anyhow!("{e:?}"))?;
         notify.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
         let next = start + Duration::from_micros(1000 * (i as u64 + 1));
@@ -647,7 +669,7 @@ fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
         }
     }
     let mut stop = msg(0);
-    stop.flags = 1;
+    stop.0.flags = 1;
     tx.send_copy(stop).map_err(|e| anyhow::anyhow!("{e:?}"))?;
     notify.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
     for c in children.0.iter_mut() {
@@ -664,14 +686,14 @@ fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
         }
     }
     drop((tx, notify, svc, ev, node));
-    let _ = wire::release_swarm(&config);
+    let _ = iox::release_swarm(&config);
     let _ = std::fs::remove_dir_all(&dir);
     Ok(h)
 }
 
 fn fanout_sub(name: &str, k: usize, out: &Path) -> Result<()> {
-    let config = wire::config(name)?;
-    let node = wire::node(&config, &format!("sub-{}", std::process::id()))?;
+    let config = iox::config(name)?;
+    let node = iox::node(&config, &format!("sub-{}", std::process::id()))?;
     let (svc, ev) = fan_services(&node, k)?;
     let rx = svc
         .subscriber_builder()
@@ -684,18 +706,18 @@ fn fanout_sub(name: &str, k: usize, out: &Path) -> Result<()> {
     let mut lat: Vec<u8> = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(120);
     loop {
-        wire::check_termination(&node)?;
+        terminated(&node)?;
         listen
             .timed_wait(|_| {}, Duration::from_millis(100))
             .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         while let Some(s) = rx.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
             let now = mono_ns();
             let m = *s.payload();
-            if m.flags == 1 {
+            if m.0.flags == 1 {
                 std::fs::File::create(out)?.write_all(&lat)?;
                 return Ok(());
             }
-            lat.extend_from_slice(&now.saturating_sub(m.tick).to_ne_bytes());
+            lat.extend_from_slice(&now.saturating_sub(m.0.tick).to_ne_bytes());
         }
         if Instant::now() > deadline {
             bail!("fan-out subscriber: no stop message");
@@ -969,6 +991,25 @@ fn markdown(r: &Value, command: &str) -> String {
     s
 }
 
+/// Where the generated report starts and ends in BENCHMARKS.md: what lies outside (notes
+/// on changes measured with other commands) survives a regeneration.
+const BEGIN: &str = "<!-- generated by scripts/bench-latency.sh: begin -->";
+const END: &str = "<!-- generated by scripts/bench-latency.sh: end -->";
+
+/// Writes the generated report into `path`, between the markers when the file has them.
+fn write_markdown(path: &Path, generated: &str) -> Result<()> {
+    let old = std::fs::read_to_string(path).unwrap_or_default();
+    let block = format!("{BEGIN}\n{generated}{END}\n");
+    let text = match (old.find(BEGIN), old.find(END)) {
+        (Some(b), Some(e)) if b < e => {
+            format!("{}{block}{}", &old[..b], old[e + END.len()..].trim_start_matches('\n'))
+        }
+        _ => block,
+    };
+    std::fs::write(path, text)?;
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match &cli.cmd {
@@ -994,7 +1035,7 @@ fn main() -> Result<()> {
         let results: Value = serde_json::from_str(&std::fs::read_to_string(from)?)?;
         let command =
             std::env::var("BENCH_COMMAND").unwrap_or_else(|_| "scripts/bench-latency.sh".into());
-        std::fs::write(md, markdown(&results, &command))?;
+        write_markdown(md, &markdown(&results, &command))?;
         return Ok(());
     }
     let samples = cli
@@ -1059,7 +1100,7 @@ fn main() -> Result<()> {
     if let Some(md) = &cli.markdown {
         let command =
             std::env::var("BENCH_COMMAND").unwrap_or_else(|_| "scripts/bench-latency.sh".into());
-        std::fs::write(md, markdown(&results, &command))?;
+        write_markdown(md, &markdown(&results, &command))?;
         eprintln!("wrote {}", md.display());
     }
     Ok(())

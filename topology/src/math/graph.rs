@@ -143,7 +143,7 @@ impl Graph {
                 .map(|&x| Complex64::new(x, 0.0))
                 .collect()
         } else {
-            crate::riccati::eigenvalues(&l1).unwrap_or_default()
+            super::riccati::eigenvalues(&l1).unwrap_or_default()
         };
         ev.sort_by(|a, b| a.re.total_cmp(&b.re).then(a.im.total_cmp(&b.im)));
         ev

@@ -1,23 +1,52 @@
 //! What the plant knows about its agents' health, and what it does about it: who is
 //! alive, dead or silent, which followers are cut off from the leader, and the input it
 //! applies in their place. Pure bookkeeping, so that the rules are tested without
-//! processes; the lockstep and real-time loops feed it what they see on the wire.
+//! processes; the plant side of the protocol ([`crate::plant`]) feeds it what it sees.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use topology::{DeadFollower, Graph, Swarm};
 
+/// What happened to an agent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// its process is gone
+    Dead,
+    /// alive, but no command within `command_timeout`
+    Silent,
+    /// a dead one is back
+    Rejoined,
+    /// a silent one answers again
+    Back,
+    /// every path from the leader runs through a dead or silent agent
+    CutOff,
+    /// a path from the leader is back
+    Reconnected,
+}
+
+impl FaultKind {
+    /// The name in `summary.json` and the logs.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FaultKind::Dead => "dead",
+            FaultKind::Silent => "silent",
+            FaultKind::Rejoined => "rejoined",
+            FaultKind::Back => "back",
+            FaultKind::CutOff => "cut_off",
+            FaultKind::Reconnected => "reconnected",
+        }
+    }
+}
+
 /// One entry of `faults` in `summary.json`.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct FaultEvent {
     /// simulated time, s
     pub t: f64,
     /// agent id (0 = leader)
     pub agent: usize,
-    /// `dead` (its process is gone), `silent` (alive, but no command within
-    /// `command_timeout`), `rejoined` (a dead one is back), `back` (a silent one answers
-    /// again), `cut_off` (every path from the leader runs through a dead or silent agent),
-    /// `reconnected` (a path is back)
-    pub event: &'static str,
+    /// what happened
+    pub event: FaultKind,
 }
 
 /// The health of one agent as the plant sees it.
@@ -92,13 +121,14 @@ impl Liveness {
         }
     }
 
-    fn push(&mut self, k: u64, agent: usize, event: &'static str) {
+    fn push(&mut self, k: u64, agent: usize, event: FaultKind) {
         let t = k as f64 * self.dt;
         tracing::warn!(
             agent,
             tick = k,
-            "fault: {} {event} at t = {t:.3} s",
-            topology::wire::member_name(agent)
+            "fault: {} {} at t = {t:.3} s",
+            crate::member_name(agent),
+            event.as_str()
         );
         self.events.push(FaultEvent { t, agent, event });
     }
@@ -111,20 +141,30 @@ impl Liveness {
             return;
         }
         self.health[i] = h;
-        self.push(k, i, if dead { "dead" } else { "silent" });
+        self.push(
+            k,
+            i,
+            if dead {
+                FaultKind::Dead
+            } else {
+                FaultKind::Silent
+            },
+        );
         self.update_cut_off(k);
     }
 
     /// Agent `i` was heard at tick `k` (a command or a hello): a lost one is back.
-    pub fn heard(&mut self, i: usize, k: u64) {
+    /// Returns true when it was lost until now.
+    pub fn heard(&mut self, i: usize, k: u64) -> bool {
         let event = match self.health[i] {
-            Health::Alive => return,
-            Health::Dead => "rejoined",
-            Health::Silent => "back",
+            Health::Alive => return false,
+            Health::Dead => FaultKind::Rejoined,
+            Health::Silent => FaultKind::Back,
         };
         self.health[i] = Health::Alive;
         self.push(k, i, event);
         self.update_cut_off(k);
+        true
     }
 
     /// A new graph epoch took effect at tick `k`: who is cut off may change.
@@ -159,7 +199,12 @@ impl Liveness {
             let now = self.health[i] == Health::Alive && !r;
             if now != self.cut_off[i] {
                 self.cut_off[i] = now;
-                self.push(k, i, if now { "cut_off" } else { "reconnected" });
+                let kind = if now {
+                    FaultKind::CutOff
+                } else {
+                    FaultKind::Reconnected
+                };
+                self.push(k, i, kind);
             }
         }
     }
@@ -184,7 +229,10 @@ mod tests {
     }
 
     fn events(l: &Liveness) -> Vec<(usize, &'static str)> {
-        l.events.iter().map(|e| (e.agent, e.event)).collect()
+        l.events
+            .iter()
+            .map(|e| (e.agent, e.event.as_str()))
+            .collect()
     }
 
     #[test]

@@ -1,0 +1,164 @@
+//! The shell every swarm process on this host shares: logging, the member start-up (claim
+//! the node name, open the link, run the protocol in the file's mode) and its errors. The
+//! `agent` and `leader` binaries are this plus the controller they fly.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+use thiserror::Error;
+use topology::{Mode, Swarm};
+use wire::member::{Controller, Member, MemberOptions};
+use wire::{member_name, ProtocolError};
+
+use crate::link::{IoxMember, WaitMode};
+use crate::node::{claim_member, config, node, IoxError};
+
+/// The command line of a member process (the leader, an agent).
+#[derive(clap::Args, Debug, Clone)]
+pub struct MemberArgs {
+    /// the swarm's graph file
+    #[arg(long)]
+    pub graph: PathBuf,
+    /// busy-poll instead of blocking on events (latency runs only: burns a core)
+    #[arg(long)]
+    pub spin: bool,
+    /// run against the wall clock (also `mode = "realtime"` in the graph file)
+    #[arg(long)]
+    pub realtime: bool,
+    /// seconds to wait for the plant's first state (at least the plant's own start-up
+    /// timeout, so that members may start before the plant)
+    #[arg(long, default_value_t = 60.0)]
+    pub startup_timeout: f64,
+    /// write the log here instead of stderr
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+}
+
+/// Why a member process stopped.
+#[derive(Debug, Error)]
+pub enum ShellError {
+    /// Setting up iceoryx2 failed.
+    #[error(transparent)]
+    Iceoryx(#[from] IoxError),
+    /// The protocol stopped.
+    #[error(transparent)]
+    Protocol(#[from] ProtocolError),
+}
+
+impl From<wire::LinkError> for ShellError {
+    fn from(e: wire::LinkError) -> Self {
+        ShellError::Protocol(e.into())
+    }
+}
+
+/// Sets up `tracing` for a process: to `log` when given (no colours), else to stderr.
+/// `RUST_LOG` filters as usual; the default is `info`.
+pub fn init_logging(log: Option<&Path>) -> std::io::Result<()> {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    match log {
+        Some(path) => {
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)?;
+            builder
+                .with_ansi(false)
+                .with_writer(std::sync::Mutex::new(file))
+                .init();
+        }
+        None => builder.with_writer(std::io::stderr).init(),
+    }
+    Ok(())
+}
+
+/// Lets a closed pipe end the process quietly, as Unix tools do (`plant-sim in-process g
+/// | head -3`), instead of a panic on the next print: restores the default SIGPIPE that
+/// Rust ignores. Call first thing in `main`, before any thread or output exists.
+pub fn quiet_sigpipe() {
+    // SAFETY: called before any other thread exists; signal(2) only changes a disposition.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+/// Runs member `id` of `swarm` over iceoryx2 with the controller `ctl` until the plant says
+/// stop; returns the commands it sent.
+pub fn run_member(
+    args: &MemberArgs,
+    swarm: &Swarm,
+    id: usize,
+    ctl: &mut dyn Controller,
+) -> Result<u64, ShellError> {
+    let name = member_name(id);
+    let config = config(&swarm.name)?;
+    let cleaned = claim_member(&config, &name)?;
+    if cleaned > 0 {
+        tracing::warn!(
+            cleaned,
+            "removed resources of dead processes of an earlier run"
+        );
+    }
+    let node = node(&config, &name)?;
+    let mode = if args.spin {
+        WaitMode::Spin
+    } else {
+        WaitMode::Blocking
+    };
+    let link = IoxMember::open(node, config, swarm, id, mode)?;
+    let opts = MemberOptions {
+        startup_timeout: Duration::from_secs_f64(args.startup_timeout.max(0.0)),
+    };
+    let mut member = Member::new(link, swarm, id, opts)?;
+    tracing::info!(
+        parents = ?swarm.graph.in_neighbours(id),
+        children = ?swarm.graph.children(id),
+        "{name} joined swarm {:?}",
+        swarm.name
+    );
+    let ticks = if args.realtime || swarm.mode == Mode::Realtime {
+        member.run_realtime(ctl)?
+    } else {
+        member.run_lockstep(ctl)?
+    };
+    tracing::info!(ticks, rejected = ?member.rejected, "run finished");
+    Ok(ticks)
+}
+
+/// The whole `main` of a member process: logging, the graph file, the member's id
+/// (`pick_id` checks it against the file), its controller (`make`), the run, and an exit
+/// status with a message that says what went wrong.
+pub fn member_main(
+    program: &str,
+    args: &MemberArgs,
+    pick_id: impl FnOnce(&Swarm) -> Result<usize, String>,
+    make: impl FnOnce(&Swarm, usize) -> Result<Box<dyn Controller>, String>,
+) -> ExitCode {
+    if let Err(e) = init_logging(args.log.as_deref()) {
+        eprintln!("{program}: cannot open the log file: {e}");
+        return ExitCode::from(1);
+    }
+    let swarm = match Swarm::load(&args.graph) {
+        Ok(s) => s,
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("{e}");
+            return ExitCode::from(1);
+        }
+    };
+    let result = pick_id(&swarm).and_then(|id| {
+        let mut ctl = make(&swarm, id)?;
+        run_member(args, &swarm, id, ctl.as_mut())
+            .map_err(|e| format!("{} of swarm {:?}: {e}", member_name(id), swarm.name))
+    });
+    match result {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            eprintln!("{program}: {e}");
+            ExitCode::from(1)
+        }
+    }
+}

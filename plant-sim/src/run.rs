@@ -1,0 +1,285 @@
+//! The plant of a swarm whose members are processes, on any [`PlantLink`]: per tick, poll
+//! the graph file, send every agent its state, collect the commands (all of them in
+//! lockstep; whatever came by the deadline in real time), apply them under the `[faults]`
+//! policies, record, step.
+//!
+//! Lockstep is deterministic, so its record equals the in-process reference's byte for
+//! byte (only `wall_seconds` and `mode` differ in the summary) as long as no process
+//! dies. In real time tick k starts at `t0 + k dt` whatever the agents do: each agent's
+//! newest command is held (zero-order hold) until a newer one arrives; a command that is
+//! not there by its tick's deadline is a missed tick, one that arrives after it is late.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::SVector;
+use topology::{Mode, Swarm};
+use wire::faults::Input;
+use wire::plant::PlantSide;
+use wire::{CommandMsg, PlantLink, MAX_STATE};
+
+use crate::live::{Change, LiveGraph};
+use crate::plant::Plant;
+use crate::record::{
+    AgentTiming, RealtimeReport, Recorder, RunFacts, Summary, TickState, TickWall, PLANT_RECEIVER,
+};
+
+/// Options of a run of the plant process.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// lockstep or real time
+    pub mode: Mode,
+    /// how long to wait for every process to join
+    pub startup_timeout: Duration,
+    /// show a progress bar on stderr (hidden anyway when stderr is not a terminal)
+    pub progress: bool,
+}
+
+/// Runs the plant of `swarm` on `link` and writes the run directory `out`.
+pub fn run_plant<L: PlantLink>(
+    swarm: &Swarm,
+    link: L,
+    out: &Path,
+    opts: &RunOptions,
+) -> anyhow::Result<Summary> {
+    topology::with_dims!(swarm.model, swarm.dim, |D, N| run::<D, N, L>(
+        swarm, link, out, opts
+    ))
+}
+
+/// What the plant shows while it runs: the progress bar it owns (hidden when asked, or
+/// when stderr is no terminal) and a log line every 5 simulated seconds (for the log
+/// reader, and for the tests, which act at simulated times).
+pub(crate) struct Progress {
+    bar: ProgressBar,
+    ticks: u64,
+    every_5s: u64,
+    dt: f64,
+    duration: f64,
+}
+
+impl Progress {
+    pub(crate) fn new(swarm: &Swarm, show: bool) -> Self {
+        let ticks = swarm.ticks();
+        let bar = if show {
+            ProgressBar::new(ticks + 1)
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} t = {msg} ({per_sec}, eta {eta})",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Self {
+            bar,
+            ticks,
+            every_5s: ((5.0 / swarm.dt).round() as u64).max(1),
+            dt: swarm.dt,
+            duration: swarm.duration,
+        }
+    }
+
+    pub(crate) fn tick(&self, k: u64) {
+        if k.is_multiple_of(self.every_5s) {
+            tracing::info!("sim time {} s", (k / self.every_5s) * 5);
+        }
+        if k.is_multiple_of(256) || k == self.ticks {
+            self.bar.set_position(k + 1);
+            self.bar
+                .set_message(format!("{:.2} s / {} s", k as f64 * self.dt, self.duration));
+        }
+    }
+
+    pub(crate) fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// A state padded to the wire's fixed size.
+fn pad<const N: usize>(x: &SVector<f64, N>) -> [f64; MAX_STATE] {
+    let mut a = [0.0; MAX_STATE];
+    a[..N].copy_from_slice(x.as_slice());
+    a
+}
+
+/// How far ahead an epoch is announced: 2 ticks in lockstep; 50 ms in real time, time for
+/// every agent to open its channels to new neighbours before the switch.
+fn lead(mode: Mode, dt: f64) -> u64 {
+    match mode {
+        Mode::Realtime => (0.05 / dt).ceil() as u64,
+        _ => 2,
+    }
+}
+
+/// The real-time book: per agent, missed ticks, late commands and data ages.
+struct Timing {
+    late: Vec<u64>,
+    missed: Vec<u64>,
+    ages_us: Vec<Vec<u32>>,
+    seen_tick: Vec<Option<u64>>,
+    overruns: u64,
+}
+
+fn quantiles_ms(mut v: Vec<u32>) -> (f64, f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0, 0.0);
+    }
+    v.sort_unstable();
+    let q = |f: f64| f64::from(v[((v.len() - 1) as f64 * f).round() as usize]) / 1e3;
+    (q(0.5), q(0.99), q(1.0))
+}
+
+impl Timing {
+    fn new(n: usize) -> Self {
+        Self {
+            late: vec![0; n + 1],
+            missed: vec![0; n + 1],
+            ages_us: vec![Vec::new(); n + 1],
+            seen_tick: vec![None; n + 1],
+            overruns: 0,
+        }
+    }
+
+    /// Agent `i`'s newest command at the end of tick `k`.
+    fn note(&mut self, i: usize, k: u64, c: Option<&CommandMsg>) {
+        if c.is_none_or(|c| c.tick != k) {
+            self.missed[i] += 1;
+        }
+        if let Some(c) = c {
+            if self.seen_tick[i] != Some(c.tick) {
+                self.seen_tick[i] = Some(c.tick);
+                if i > 0 {
+                    self.ages_us[i].push(c.age_us);
+                }
+            }
+        }
+    }
+
+    fn report(self) -> RealtimeReport {
+        let agents: Vec<AgentTiming> = (0..self.missed.len())
+            .map(|i| {
+                let (p50, p99, max) = quantiles_ms(self.ages_us[i].clone());
+                AgentTiming {
+                    id: i,
+                    missed_ticks: self.missed[i],
+                    late_commands: self.late[i],
+                    age_ms_p50: p50,
+                    age_ms_p99: p99,
+                    age_ms_max: max,
+                }
+            })
+            .collect();
+        let (p50, p99, max) = quantiles_ms(self.ages_us.concat());
+        RealtimeReport {
+            plant_overruns: self.overruns,
+            missed_ticks: self.missed.iter().sum(),
+            late_commands: self.late.iter().sum(),
+            age_ms_p50: p50,
+            age_ms_p99: p99,
+            age_ms_max: max,
+            agents,
+        }
+    }
+}
+
+fn run<const D: usize, const N: usize, L: PlantLink>(
+    swarm: &Swarm,
+    link: L,
+    out: &Path,
+    opts: &RunOptions,
+) -> anyhow::Result<Summary> {
+    let n = swarm.n();
+    let realtime = opts.mode == Mode::Realtime;
+    let mut rec = Recorder::<D, N>::create(out, swarm)?;
+    let mut side = PlantSide::new(link, swarm);
+    tracing::info!(n, "plant up, waiting for the leader and {n} followers");
+    side.await_members(opts.startup_timeout, |joined, total| {
+        tracing::info!("{joined} of {total} members joined");
+    })?;
+    tracing::info!("every agent joined; starting");
+
+    let mut plant = Plant::<D, N>::from_swarm(swarm);
+    let mut ts = TickState::<D>::new(swarm);
+    let mut cmds: Vec<Option<CommandMsg>> = vec![None; n + 1];
+    let mut timing = Timing::new(n);
+    let ticks = swarm.ticks();
+    let mut live = LiveGraph::watch(swarm);
+    let lead = lead(opts.mode, swarm.dt);
+    let bar = Progress::new(swarm, opts.progress);
+    let period = Duration::from_secs_f64(swarm.dt);
+    let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
+    let t0 = Instant::now();
+    for k in 0..=ticks {
+        let tick_start = Instant::now();
+        if realtime && tick_start > t0 + period * k as u32 + period {
+            timing.overruns += 1;
+        }
+        match live.poll(k, lead) {
+            Change::Announced { leader: Some(e) } => side.send_leader_epoch(e.to_bytes())?,
+            Change::Switched => {
+                rec.offsets_from(&live.current);
+                side.set_graph(&live.current.graph, k);
+            }
+            Change::Announced { leader: None } | Change::None => {}
+        }
+        side.send_states(k, |i| pad(&plant.x[i]), live.infos())?;
+        if realtime {
+            // real time: the newest command of each agent, held until a newer one
+            let deadline = (t0 + period * (k as u32 + 1)).max(tick_start);
+            side.collect_realtime(k, deadline, &mut cmds, &mut timing.late)?;
+            for (i, cmd) in cmds.iter().enumerate() {
+                timing.note(i, k, cmd.as_ref());
+                if let Some(c) = cmd {
+                    ts.take(i, c);
+                }
+                if side.input(i) == Input::Zero {
+                    ts.commanded[i] = SVector::zeros();
+                }
+            }
+        } else {
+            side.collect_lockstep(k, &mut cmds)?;
+            for (i, cmd) in cmds.iter().enumerate() {
+                match (cmd, side.input(i)) {
+                    (Some(c), _) => ts.take(i, c),
+                    (None, Input::Zero) => ts.commanded[i] = SVector::zeros(),
+                    // held: the last command (and the last gamma_hat, alpha it reported)
+                    (None, _) => {}
+                }
+            }
+        }
+        ts.saturate(&plant);
+        rec.tick(k, &plant.x, &ts, live.epoch())?;
+        bar.tick(k);
+        tick_ns.push(tick_start.elapsed().as_nanos() as u64);
+        if k == ticks {
+            break;
+        }
+        plant.step(&ts.applied, swarm.dt);
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    bar.finish();
+    side.stop(ticks + 1, live.infos())?;
+    let realtime_report = realtime.then(|| timing.report());
+    if let Some(r) = &realtime_report {
+        tracing::info!(
+            missed = r.missed_ticks,
+            late = r.late_commands,
+            overruns = r.plant_overruns,
+            "real-time run finished"
+        );
+    }
+    let facts = RunFacts {
+        wall_seconds: wall,
+        rejected: BTreeMap::from([(PLANT_RECEIVER.to_string(), side.rejected)]),
+        tick_wall_us: TickWall::from_nanos(tick_ns),
+        epochs: std::mem::take(&mut live.epochs),
+        rejected_edits: std::mem::take(&mut live.rejected),
+        faults: std::mem::take(&mut side.health.events),
+        realtime: realtime_report,
+    };
+    Ok(rec.finish(&live.current, opts.mode, facts)?)
+}

@@ -1,0 +1,474 @@
+//! The graph file: the one TOML file a user edits to describe a swarm.
+//!
+//! Parsing is strict (`deny_unknown_fields`) and validation collects every problem it
+//! finds, each as a [`Diagnostic`] that names the file, line and column and says what to
+//! change. Nothing here panics on any input: a bad file is the most common thing a user
+//! will hand this program.
+
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::math::graph::Graph;
+
+mod check;
+mod raw;
+
+/// Longest swarm name: it prefixes every shared-memory file and service name, whose
+/// lengths are bounded.
+pub const MAX_NAME: usize = 40;
+
+/// Which of the paper's two protocols the followers run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Protocol {
+    /// eq. 5: needs `lambda_min(L1)` (global), undirected follower graph (Theorem 1).
+    Static,
+    /// eq. 15, 16: fully distributed, directed graphs allowed (Theorem 2).
+    Adaptive,
+}
+
+impl fmt::Display for Protocol {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Protocol::Static => "static",
+            Protocol::Adaptive => "adaptive",
+        })
+    }
+}
+
+/// How a swarm is flown: the graph file picks lockstep or real time for the processes;
+/// in-process is the single-process reference (`plant-sim in-process`), never a file's mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Every agent and the plant in one process, no IPC: the reference run.
+    InProcess,
+    /// Separate processes, tick by tick, deterministic: equal to the reference.
+    Lockstep,
+    /// Separate processes against the wall clock.
+    Realtime,
+}
+
+impl fmt::Display for Mode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Mode::InProcess => "in-process",
+            Mode::Lockstep => "lockstep",
+            Mode::Realtime => "realtime",
+        })
+    }
+}
+
+/// The agents' dynamics (eq. 1, 2, 24).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Model {
+    /// `x = [p; v]`, `u = a`: the UAV model of the paper.
+    DoubleIntegrator,
+    /// `x = p`, `u = v`.
+    SingleIntegrator,
+}
+
+impl Model {
+    /// State dimension `n` for spatial dimension `d`.
+    pub fn state_dim(self, d: usize) -> usize {
+        match self {
+            Model::DoubleIntegrator => 2 * d,
+            Model::SingleIntegrator => d,
+        }
+    }
+}
+
+impl fmt::Display for Model {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Model::DoubleIntegrator => "double-integrator",
+            Model::SingleIntegrator => "single-integrator",
+        })
+    }
+}
+
+/// `rho = num / den`, a ratio of odd integers in (1/2, 1) (eq. 4), kept as integers so
+/// that the odd root of a negative number stays real.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OddRatio {
+    /// odd numerator
+    pub num: u32,
+    /// odd denominator
+    pub den: u32,
+}
+
+impl OddRatio {
+    /// The ratio as a float.
+    pub fn value(self) -> f64 {
+        f64::from(self.num) / f64::from(self.den)
+    }
+}
+
+impl fmt::Display for OddRatio {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}/{}", self.num, self.den)
+    }
+}
+
+/// `mu2` of the static protocol (eq. 5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mu2 {
+    /// `1 / (2 lambda_min(L1))`, recomputed whenever the graph changes.
+    Auto,
+    /// A fixed value, checked to be at least the bound of Theorem 1.
+    Value(f64),
+}
+
+/// The leader's input profile, validated; evaluated by the `leader` crate. Serialisable
+/// because a live edit hands the leader its new profile over the link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum LeaderInput {
+    /// `u_0 = 0`: the leader coasts.
+    Zero,
+    /// Per axis `amplitude_k * sin(omega_k * t + phase_k)`.
+    Sine {
+        /// amplitude per axis
+        amplitude: Vec<f64>,
+        /// angular frequency per axis, rad/s
+        omega: Vec<f64>,
+        /// phase per axis, rad
+        phase: Vec<f64>,
+    },
+    /// The paper's 'Z': from the leader's start, straight legs through `points`, each flown
+    /// rest-to-rest with acceleration `accel` and top speed `speed`; stop at the end.
+    Zigzag {
+        /// corner points, each of length `dim`
+        points: Vec<Vec<f64>>,
+        /// top speed on a leg, m/s
+        speed: f64,
+        /// acceleration magnitude, m/s^2, at most gamma
+        accel: f64,
+    },
+    /// Feedback tracking of `points` in turn (the leader knows its own state), velocity
+    /// towards the current point limited to `speed`, acceleration limited to gamma.
+    Waypoints {
+        /// points, each of length `dim`
+        points: Vec<Vec<f64>>,
+        /// cruise speed, m/s
+        speed: f64,
+    },
+    /// A table `t,u0,u1[,u2]` held between rows (zero before the first row).
+    Csv {
+        /// the file, resolved against the graph file's folder
+        path: PathBuf,
+        /// `(t, u)` rows in increasing `t`
+        rows: Vec<(f64, Vec<f64>)>,
+    },
+}
+
+/// The leader as the graph file describes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeaderSpec {
+    /// `gamma`, the bound of the leader's input.
+    pub gamma: f64,
+    /// initial position
+    pub p: Vec<f64>,
+    /// initial velocity (empty for a single integrator)
+    pub v: Vec<f64>,
+    /// the input profile
+    pub input: LeaderInput,
+}
+
+/// One follower as the graph file describes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FollowerSpec {
+    /// id, 1..=N
+    pub id: usize,
+    /// initial position
+    pub p: Vec<f64>,
+    /// initial velocity (empty for a single integrator)
+    pub v: Vec<f64>,
+    /// `p_di`, the desired offset from the leader (eq. 25)
+    pub offset: Vec<f64>,
+    /// `gamma_i(0)`, given or drawn from the observer seed
+    pub gamma0: f64,
+    /// `alpha_i(0) > 0` (adaptive protocol)
+    pub alpha0: f64,
+}
+
+/// What the plant applies to a follower whose process died or went silent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeadFollower {
+    /// Keep applying its last command: the zero-order hold the real-time plant applies
+    /// to any late command anyway, so one rule covers a slow agent and a dead one.
+    HoldLast,
+    /// Apply zero input: the vehicle coasts at its last velocity.
+    Zero,
+}
+
+/// What a follower does with a neighbour that is dead or silent past `neighbour_timeout`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SilentNeighbour {
+    /// Leave it out of `zeta_i` and of the observer (the graph without that node).
+    Drop,
+    /// Keep using its last message.
+    Hold,
+}
+
+impl fmt::Display for DeadFollower {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            DeadFollower::HoldLast => "hold_last",
+            DeadFollower::Zero => "zero",
+        })
+    }
+}
+
+impl fmt::Display for SilentNeighbour {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            SilentNeighbour::Drop => "drop",
+            SilentNeighbour::Hold => "hold",
+        })
+    }
+}
+
+/// The `[faults]` section: how the swarm flies on when processes die. The leader is
+/// never dropped: a follower that loses it keeps the formation relative to the leader's
+/// last state, propagated with zero input (what the plant does to a dead leader).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FaultPolicy {
+    /// the plant's rule for a dead follower's input
+    pub dead_follower: DeadFollower,
+    /// wall-clock seconds a neighbour may stay silent before `silent_neighbour` applies
+    pub neighbour_timeout: f64,
+    /// a follower's rule for a dead or silent neighbour
+    pub silent_neighbour: SilentNeighbour,
+    /// wall-clock seconds the plant waits for a live but silent agent before it applies
+    /// `dead_follower` and goes on (lockstep); more than `neighbour_timeout`, so that an
+    /// agent waiting out a dead neighbour is not taken for a silent one itself
+    pub command_timeout: f64,
+}
+
+impl Default for FaultPolicy {
+    fn default() -> Self {
+        Self {
+            dead_follower: DeadFollower::HoldLast,
+            neighbour_timeout: 0.5,
+            silent_neighbour: SilentNeighbour::Drop,
+            command_timeout: 2.0,
+        }
+    }
+}
+
+/// A validated swarm description.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Swarm {
+    /// the file it came from
+    pub path: PathBuf,
+    /// names the swarm's shared-memory services
+    pub name: String,
+    /// which protocol the followers run
+    pub protocol: Protocol,
+    /// the agents' dynamics
+    pub model: Model,
+    /// spatial dimension, 2 or 3
+    pub dim: usize,
+    /// low-gain parameter of eq. 3
+    pub epsilon: f64,
+    /// control period and plant step, s
+    pub dt: f64,
+    /// simulated time, s
+    pub duration: f64,
+    /// ticks between recorded samples
+    pub record_every: u64,
+    /// turn assumption violations into warnings (for experiments outside the theorems)
+    pub allow_violations: bool,
+    /// lockstep (the default) or real time (`mode = "realtime"`)
+    pub mode: Mode,
+    /// what happens when processes die (`[faults]`)
+    pub faults: FaultPolicy,
+    /// `mu1` of eq. 4
+    pub mu1: f64,
+    /// `rho` of eq. 4
+    pub rho: OddRatio,
+    /// seed of the `gamma_i(0)` draw
+    pub seed: u64,
+    /// `mu2` of eq. 5 (static protocol only)
+    pub mu2: Mu2,
+    /// `Delta`, every follower's input bound
+    pub delta: f64,
+    /// the leader
+    pub leader: LeaderSpec,
+    /// followers in id order, `followers[i - 1].id == i`
+    pub followers: Vec<FollowerSpec>,
+    /// the communication graph
+    pub graph: Graph,
+    /// problems that were allowed (`allow_violations`) or are advice, not errors
+    pub warnings: Vec<Diagnostic>,
+}
+
+impl Swarm {
+    /// Number of followers `N`.
+    pub fn n(&self) -> usize {
+        self.followers.len()
+    }
+
+    /// State dimension `n` of one agent.
+    pub fn state_dim(&self) -> usize {
+        self.model.state_dim(self.dim)
+    }
+
+    /// Number of ticks of the whole run, `round(duration / dt)`.
+    pub fn ticks(&self) -> u64 {
+        (self.duration / self.dt).round() as u64
+    }
+
+    /// The follower with this id.
+    pub fn follower(&self, id: usize) -> Option<&FollowerSpec> {
+        self.followers.get(id.checked_sub(1)?)
+    }
+
+    /// `mu2` in force for the current graph (None for the adaptive protocol).
+    pub fn mu2_value(&self) -> Option<f64> {
+        match (self.protocol, self.mu2) {
+            (Protocol::Adaptive, _) => None,
+            (Protocol::Static, Mu2::Value(v)) => Some(v),
+            (Protocol::Static, Mu2::Auto) => self.graph.mu2_auto(),
+        }
+    }
+
+    /// Initial full state `x = [p; v]` (or `p`) of agent `id` (0 = leader).
+    pub fn initial_state(&self, id: usize) -> Vec<f64> {
+        let (p, v) = if id == 0 {
+            (&self.leader.p, &self.leader.v)
+        } else {
+            let f = &self.followers[id - 1];
+            (&f.p, &f.v)
+        };
+        p.iter().chain(v.iter()).copied().collect()
+    }
+
+    /// Loads and validates a graph file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Swarm, ConfigError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Swarm::parse(&text, path)
+    }
+
+    /// Validates graph-file text; `path` names the file in messages and anchors relative
+    /// paths (the CSV leader input).
+    pub fn parse(text: &str, path: &Path) -> Result<Swarm, ConfigError> {
+        let src = Source { text, path };
+        let raw: raw::RawFile = toml::from_str(text).map_err(|e| {
+            let span = e.span().unwrap_or(0..0);
+            ConfigError::Invalid(vec![src.diag(span, toml_hint(e.message()))])
+        })?;
+        let mut v = check::Validator::new(src, raw.allow_violations.unwrap_or(false));
+        let swarm = v.validate(raw);
+        match swarm {
+            Some(mut s) if v.errors.is_empty() => {
+                s.warnings = v.warnings;
+                Ok(s)
+            }
+            _ => Err(ConfigError::Invalid(v.errors)),
+        }
+    }
+}
+
+/// One problem in a graph file, located.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Diagnostic {
+    /// the file
+    pub file: PathBuf,
+    /// 1-based line
+    pub line: usize,
+    /// 1-based column (characters)
+    pub col: usize,
+    /// what is wrong and what to change
+    pub message: String,
+}
+
+impl fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}:{}:{}: {}",
+            self.file.display(),
+            self.line,
+            self.col,
+            self.message
+        )
+    }
+}
+
+/// Why a graph file could not be used.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{}: cannot read the graph file: {source}", path.display())]
+    Io {
+        /// the file
+        path: PathBuf,
+        /// the OS error
+        source: std::io::Error,
+    },
+    /// The file was read but is not a valid swarm; every problem found is listed.
+    #[error("{}", join_diags(.0))]
+    Invalid(Vec<Diagnostic>),
+}
+
+fn join_diags(d: &[Diagnostic]) -> String {
+    d.iter()
+        .map(|d| d.to_string())
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn toml_hint(msg: &str) -> String {
+    let msg = msg.trim();
+    if msg.starts_with("unknown field") {
+        format!(
+            "{msg}; remove it or correct its spelling (the graph file reference is in README.md)"
+        )
+    } else if msg.starts_with("missing field") {
+        format!("{msg}; add it (see graphs/paper-static.toml for a complete example)")
+    } else {
+        msg.to_string()
+    }
+}
+
+/// The text of a graph file and its path, for messages.
+#[derive(Clone, Copy)]
+struct Source<'a> {
+    text: &'a str,
+    path: &'a Path,
+}
+
+impl Source<'_> {
+    fn diag(&self, span: Range<usize>, message: impl Into<String>) -> Diagnostic {
+        let at = span.start.min(self.text.len());
+        let before = &self.text[..floor_char_boundary(self.text, at)];
+        let line = before.matches('\n').count() + 1;
+        let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        Diagnostic {
+            file: self.path.to_path_buf(),
+            line,
+            col,
+            message: message.into(),
+        }
+    }
+}
+
+fn floor_char_boundary(s: &str, mut i: usize) -> usize {
+    while i > 0 && !s.is_char_boundary(i) {
+        i -= 1;
+    }
+    i
+}

@@ -1,0 +1,117 @@
+//! The graph file as serde reads it, before any check. Every table denies unknown fields
+//! (a typo is an error, not a silent default), and spans are kept wherever a later check
+//! must point at the line to change.
+
+use serde::Deserialize;
+use toml::Spanned;
+
+use super::{DeadFollower, Model, Protocol, SilentNeighbour};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFile {
+    pub(super) name: Spanned<String>,
+    pub(super) protocol: Spanned<Protocol>,
+    pub(super) model: Option<Spanned<Model>>,
+    pub(super) dim: Spanned<i64>,
+    pub(super) epsilon: Spanned<f64>,
+    pub(super) dt: Spanned<f64>,
+    pub(super) duration: Spanned<f64>,
+    pub(super) record_every: Option<Spanned<i64>>,
+    pub(super) allow_violations: Option<bool>,
+    pub(super) mode: Option<Spanned<String>>,
+    pub(super) observer: Option<Spanned<RawObserver>>,
+    pub(super) faults: Option<RawFaults>,
+    #[serde(rename = "static")]
+    pub(super) static_section: Option<Spanned<RawStatic>>,
+    pub(super) leader: Spanned<RawLeader>,
+    pub(super) followers: Spanned<RawFollowers>,
+    #[serde(default)]
+    pub(super) follower: Vec<RawFollower>,
+    pub(super) graph: Spanned<RawGraph>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawObserver {
+    pub(super) mu1: Option<Spanned<f64>>,
+    pub(super) rho: Option<Spanned<String>>,
+    pub(super) seed: Option<Spanned<i64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFaults {
+    pub(super) dead_follower: Option<DeadFollower>,
+    pub(super) neighbour_timeout: Option<Spanned<f64>>,
+    pub(super) silent_neighbour: Option<SilentNeighbour>,
+    pub(super) command_timeout: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawStatic {
+    pub(super) mu2: Option<Spanned<RawMu2>>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+pub(super) enum RawMu2 {
+    Text(String),
+    Number(f64),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawLeader {
+    pub(super) input_bound: Spanned<f64>,
+    pub(super) p: Spanned<Vec<f64>>,
+    pub(super) v: Option<Spanned<Vec<f64>>>,
+    pub(super) input: Option<Spanned<RawInput>>,
+}
+
+#[derive(Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub(super) enum RawInput {
+    Zero {},
+    Sine {
+        amplitude: Vec<f64>,
+        omega: Vec<f64>,
+        phase: Option<Vec<f64>>,
+    },
+    Zigzag {
+        points: Vec<Vec<f64>>,
+        speed: f64,
+        accel: Option<f64>,
+    },
+    Waypoints {
+        points: Vec<Vec<f64>>,
+        speed: f64,
+    },
+    Csv {
+        path: String,
+    },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFollowers {
+    pub(super) input_bound: Spanned<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFollower {
+    pub(super) id: Spanned<i64>,
+    pub(super) p: Spanned<Vec<f64>>,
+    pub(super) v: Option<Spanned<Vec<f64>>>,
+    pub(super) offset: Option<Spanned<Vec<f64>>>,
+    pub(super) gamma0: Option<Spanned<f64>>,
+    pub(super) alpha0: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawGraph {
+    pub(super) edges: Vec<Spanned<String>>,
+}
