@@ -2,7 +2,7 @@
 # Spawn a local formation swarm: one plant-sim, one leader and one agent process per
 # follower, talking over iceoryx2 as the graph file says.
 #
-#   scripts/swarm.sh [--in-process | --realtime] [--restart on-failure] GRAPH [--out DIR] [--no-plots]
+#   scripts/swarm.sh [--in-process | --realtime] [--restart on-failure] [--cpus SPEC] GRAPH [--out DIR] [--no-plots]
 #
 # --in-process runs the single-process reference instead (same laws, same order, no IPC).
 # --realtime steps against the wall clock (also `mode = "realtime"` in the graph file);
@@ -12,18 +12,23 @@
 # shared memory. --restart on-failure supervises the leader and the agents: one that dies
 # while the plant runs is started again (backoff 0.5 s doubling to 8 s, reset after 30 s
 # up; it gives up after 10 quick failures in a row) and rejoins the running swarm.
+# --cpus auto (the default) runs a small swarm (up to 24 followers) on one core, where its
+# chain of wake-ups is several times faster, and a large one on every core; none leaves
+# placement to the scheduler; a list (0,1 or 0-3) restricts the swarm to those CPUs.
+# summary.json records where every process ran.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime] [--restart on-failure] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
+usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime] [--restart on-failure] [--cpus SPEC] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
 
-in_process=0 graph="" out="" plots=1 rt=() restart=no
+in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto
 while [ $# -gt 0 ]; do
   case "$1" in
     --in-process) in_process=1 ;;
     --realtime) rt=(--realtime) ;;
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
     --no-plots) plots=0 ;;
+    --cpus) [ $# -ge 2 ] || usage; cpus=$2; shift ;;
     --restart)
       [ $# -ge 2 ] || usage
       case "$2" in
@@ -31,7 +36,7 @@ while [ $# -gt 0 ]; do
         *) echo "swarm.sh: --restart $2: use --restart on-failure (or no, the default)" >&2; exit 2 ;;
       esac
       shift ;;
-    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
     -*) echo "swarm.sh: unknown option $1" >&2; usage ;;
     *) [ -z "$graph" ] || usage; graph=$1 ;;
   esac
@@ -84,7 +89,7 @@ trap 'echo "swarm.sh: interrupted, stopping the swarm" >&2; exit 130' INT TERM
 
 progress=()
 [ -t 2 ] || progress=(--no-progress)
-"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" "${progress[@]}" ${rt[@]+"${rt[@]}"} > "$out/plant-sim.out" &
+"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" --cpus "$cpus" "${progress[@]}" ${rt[@]+"${rt[@]}"} > "$out/plant-sim.out" &
 plant=$!
 pids+=("$plant")
 # Runs one member of the swarm; with --restart on-failure starts it again when it dies
@@ -123,10 +128,10 @@ member() {
   done
 }
 
-member leader "$bin/leader" --graph "$graph" --log "$out/leader.log" ${rt[@]+"${rt[@]}"} &
+member leader "$bin/leader" --graph "$graph" --log "$out/leader.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
 pids+=("$!")
 for id in $("$bin/topology" followers "$graph"); do
-  member "agent-$id" "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" ${rt[@]+"${rt[@]}"} &
+  member "agent-$id" "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
   pids+=("$!")
 done
 echo "swarm $name: plant-sim (pid $plant), leader and $(( ${#pids[@]} - 2 )) agents; run directory $out" >&2

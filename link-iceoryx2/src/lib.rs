@@ -10,16 +10,21 @@
 //! - `out/<j>`: agent j -> its children, `xbar_j(k)` and `gamma_j(k)`.
 //! - `cmd/<i>`: agent i -> plant, `u_i(k)`: one service per agent with a single publisher,
 //!   so the channel a command came on names its sender.
-//! - events `wake/<i>` and `wake/plant`: subscribers cannot block in iceoryx2 0.10, so every
-//!   sample is followed by a notification on the receiver's own wake event, whose event id
-//!   is the sender's agent id (the plant's is N + 1).
+//!
+//! Subscribers cannot block in iceoryx2 0.10, so receivers sleep on a bell of their own in
+//! the swarm's latch file (`/dev/shm/iox2_<swarm name>_latch`, [`latch`]): a member's own
+//! state rings it, and the parent message that completes its tick; the command that
+//! completes the plant's tick rings the plant. iceoryx2's own event (a Unix datagram socket) costs several system calls a
+//! wait; the bell one futex call, and none when nobody sleeps (BENCHMARKS.md).
 //!
 //! Liveness has a fast path here: a peer whose iceoryx2 node is gone from the node list is
 //! dead at once (a SIGKILL shows there immediately), without waiting for a deadline.
 
+pub mod latch;
 mod link;
 mod node;
 mod payload;
+pub mod placement;
 pub mod shell;
 
 pub use link::{IoxMember, IoxPlant, WaitMode};

@@ -3,17 +3,17 @@
 use std::any::Any;
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::service::port_factory::publish_subscribe;
+use iceoryx2_bb_posix::signal::SignalHandler;
 use topology::Swarm;
 use wire::link::{LinkError, MemberLink, Peer, PeerView, PlantLink};
 use wire::member_name;
-use wire::msg::{plant_id, CommandMsg, NeighbourMsg, StateMsg};
+use wire::msg::{CommandMsg, NeighbourMsg, StateMsg, FLAG_HEARTBEAT, FLAG_HELLO, FLAG_STOP};
 
+use crate::latch::Latch;
 use crate::node::{alive_nodes, ice, retrying, IoxError, SwarmConfig, SwarmNode, PLANT_NODE};
 use crate::payload::Shm;
 
@@ -40,6 +40,22 @@ pub enum WaitMode {
     Blocking,
     /// Busy-poll (lowest latency; for latency runs on spare cores).
     Spin,
+}
+
+/// Sends `msg` written in place into a loaned sample (iceoryx2's zero-copy path; a copy
+/// through the stack, `send_copy`, measured 10 % slower on a one-way hop).
+fn send<T: crate::payload::Named + std::fmt::Debug>(
+    publisher: &Pub<T>,
+    msg: &T,
+    what: &'static str,
+) -> Result<(), LinkError> {
+    let sample = publisher.loan_uninit().map_err(tx(what))?;
+    sample.write_payload(Shm(*msg)).send().map_err(tx(what))?;
+    Ok(())
+}
+
+fn is_signal(flags: u16) -> bool {
+    flags & (FLAG_HELLO | FLAG_HEARTBEAT | FLAG_STOP) != 0
 }
 
 fn link_err(e: IoxError) -> LinkError {
@@ -125,29 +141,28 @@ impl Services<'_> {
         // a command, a hello and a heartbeat may be in flight
         self.pubsub(&format!("cmd/{i}"), 1, 2 * BUFFER)
     }
-
-    fn wake(&self, who: &str) -> Result<event::PortFactory<Svc>, IoxError> {
-        // the plant and every agent may notify (live edits change who is a parent)
-        let notifiers = self.n + 1;
-        let name = self.name(&format!("wake/{who}"))?;
-        retrying(&format!("event wake/{who}"), OPEN_LIMIT, || {
-            self.node
-                .service_builder(&name)
-                .event()
-                .max_notifiers(notifiers)
-                .max_listeners(1)
-                .max_nodes(notifiers + 1)
-                .event_id_max_value(self.n + 2)
-                .open_or_create()
-        })
-    }
 }
 
-/// The node list, read at most every [`NODE_LIST_EVERY`].
+/// Who of the swarm is alive: iceoryx2's node list, read at most every
+/// [`NODE_LIST_EVERY`], and between reads each known peer's process looked up by its pid.
+/// Reading the node list touches every node's files; with a hundred processes asking at
+/// once (a slow tick makes every child suspicious) it took long enough to stall the
+/// swarm, while a look at `/proc/<pid>` costs a few microseconds.
 struct NodeList {
     config: SwarmConfig,
     read_at: Option<Instant>,
-    names: Vec<String>,
+    pids: Vec<(String, i32)>,
+}
+
+/// True while process `pid` runs (a zombie, killed but not yet reaped, does not).
+fn pid_runs(pid: i32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => !stat
+            .rsplit(')')
+            .next()
+            .is_some_and(|rest| rest.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
 }
 
 impl NodeList {
@@ -155,72 +170,107 @@ impl NodeList {
         Self {
             config,
             read_at: None,
-            names: Vec::new(),
+            pids: Vec::new(),
+        }
+    }
+
+    fn read(&mut self) -> bool {
+        if self.read_at.is_some_and(|t| t.elapsed() < NODE_LIST_EVERY) {
+            return true;
+        }
+        match alive_nodes(&self.config) {
+            Ok(nodes) => {
+                self.pids = nodes;
+                self.read_at = Some(Instant::now());
+                true
+            }
+            Err(e) => {
+                tracing::warn!("cannot read the node list: {e}");
+                false
+            }
         }
     }
 
     fn view(&mut self, peer: Peer) -> PeerView {
-        if self.read_at.is_none_or(|t| t.elapsed() >= NODE_LIST_EVERY) {
-            match alive_nodes(&self.config) {
-                Ok(nodes) => {
-                    self.names = nodes.into_iter().map(|(n, _)| n).collect();
-                    self.read_at = Some(Instant::now());
-                }
-                Err(e) => {
-                    tracing::warn!("cannot read the node list: {e}");
-                    return PeerView::Unknown;
-                }
-            }
-        }
         let name = match peer {
             Peer::Plant => PLANT_NODE.to_string(),
             Peer::Member(j) => member_name(j),
         };
-        if self.names.contains(&name) {
-            PeerView::Alive
-        } else {
-            PeerView::Gone
+        let known = |pids: &[(String, i32)]| pids.iter().find(|(n, _)| *n == name).map(|p| p.1);
+        if let Some(pid) = known(&self.pids) {
+            if pid_runs(pid) {
+                return PeerView::Alive;
+            }
+        }
+        // not known, or its process is gone: the node list says whether another process
+        // of that name has come
+        if !self.read() {
+            return PeerView::Unknown;
+        }
+        match known(&self.pids) {
+            Some(pid) if pid_runs(pid) => PeerView::Alive,
+            _ => PeerView::Gone,
         }
     }
 }
 
-/// Waits on `listener` until `deadline` (or polls once in spin mode), after checking for
-/// a termination request. A signal that interrupts the wait (SIGCONT after a stop,
-/// SIGCHLD) counts as a spurious wake-up. `on` gets the event id of every notification.
-fn wait_on(
-    node: &SwarmNode,
-    listener: &Listener<Svc>,
+/// How long a member sleeps between looks for the latch while the plant is not there.
+const NO_LATCH_NAP: Duration = Duration::from_millis(5);
+
+/// A process's termination check: iceoryx2's signal handler (which takes a lock to
+/// read), looked at after every real sleep and every 64th wait that did not sleep.
+#[derive(Default)]
+struct Termination {
+    fast: u32,
+}
+
+impl Termination {
+    fn check(&mut self, slept: bool) -> Result<(), LinkError> {
+        self.fast = if slept { 0 } else { self.fast + 1 };
+        if (slept || self.fast >= 64) && SignalHandler::termination_requested() {
+            return Err(LinkError::Interrupted);
+        }
+        if self.fast >= 64 {
+            self.fast = 0;
+        }
+        Ok(())
+    }
+}
+
+/// Sleeps on receiver `r`'s bell until it rings, `deadline`, or a signal (or spins once in
+/// spin mode), then checks for a termination request. Returns the bell's value.
+fn sleep_on(
+    latch: &Latch,
+    r: usize,
+    seen: u32,
     mode: WaitMode,
     deadline: Instant,
-    mut on: impl FnMut(usize),
-) -> Result<bool, LinkError> {
-    if node.wait(Duration::ZERO).is_err() {
-        return Err(LinkError::Interrupted);
-    }
-    let mut woken = false;
-    let mut cb = |a: iceoryx2::port::EventActivation| {
-        woken = true;
-        on(a.id.as_value());
-    };
-    let r = match mode {
+    term: &mut Termination,
+) -> Result<u32, LinkError> {
+    let (bell, slept) = match mode {
         WaitMode::Spin => {
-            let r = listener.try_wait(&mut cb);
             std::hint::spin_loop();
-            r
+            (latch.bell(r), false)
         }
         WaitMode::Blocking => {
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                listener.try_wait(&mut cb)
+            let now = latch.bell(r);
+            if now != seen {
+                // rang since the last look: no sleep, no clock
+                (now, false)
             } else {
-                listener.timed_wait(&mut cb, left)
+                let left = deadline.saturating_duration_since(Instant::now());
+                if left.is_zero() {
+                    (now, false)
+                } else {
+                    (latch.sleep(r, seen, left), true)
+                }
             }
         }
     };
-    match r {
-        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(woken),
-        Err(e) => Err(tx("waiting on the wake event")(e)),
-    }
+    // a termination signal interrupts a sleep; a process that never sleeps (spin mode, a
+    // bell always rung) looks now and then
+    term.check(slept)?;
+    Ok(bell)
 }
 
 /// A member's link over iceoryx2.
@@ -231,20 +281,27 @@ pub struct IoxMember {
     node: SwarmNode,
     state_sub: Sub<StateMsg>,
     epoch_sub: Option<Subscriber<Svc, [u8], ()>>,
+    /// by increasing id
     parents: Vec<(usize, Sub<NeighbourMsg>, Keep)>,
     out_pub: Pub<NeighbourMsg>,
-    children: Vec<(usize, Notifier<Svc>, Keep)>,
+    children: Vec<usize>,
     cmd_pub: Pub<CommandMsg>,
-    plant_wake: Notifier<Svc>,
-    listener: Listener<Svc>,
     nodes: NodeList,
-    own_id: EventId,
+    id: usize,
+    /// opened once the plant (which creates it) is up
+    latch: Option<Latch>,
+    /// the bell's value when this member last woke
+    seen: u32,
+    term: Termination,
+    /// this member's target: its live parents
+    target: usize,
     _keep: Vec<Keep>,
 }
 
 impl IoxMember {
     /// Member `id`'s link on `node`: its own channels (state, command, its message to its
-    /// children, its wake event). Parents and children are opened by the protocol.
+    /// children). Parents and children are opened by the protocol; the wake-up latch is
+    /// the plant's, opened as soon as it exists.
     pub fn open(
         node: SwarmNode,
         config: SwarmConfig,
@@ -288,18 +345,8 @@ impl IoxMember {
             "publisher cmd/{id} (is another agent {id} running?)"
         )))?;
         keep.push(Box::new(cmd));
-        let plant_ev = s.wake("plant")?;
-        let plant_wake = plant_ev
-            .notifier_builder()
-            .create()
-            .map_err(ice("notifier wake/plant"))?;
-        keep.push(Box::new(plant_ev));
-        let own = s.wake(&id.to_string())?;
-        let listener = own
-            .listener_builder()
-            .create()
-            .map_err(ice(format!("listener wake/{id}")))?;
-        keep.push(Box::new(own));
+        let latch = Latch::open(&swarm.name, swarm.n());
+        let seen = latch.as_ref().map_or(0, |l| l.bell(id));
         Ok(Self {
             n: swarm.n(),
             mode,
@@ -312,11 +359,23 @@ impl IoxMember {
             out_pub,
             children: Vec::new(),
             cmd_pub,
-            plant_wake,
-            listener,
-            own_id: EventId::new(id),
+            id,
+            latch,
+            seen,
+            term: Termination::default(),
+            target: 0,
             _keep: keep,
         })
+    }
+
+    /// Whether a message of tick `k` to member `to` (or the plant, `n + 1`) should wake it:
+    /// hellos, heartbeats and the stop message always; the rest when it completes the
+    /// receiver's tick (or always, while the plant's latch is not there yet).
+    fn rings(&self, to: usize, k: u64, flags: u16) -> bool {
+        if is_signal(flags) {
+            return true;
+        }
+        self.latch.as_ref().is_none_or(|l| l.arrive(to, k))
     }
 
     fn services(&self) -> Services<'_> {
@@ -348,9 +407,10 @@ impl MemberLink for IoxMember {
     }
 
     fn recv_parent(&mut self, j: usize) -> Result<Option<NeighbourMsg>, LinkError> {
-        let Some((_, sub, _)) = self.parents.iter().find(|(p, _, _)| *p == j) else {
+        let Ok(pos) = self.parents.binary_search_by_key(&j, |(p, _, _)| *p) else {
             return Ok(None);
         };
+        let sub = &self.parents[pos].1;
         Ok(sub
             .receive()
             .map_err(tx("receiving a neighbour"))?
@@ -358,37 +418,39 @@ impl MemberLink for IoxMember {
     }
 
     fn publish(&mut self, msg: &NeighbourMsg) -> Result<(), LinkError> {
-        self.out_pub
-            .send_copy(Shm(*msg))
-            .map_err(tx("publishing to children"))?;
-        for (_, w, _) in &self.children {
-            w.notify_with_custom_event_id(self.own_id)
-                .map_err(tx("notifying a child"))?;
+        send(&self.out_pub, msg, "publishing to children")?;
+        for &c in &self.children {
+            if self.rings(c, msg.tick, msg.flags) {
+                if let Some(l) = &self.latch {
+                    l.ring(c);
+                }
+            }
         }
         Ok(())
     }
 
     fn send_command(&mut self, msg: &CommandMsg) -> Result<(), LinkError> {
-        self.cmd_pub
-            .send_copy(Shm(*msg))
-            .map_err(tx("sending a command"))?;
-        self.plant_wake
-            .notify_with_custom_event_id(self.own_id)
-            .map_err(tx("notifying the plant"))?;
+        send(&self.cmd_pub, msg, "sending a command")?;
+        if self.rings(self.n + 1, msg.tick, msg.flags) {
+            if let Some(l) = &self.latch {
+                l.ring(self.n + 1);
+            }
+        }
         Ok(())
     }
 
     fn open_parent(&mut self, j: usize) -> Result<(), LinkError> {
-        if self.parents.iter().any(|(p, _, _)| *p == j) {
+        let Err(pos) = self.parents.binary_search_by_key(&j, |(p, _, _)| *p) else {
             return Ok(());
-        }
+        };
         let svc = self.services().out(j).map_err(link_err)?;
         let sub = svc
             .subscriber_builder()
             .buffer_size(BUFFER)
             .create()
             .map_err(tx("subscribing to a neighbour"))?;
-        self.parents.push((j, sub, Box::new(svc)));
+        // kept sorted by id: recv_parent, called per parent per tick, finds it by halving
+        self.parents.insert(pos, (j, sub, Box::new(svc)));
         Ok(())
     }
 
@@ -397,24 +459,52 @@ impl MemberLink for IoxMember {
     }
 
     fn open_child(&mut self, c: usize) -> Result<(), LinkError> {
-        if self.children.iter().any(|(x, _, _)| *x == c) {
-            return Ok(());
+        // iceoryx2 delivers to every subscriber of this member's service; the child only
+        // needs ringing
+        if !self.children.contains(&c) {
+            self.children.push(c);
         }
-        let ev = self.services().wake(&c.to_string()).map_err(link_err)?;
-        let n = ev
-            .notifier_builder()
-            .create()
-            .map_err(tx("notifier of a child"))?;
-        self.children.push((c, n, Box::new(ev)));
         Ok(())
     }
 
     fn close_child(&mut self, c: usize) {
-        self.children.retain(|(x, _, _)| *x != c);
+        self.children.retain(|x| *x != c);
+    }
+
+    fn expect_parents(&mut self, n: usize) {
+        self.target = n;
+    }
+
+    fn parents_complete(&mut self, k: u64) -> Option<bool> {
+        match &self.latch {
+            Some(l) if self.target > 0 => Some(l.complete(self.id, k)),
+            _ => None,
+        }
     }
 
     fn wait(&mut self, deadline: Instant) -> Result<(), LinkError> {
-        wait_on(&self.node, &self.listener, self.mode, deadline, |_| {}).map(|_| ())
+        if self.latch.is_none() {
+            // the plant creates the latch: until it is up, nap and look again
+            self.latch = Latch::open(&self.swarm, self.n);
+            match &self.latch {
+                Some(l) => {
+                    self.seen = l.bell(self.id);
+                    return Ok(());
+                }
+                None => {
+                    self.term.check(true)?;
+                    let left = deadline.saturating_duration_since(Instant::now());
+                    std::thread::sleep(left.min(NO_LATCH_NAP));
+                    return Ok(());
+                }
+            }
+        }
+        let l = self.latch.as_ref().expect("opened above");
+        // stored before every sleep: cheap next to it, and right even if the plant reset
+        // the latch since
+        l.expect(self.id, self.target);
+        self.seen = sleep_on(l, self.id, self.seen, self.mode, deadline, &mut self.term)?;
+        Ok(())
     }
 
     fn peer(&mut self, peer: Peer) -> PeerView {
@@ -426,25 +516,33 @@ impl MemberLink for IoxMember {
 pub struct IoxPlant {
     n: usize,
     mode: WaitMode,
-    node: SwarmNode,
+    /// the node the ports live on (dropping it ends them)
+    _node: SwarmNode,
     state_pubs: Vec<Pub<StateMsg>>,
-    wakes: Vec<Notifier<Svc>>,
     epoch_pub: Publisher<Svc, [u8], ()>,
     cmd_subs: Vec<Sub<CommandMsg>>,
-    listener: Listener<Svc>,
-    /// channels notified and not yet read empty
-    ready: Vec<bool>,
-    /// read every channel once (after a wait that no notification ended)
-    sweep: bool,
+    /// where the round robin over the command channels goes on
     cursor: usize,
     nodes: NodeList,
-    plant_id: EventId,
+    latch: Latch,
+    /// the bell's value when the plant last woke
+    seen: u32,
+    term: Termination,
+    /// commands that complete a tick
+    target: usize,
     _keep: Vec<Keep>,
 }
 
+impl Drop for IoxPlant {
+    fn drop(&mut self) {
+        self.latch.remove();
+    }
+}
+
 impl IoxPlant {
-    /// The plant's link on `node`: a state channel and a wake notifier per agent, a
-    /// command channel from each, and its own wake event.
+    /// The plant's link on `node`: a state channel to each agent, a command channel from
+    /// each, and the wake-up latch (created here: the plant comes first in every run's
+    /// bookkeeping, and resets what a crashed run left).
     pub fn open(
         node: SwarmNode,
         config: SwarmConfig,
@@ -452,6 +550,10 @@ impl IoxPlant {
         mode: WaitMode,
     ) -> Result<Self, IoxError> {
         let n = swarm.n();
+        let latch = Latch::create(&swarm.name, n).map_err(ice(format!(
+            "creating the wake-up latch {}",
+            crate::latch::path(&swarm.name).display()
+        )))?;
         let s = Services {
             node: &node,
             swarm: swarm.name.clone(),
@@ -459,7 +561,6 @@ impl IoxPlant {
         };
         let mut keep: Vec<Keep> = Vec::new();
         let mut state_pubs = Vec::new();
-        let mut wakes = Vec::new();
         let mut cmd_subs = Vec::new();
         for i in 0..=n {
             let st = s.state(i)?;
@@ -469,13 +570,6 @@ impl IoxPlant {
                     .map_err(ice(format!("publisher state/{i}")))?,
             );
             keep.push(Box::new(st));
-            let ev = s.wake(&i.to_string())?;
-            wakes.push(
-                ev.notifier_builder()
-                    .create()
-                    .map_err(ice(format!("notifier wake/{i}")))?,
-            );
-            keep.push(Box::new(ev));
             let cmd = s.cmd(i)?;
             cmd_subs.push(
                 cmd.subscriber_builder()
@@ -493,26 +587,20 @@ impl IoxPlant {
             .create()
             .map_err(ice("publisher leader-epoch"))?;
         keep.push(Box::new(ep));
-        let ev = s.wake("plant")?;
-        let listener = ev
-            .listener_builder()
-            .create()
-            .map_err(ice("listener wake/plant"))?;
-        keep.push(Box::new(ev));
+        let seen = latch.bell(n + 1);
         Ok(Self {
             n,
             mode,
             nodes: NodeList::new(config),
-            node,
+            _node: node,
             state_pubs,
-            wakes,
             epoch_pub,
             cmd_subs,
-            listener,
-            ready: vec![false; n + 1],
-            sweep: true,
             cursor: 0,
-            plant_id: EventId::new(plant_id(n) as usize),
+            latch,
+            seen,
+            term: Termination::default(),
+            target: n + 1,
             _keep: keep,
         })
     }
@@ -520,12 +608,10 @@ impl IoxPlant {
 
 impl PlantLink for IoxPlant {
     fn send_state(&mut self, i: usize, msg: &StateMsg) -> Result<(), LinkError> {
-        self.state_pubs[i]
-            .send_copy(Shm(*msg))
-            .map_err(tx("sending a state"))?;
-        self.wakes[i]
-            .notify_with_custom_event_id(self.plant_id)
-            .map_err(tx("waking an agent"))?;
+        send(&self.state_pubs[i], msg, "sending a state")?;
+        // a member's own state always wakes it: it publishes first, and its children (in
+        // a cycle, its own parents) wait for that
+        self.latch.ring(i);
         Ok(())
     }
 
@@ -538,53 +624,44 @@ impl PlantLink for IoxPlant {
             .write_from_slice(bytes)
             .send()
             .map_err(tx("sending a leader epoch"))?;
-        self.wakes[0]
-            .notify_with_custom_event_id(self.plant_id)
-            .map_err(tx("waking the leader"))?;
+        self.latch.ring(0);
         Ok(())
     }
 
     fn recv_command(&mut self) -> Result<Option<(usize, CommandMsg)>, LinkError> {
+        // Every channel, round robin from where the last call stopped: a tick wakes the
+        // plant once, for the command that completes it, so a wake-up never says which
+        // channels hold news.
         let n = self.n;
-        let ready = &mut self.ready;
-        self.listener
-            .try_wait(|a| {
-                if let Some(r) = ready.get_mut(a.id.as_value()) {
-                    *r = true;
-                }
-            })
-            .map_err(tx("polling the wake event"))?;
-        let sweep = std::mem::take(&mut self.sweep);
         for _ in 0..=n {
             let i = self.cursor;
-            if self.ready[i] || sweep {
-                if let Some(s) = self.cmd_subs[i]
-                    .receive()
-                    .map_err(tx("receiving commands"))?
-                {
-                    // read this channel first again, it may hold more; a sweep cut short
-                    // goes on at the next call
-                    self.ready[i] = true;
-                    self.sweep = sweep;
-                    return Ok(Some((i, s.payload().0)));
-                }
-                self.ready[i] = false;
+            if let Some(s) = self.cmd_subs[i]
+                .receive()
+                .map_err(tx("receiving commands"))?
+            {
+                // read this channel first again next time: it may hold more
+                return Ok(Some((i, s.payload().0)));
             }
             self.cursor = (i + 1) % (n + 1);
         }
         Ok(None)
     }
 
+    fn expect_commands(&mut self, n: usize) {
+        self.target = n;
+        self.latch.expect(self.n + 1, n);
+    }
+
     fn wait(&mut self, deadline: Instant) -> Result<(), LinkError> {
-        let ready = &mut self.ready;
-        let woken = wait_on(&self.node, &self.listener, self.mode, deadline, |id| {
-            if let Some(r) = ready.get_mut(id) {
-                *r = true;
-            }
-        })?;
-        if !woken {
-            self.sweep = true;
-        }
+        self.latch.expect(self.n + 1, self.target);
+        self.seen = sleep_on(
+            &self.latch,
+            self.n + 1,
+            self.seen,
+            self.mode,
+            deadline,
+            &mut self.term,
+        )?;
         Ok(())
     }
 

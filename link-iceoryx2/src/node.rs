@@ -11,6 +11,10 @@ pub type SwarmNode = Node<ipc::Service>;
 /// iceoryx2's configuration, as [`config`] makes it for a swarm.
 pub type SwarmConfig = Config;
 
+/// Room for connections of departed publishers that a subscriber keeps (see [`config`]):
+/// at least the samples a subscriber may borrow (iceoryx2's default, 2).
+const EXPIRED_CONNECTIONS: usize = 4;
+
 /// The plant's node name.
 pub const PLANT_NODE: &str = "plant-sim";
 
@@ -63,6 +67,13 @@ pub fn config(swarm_name: &str) -> Result<Config, IoxError> {
     let mut c = Config::default();
     let prefix = format!("iox2_{swarm_name}_");
     c.global.prefix = FileName::new(prefix.as_bytes()).map_err(ice("swarm prefix"))?;
+    // A subscriber keeps room for the connections of publishers that left with samples
+    // still unread, 128 by default, and scans all of them on every receive: measured at
+    // a fifth of a follower's time in a tick. A swarm's services have one publisher each
+    // and their receivers copy a sample out at once, so a few suffice.
+    c.defaults
+        .publish_subscribe
+        .subscriber_expired_connection_buffer = EXPIRED_CONNECTIONS;
     Ok(c)
 }
 

@@ -13,6 +13,7 @@ use wire::{member_name, ProtocolError};
 
 use crate::link::{IoxMember, WaitMode};
 use crate::node::{claim_member, config, node, IoxError};
+use crate::placement::{allowed_cpus, pin, place, CpuSpec};
 
 /// The command line of a member process (the leader, an agent).
 #[derive(clap::Args, Debug, Clone)]
@@ -30,6 +31,10 @@ pub struct MemberArgs {
     /// timeout, so that members may start before the plant)
     #[arg(long, default_value_t = 60.0)]
     pub startup_timeout: f64,
+    /// CPUs to run on: auto (one core for a small swarm, all for a large one), none, or a
+    /// list such as 0 or 0,1 or 0-3; every process of a swarm must be given the same
+    #[arg(long, default_value = "auto")]
+    pub cpus: CpuSpec,
     /// write the log here instead of stderr
     #[arg(long)]
     pub log: Option<PathBuf>,
@@ -107,6 +112,7 @@ pub fn run_member(
     } else {
         WaitMode::Blocking
     };
+    let realtime = args.realtime || swarm.mode == Mode::Realtime;
     let link = IoxMember::open(node, config, swarm, id, mode)?;
     let opts = MemberOptions {
         startup_timeout: Duration::from_secs_f64(args.startup_timeout.max(0.0)),
@@ -118,7 +124,7 @@ pub fn run_member(
         "{name} joined swarm {:?}",
         swarm.name
     );
-    let ticks = if args.realtime || swarm.mode == Mode::Realtime {
+    let ticks = if realtime {
         member.run_realtime(ctl)?
     } else {
         member.run_lockstep(ctl)?
@@ -149,6 +155,8 @@ pub fn member_main(
         }
     };
     let result = pick_id(&swarm).and_then(|id| {
+        let placement = place(&args.cpus, &swarm.name, swarm.n(), &allowed_cpus());
+        pin(&placement.members[id])?;
         let mut ctl = make(&swarm, id)?;
         run_member(args, &swarm, id, ctl.as_mut())
             .map_err(|e| format!("{} of swarm {:?}: {e}", member_name(id), swarm.name))

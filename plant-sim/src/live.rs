@@ -232,6 +232,9 @@ impl LiveGraph {
         if next.faults != old.faults {
             restart.push("[faults]".to_string());
         }
+        if next.realtime != old.realtime {
+            restart.push("[realtime]".to_string());
+        }
         if !restart.is_empty() {
             self.reject(
                 t,

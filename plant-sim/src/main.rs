@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use link_iceoryx2::placement::{allowed_cpus, pin, place, CpuSpec};
 use link_iceoryx2::shell::{init_logging, quiet_sigpipe};
 use link_iceoryx2::{IoxPlant, WaitMode};
 use topology::{Mode, Swarm};
@@ -50,6 +51,10 @@ enum Cmd {
         /// write the log here instead of stderr
         #[arg(long)]
         log: Option<PathBuf>,
+        /// CPUs to run on: auto (one core for a small swarm, all for a large one), none,
+        /// or a list such as 0 or 0,1 or 0-3; give every process of a swarm the same
+        #[arg(long, default_value = "auto")]
+        cpus: CpuSpec,
     },
     /// Write the iceoryx2 config of GRAPH's swarm to DIR/config/iceoryx2.toml, so that the
     /// iceoryx2 tools run from DIR (`iox2 service list`, `iox2 node list`) see the swarm.
@@ -133,6 +138,7 @@ fn real_main() -> anyhow::Result<()> {
             startup_timeout,
             no_progress,
             log,
+            cpus,
         } => {
             init_logging(log.as_deref()).context("opening the log file")?;
             let swarm = Swarm::load(&graph)?;
@@ -146,7 +152,13 @@ fn real_main() -> anyhow::Result<()> {
             } else {
                 Mode::Lockstep
             };
+            if mode == Mode::Realtime {
+                clock_first();
+            }
+            let placement = place(&cpus, &swarm.name, swarm.n(), &allowed_cpus());
+            pin(&placement.plant).map_err(anyhow::Error::msg)?;
             let opts = plant_sim::run::RunOptions {
+                placement: Some(placement),
                 mode,
                 startup_timeout: std::time::Duration::from_secs_f64(startup_timeout),
                 progress: !no_progress,
@@ -191,6 +203,22 @@ fn connect(swarm: &Swarm, wait: WaitMode) -> anyhow::Result<IoxPlant> {
     }
     let node = link_iceoryx2::node(&config, link_iceoryx2::PLANT_NODE)?;
     Ok(IoxPlant::open(node, config, swarm, wait)?)
+}
+
+/// In real time the plant is the clock: its ticks must start on time however busy the
+/// agents keep the cores. It asks for precise timer wake-ups (1 us of slack instead of
+/// the default 50 us) and, where allowed (root, or CAP_SYS_NICE), a higher scheduling
+/// priority than the agents; elsewhere it runs on at the default, and says so.
+fn clock_first() {
+    // SAFETY: prctl and setpriority only change this process's scheduling parameters.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1000 as libc::c_ulong, 0, 0, 0);
+        if libc::setpriority(libc::PRIO_PROCESS, 0, -10) != 0 {
+            tracing::info!(
+                "running at the default priority (raising it needs root or CAP_SYS_NICE)"
+            );
+        }
+    }
 }
 
 /// Each port costs a few file descriptors and the plant has two per agent: lift the soft

@@ -18,6 +18,8 @@ use wire::faults::FaultEvent;
 use wire::reject::Rejected;
 use wire::CommandMsg;
 
+use link_iceoryx2::placement::Placement;
+
 use crate::live::{EpochRecord, RejectedEdit};
 use crate::plant::Plant;
 
@@ -92,6 +94,9 @@ pub struct AgentTiming {
 /// The real-time part of `summary.json`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct RealtimeReport {
+    /// how long followers waited for their parents' messages of a tick, ms
+    /// (`[realtime] parent_wait`)
+    pub parent_wait_ms: f64,
     /// ticks the plant itself started late (its own work overran the period)
     pub plant_overruns: u64,
     /// missed ticks summed over all agents
@@ -173,6 +178,8 @@ pub struct Summary {
     pub faults: Vec<FaultEvent>,
     /// missed ticks, late commands and data ages of a real-time run (null otherwise)
     pub realtime: Option<RealtimeReport>,
+    /// where the processes ran (null in-process)
+    pub placement: Option<Placement>,
 }
 
 impl Summary {
@@ -208,6 +215,8 @@ pub struct RunFacts {
     pub faults: Vec<FaultEvent>,
     /// the real-time report
     pub realtime: Option<RealtimeReport>,
+    /// where the processes ran
+    pub placement: Option<Placement>,
 }
 
 /// The values of one tick that every mode computes and the record keeps, index = agent
@@ -462,6 +471,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             fault_policy: swarm.faults,
             faults: facts.faults,
             realtime: facts.realtime,
+            placement: facts.placement,
         };
         let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
         std::fs::write(self.dir.join("summary.json"), json + "\n")?;

@@ -20,6 +20,8 @@ use wire::faults::Input;
 use wire::plant::PlantSide;
 use wire::{CommandMsg, PlantLink, MAX_STATE};
 
+use link_iceoryx2::placement::Placement;
+
 use crate::live::{Change, LiveGraph};
 use crate::plant::Plant;
 use crate::record::{
@@ -35,6 +37,8 @@ pub struct RunOptions {
     pub startup_timeout: Duration,
     /// show a progress bar on stderr (hidden anyway when stderr is not a terminal)
     pub progress: bool,
+    /// where the swarm's processes run, for the record
+    pub placement: Option<Placement>,
 }
 
 /// Runs the plant of `swarm` on `link` and writes the run directory `out`.
@@ -159,7 +163,7 @@ impl Timing {
         }
     }
 
-    fn report(self) -> RealtimeReport {
+    fn report(self, parent_wait_ms: f64) -> RealtimeReport {
         let agents: Vec<AgentTiming> = (0..self.missed.len())
             .map(|i| {
                 let (p50, p99, max) = quantiles_ms(self.ages_us[i].clone());
@@ -175,6 +179,7 @@ impl Timing {
             .collect();
         let (p50, p99, max) = quantiles_ms(self.ages_us.concat());
         RealtimeReport {
+            parent_wait_ms,
             plant_overruns: self.overruns,
             missed_ticks: self.missed.iter().sum(),
             late_commands: self.late.iter().sum(),
@@ -263,7 +268,8 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     let wall = t0.elapsed().as_secs_f64();
     bar.finish();
     side.stop(ticks + 1, live.infos())?;
-    let realtime_report = realtime.then(|| timing.report());
+    let parent_wait_ms = swarm.realtime.parent_wait_seconds(swarm.dt) * 1e3;
+    let realtime_report = realtime.then(|| timing.report(parent_wait_ms));
     if let Some(r) = &realtime_report {
         tracing::info!(
             missed = r.missed_ticks,
@@ -280,6 +286,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
         rejected_edits: std::mem::take(&mut live.rejected),
         faults: std::mem::take(&mut side.health.events),
         realtime: realtime_report,
+        placement: opts.placement.clone(),
     };
     Ok(rec.finish(&live.current, opts.mode, facts)?)
 }

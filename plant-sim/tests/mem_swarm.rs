@@ -64,6 +64,7 @@ fn fly(swarm: &Swarm, mode: Mode, out: &Path) -> plant_sim::Summary {
         mode,
         startup_timeout: Duration::from_secs(10),
         progress: false,
+        placement: None,
     };
     let summary = plant_sim::run::run_plant(swarm, hub.plant(), out, &opts).unwrap();
     for t in threads {

@@ -157,10 +157,14 @@ impl Procs {
         }
     }
 
-    /// SIGKILLs every process still running (a crash: nothing is cleaned up) and reaps it.
+    /// SIGKILLs every process still running (a crash: nothing is cleaned up) and reaps
+    /// them: all signals first, then the reaping, so that no process outlives another
+    /// long enough to notice it gone and exit cleanly.
     pub fn kill9_all(&mut self) {
         for (_, c) in self.children.iter_mut() {
             let _ = c.kill();
+        }
+        for (_, c) in self.children.iter_mut() {
             let _ = c.wait();
         }
         self.children.clear();

@@ -39,8 +39,10 @@ fn bench_reports_every_key_positive() {
         assert!(x.as_f64().is_some_and(|f| f > 0.0), "{what} = {x}");
     };
     for t in [
+        "iceoryx2_floor",
         "iceoryx2_spin",
         "iceoryx2_blocking",
+        "iceoryx2_latch",
         "shm_pingpong",
         "uds",
         "udp",
@@ -77,10 +79,16 @@ fn bench_reports_every_key_positive() {
             "realtime_missed_ticks",
             "realtime_late_commands",
             "realtime_plant_overruns",
+            "realtime_200hz_missed_ticks",
         ] {
             assert!(w[k].is_u64(), "swarm.{k} = {}", w[k]);
         }
         positive(&w["realtime_agent_ticks"], "swarm.realtime_agent_ticks");
+        positive(
+            &w["lockstep_context_switches_per_process_per_tick"],
+            "swarm.lockstep_context_switches_per_process_per_tick",
+        );
+        assert_eq!(w["placement"], "one core", "small swarms fly on one core");
         assert_eq!(w["trajectory_identical"], true);
     }
     let text = std::fs::read_to_string(&md).unwrap();
@@ -90,6 +98,8 @@ fn bench_reports_every_key_positive() {
         "## The swarm's tick",
         "shm_pingpong",
         "iceoryx2_spin",
+        "iceoryx2_floor",
+        "## Targets",
     ] {
         assert!(text.contains(section), "BENCHMARKS.md lacks {section}");
     }

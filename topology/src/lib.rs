@@ -11,7 +11,7 @@ pub mod math;
 
 pub use graph_file::{
     ConfigError, DeadFollower, Diagnostic, FaultPolicy, FollowerSpec, LeaderInput, Mode, Model,
-    Mu2, OddRatio, Protocol, SilentNeighbour, Swarm,
+    Mu2, OddRatio, ParentWait, Protocol, RealtimePolicy, SilentNeighbour, Swarm,
 };
 pub use math::graph::{Edge, Graph};
 

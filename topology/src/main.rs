@@ -178,6 +178,16 @@ fn check(swarm: &Swarm) -> ExitCode {
         "  faults: dead_follower {}, neighbour_timeout {} s, silent_neighbour {}, command_timeout {} s",
         f.dead_follower, f.neighbour_timeout, f.silent_neighbour, f.command_timeout
     );
+    let r = &swarm.realtime;
+    println!(
+        "  realtime: parent_wait {} ({} ms at dt = {} s)",
+        match r.parent_wait {
+            topology::ParentWait::Auto => "auto".to_string(),
+            topology::ParentWait::Fraction(x) => format!("{x}"),
+        },
+        r.parent_wait_seconds(swarm.dt) * 1e3,
+        swarm.dt
+    );
     println!("assumptions");
     println!(
         "  2 (gamma < Delta): {}",

@@ -78,10 +78,17 @@ pub trait MemberLink {
     fn open_child(&mut self, c: usize) -> Result<(), LinkError>;
     /// Stops delivering to child `c`.
     fn close_child(&mut self, c: usize);
-    /// A hint: this many messages (the own state and the live parents') complete a tick
-    /// in lockstep, so that a link may wake this member once per tick instead of once per
-    /// message. Links without such a mechanism ignore it.
-    fn expect_inputs(&mut self, _n: usize) {}
+    /// A hint: this many parents' messages complete a tick in lockstep (the own state
+    /// must wake the member anyway, since it publishes first), so that a link may wake the
+    /// member once for its state and once for its parents instead of once per message.
+    /// Links without such a mechanism ignore it.
+    fn expect_parents(&mut self, _n: usize) {}
+    /// A hint: whether every live parent's message of tick `k` has arrived, when the link
+    /// counts arrivals (None when it cannot tell). The protocol then skips looking at
+    /// parents it would only find empty.
+    fn parents_complete(&mut self, _k: u64) -> Option<bool> {
+        None
+    }
     /// Blocks until something may have arrived, or `deadline`.
     fn wait(&mut self, deadline: Instant) -> Result<(), LinkError>;
     /// What the link knows of `peer`'s process.
@@ -97,7 +104,7 @@ pub trait PlantLink {
     /// The next command, with the id of the agent whose channel it came on.
     fn recv_command(&mut self) -> Result<Option<(usize, CommandMsg)>, LinkError>;
     /// A hint: this many commands complete a tick in lockstep (see
-    /// [`MemberLink::expect_inputs`]).
+    /// [`MemberLink::expect_parents`]).
     fn expect_commands(&mut self, _n: usize) {}
     /// Blocks until something may have arrived, or `deadline`.
     fn wait(&mut self, deadline: Instant) -> Result<(), LinkError>;

@@ -136,9 +136,17 @@ pub struct Member<L: MemberLink> {
     /// the epoch of the leader input in force (None: the graph file's)
     leader_applied: Option<u32>,
     faults: FaultPolicy,
+    /// real time: how long to wait for the parents' messages of a tick, s
+    parent_wait: f64,
+    /// whether parents' messages should wake this member (lockstep, or real time with a
+    /// parent wait)
+    waits_for_parents: bool,
     opts: MemberOptions,
     /// when the last message went to the plant (heartbeats fill the silences)
     sent_to_plant: Instant,
+    /// the clock, read once per turn of the loop: a tick's bookkeeping needs no finer
+    /// time, and reading the clock is a good part of a tick's cost on a busy machine
+    now: Instant,
     /// the newest own state seen, for refusing forged far-future ticks
     newest: u64,
     /// messages refused, by reason
@@ -167,7 +175,7 @@ impl<L: MemberLink> Member<L> {
         for &c in &children {
             link.open_child(c)?;
         }
-        link.expect_inputs(1 + parents.len());
+        link.expect_parents(parents.len());
         Ok(Self {
             link,
             id,
@@ -181,8 +189,11 @@ impl<L: MemberLink> Member<L> {
             leader_epochs: Vec::new(),
             leader_applied: None,
             faults: swarm.faults,
+            parent_wait: swarm.realtime.parent_wait_seconds(swarm.dt),
+            waits_for_parents: true,
             opts,
             sent_to_plant: Instant::now(),
+            now: Instant::now(),
             newest: 0,
             rejected: Rejected::default(),
         })
@@ -193,13 +204,26 @@ impl<L: MemberLink> Member<L> {
         &self.link
     }
 
+    /// Tells the link how many parents' messages complete a tick: the live ones; none at
+    /// all (never ring for parents) while the member does not wait for them (real time
+    /// with no parent wait).
+    fn expect_parents(&mut self) {
+        let live = self.parents.iter().filter(|p| !p.lost).count();
+        let n = if self.waits_for_parents {
+            live
+        } else {
+            usize::MAX
+        };
+        self.link.expect_parents(n);
+    }
+
     fn refuse(&mut self, why: Reason) {
         self.rejected.add(why);
     }
 
     fn send(&mut self, msg: CommandMsg) -> Result<(), LinkError> {
         self.link.send_command(&msg)?;
-        self.sent_to_plant = Instant::now();
+        self.sent_to_plant = self.now;
         Ok(())
     }
 
@@ -301,7 +325,7 @@ impl<L: MemberLink> Member<L> {
                 // what a new parent sent before the epoch belongs to no tick used here:
                 // drain_parents refuses it as stale against the epoch's first tick
                 let mut p = Parent::new(j);
-                p.heard_at = Some(Instant::now());
+                p.heard_at = Some(self.now);
                 self.parents.push(p);
             }
         }
@@ -313,8 +337,7 @@ impl<L: MemberLink> Member<L> {
         }
         self.children = new_children;
         self.epoch = info.epoch;
-        let live = self.parents.iter().filter(|p| !p.lost).count();
-        self.link.expect_inputs(1 + live);
+        self.expect_parents();
         // the newest input up to this epoch: an epoch that did not change the input
         // brings none, and a rejoined leader may get one of an earlier epoch
         let leader = self
@@ -339,13 +362,20 @@ impl<L: MemberLink> Member<L> {
         let mut back = false;
         for pos in 0..self.parents.len() {
             let id = self.parents[pos].id;
+            let p = &self.parents[pos];
+            if let (Some(k), false, Some(m)) = (want, p.lost, p.slot) {
+                if m.tick >= k {
+                    // lockstep: this tick's message is here; a live parent sends no other
+                    continue;
+                }
+            }
             while let Some(m) = self.link.recv_parent(id)? {
                 if let Some(why) = check_envelope(m.layout, m.sender, id as u32) {
                     self.rejected.add(why);
                     continue;
                 }
                 if m.flags & FLAG_HEARTBEAT != 0 {
-                    self.parents[pos].heard_at = Some(Instant::now());
+                    self.parents[pos].heard_at = Some(self.now);
                     continue;
                 }
                 if !finite(&m.xbar) || !m.gamma.is_finite() {
@@ -382,12 +412,16 @@ impl<L: MemberLink> Member<L> {
                 }
                 p.slot = Some(m);
                 p.last = Some(m);
-                p.heard_at = Some(Instant::now());
+                p.heard_at = Some(self.now);
+                if want.is_some() {
+                    // lockstep: a parent sends one message a tick, and this is it; what
+                    // else it queued is for later ticks
+                    break;
+                }
             }
         }
         if back {
-            let live = self.parents.iter().filter(|p| !p.lost).count();
-            self.link.expect_inputs(1 + live);
+            self.expect_parents();
         }
         Ok(())
     }
@@ -409,8 +443,7 @@ impl<L: MemberLink> Member<L> {
             "neighbour {} {why}: {what}",
             member_name(p.id)
         );
-        let live = self.parents.iter().filter(|p| !p.lost).count();
-        self.link.expect_inputs(1 + live);
+        self.expect_parents();
     }
 
     /// Finds parents that are dead (the link says their process is gone) or silent past
@@ -462,7 +495,8 @@ impl<L: MemberLink> Member<L> {
         plant_heard: &mut Instant,
         since: Instant,
     ) -> Result<(), ProtocolError> {
-        let quiet = self.sent_to_plant.elapsed();
+        let now = self.now;
+        let quiet = now.saturating_duration_since(self.sent_to_plant);
         match started {
             None if quiet >= HELLO_EVERY => {
                 self.send(CommandMsg::signal(self.id, 0, FLAG_HELLO))?;
@@ -475,7 +509,7 @@ impl<L: MemberLink> Member<L> {
         if started.is_none() {
             // before the first state a plant that is not there yet looks just like one
             // that is gone: wait for it up to the start-up timeout
-            if since.elapsed() > self.opts.startup_timeout {
+            if now.saturating_duration_since(since) > self.opts.startup_timeout {
                 return Err(ProtocolError::PeerLost(format!(
                     "the plant never sent a state within {:.0} s: start plant-sim with the same graph file",
                     self.opts.startup_timeout.as_secs_f64()
@@ -483,15 +517,16 @@ impl<L: MemberLink> Member<L> {
             }
             return Ok(());
         }
-        if plant_heard.elapsed() > PLANT_QUIET {
+        let heard = now.saturating_duration_since(*plant_heard);
+        if heard > PLANT_QUIET {
             match self.link.peer(Peer::Plant) {
                 PeerView::Gone => {
                     return Err(ProtocolError::PeerLost(format!(
                         "the plant (plant-sim) is not running (waiting for tick {tick})"
                     )))
                 }
-                PeerView::Alive => *plant_heard = Instant::now(),
-                PeerView::Unknown if plant_heard.elapsed() > PLANT_TIMEOUT => {
+                PeerView::Alive => *plant_heard = now,
+                PeerView::Unknown if heard > PLANT_TIMEOUT => {
                     return Err(ProtocolError::PeerLost(format!(
                         "nothing from the plant for {:.0} s, not even a heartbeat (waiting for tick {tick})",
                         PLANT_TIMEOUT.as_secs_f64()
@@ -532,9 +567,10 @@ impl<L: MemberLink> Member<L> {
         let mut plant_heard = Instant::now();
         let mut commands = 0u64;
         loop {
+            self.now = Instant::now();
             self.drain_leader_epochs(ctl)?;
             while let Some(m) = self.next_state()? {
-                plant_heard = Instant::now();
+                plant_heard = self.now;
                 if m.flags & FLAG_STOP != 0 {
                     return Ok(commands);
                 }
@@ -568,17 +604,21 @@ impl<L: MemberLink> Member<L> {
                 state = Some(m.x);
                 started.get_or_insert_with(Instant::now);
             }
-            self.drain_parents(Some(expected), epoch_tick)?;
+            // while this tick's parents are not all in, looking at them finds them empty
+            // (the link rings when the last one comes)
+            if self.link.parents_complete(expected) != Some(false) {
+                self.drain_parents(Some(expected), epoch_tick)?;
+            }
             if let (Some(x), None) = (&state, published) {
                 let msg = ctl.publish(expected, x);
                 self.publish(msg)?;
-                published = Some(Instant::now());
+                published = Some(self.now);
             }
             if let Some(since) = published {
                 let k = expected;
                 let ready = |p: &Parent| p.lost || p.slot.is_some_and(|m| m.tick >= k);
                 if !self.parents.iter().all(ready) {
-                    let waited = since.elapsed();
+                    let waited = self.now.saturating_duration_since(since);
                     self.check_parents(|p| (!ready(p)).then_some(waited));
                 }
                 if self.parents.iter().all(ready) {
@@ -596,26 +636,41 @@ impl<L: MemberLink> Member<L> {
                     commands += 1;
                     expected += 1;
                     published = None;
-                    continue;
+                    // everything that came since the last wake-up has been looked at:
+                    // sleep until the next state rings (a state that came meanwhile rang
+                    // after that wake-up, so the sleep returns at once)
                 }
             }
-            self.link.wait(Instant::now() + WAIT_SLICE)?;
+            self.link.wait(self.now + WAIT_SLICE)?;
+            self.now = Instant::now();
             self.after_wait(started, expected, &mut plant_heard, since)?;
         }
     }
 
     /// Runs against the wall clock until the plant says stop: on every new own state
-    /// `x_i(k)` (the newest, when several queued up), publish to the children, then
-    /// command at once from the freshest message of each parent. Nobody waits for
-    /// anybody: a slow parent shows up as older data (`CommandMsg::age_us`), a slow member
-    /// as missed ticks at the plant. A parent that died, or is silent past
+    /// `x_i(k)` (the newest, when several queued up), publish to the children at once, then
+    /// command as soon as every live parent's message of tick k is in, or `[realtime]
+    /// parent_wait` after the state came, whichever is first, with the freshest message of
+    /// each parent.
+    /// Nobody waits longer: a slow parent shows up as older data (`CommandMsg::age_us`), a
+    /// slow member as missed ticks at the plant. A parent that died, or is silent past
     /// `neighbour_timeout`, is dropped or held by the policy until it is heard again.
+    ///
+    /// Why wait at all: SPEC.md's tick has every follower compute from its parents'
+    /// messages of the same tick. Acting on the state alone would use the previous tick's
+    /// data nearly always (every member is woken at once), a delay of a whole period
+    /// that the lockstep run does not have. The wait costs a second wake-up per member
+    /// per tick, which fast periods on small machines cannot afford (README, "Real
+    /// time"); `parent_wait = "auto"` waits only at periods of 2 ms and longer.
     pub fn run_realtime(
         &mut self,
         ctl: &mut (impl Controller + ?Sized),
     ) -> Result<u64, ProtocolError> {
         self.send(CommandMsg::signal(self.id, 0, FLAG_HELLO))?;
         let since = Instant::now();
+        let budget = Duration::from_secs_f64(self.parent_wait);
+        self.waits_for_parents = self.parent_wait > 0.0;
+        self.expect_parents();
         let mut started: Option<Instant> = None;
         let mut last_tick: Option<u64> = None;
         let mut epoch_tick = 0;
@@ -623,19 +678,22 @@ impl<L: MemberLink> Member<L> {
         let mut held: Vec<usize> = Vec::new();
         let mut commands: u64 = 0;
         let mut plant_heard = Instant::now();
+        // the state being answered, when it came, and when to stop waiting for parents
+        let mut pending: Option<(StateMsg, Instant)> = None;
         loop {
+            self.now = Instant::now();
             self.drain_leader_epochs(ctl)?;
             let mut newest: Option<StateMsg> = None;
             while let Some(m) = self.next_state()? {
-                plant_heard = Instant::now();
+                plant_heard = self.now;
                 if m.flags & FLAG_STOP != 0 {
                     return Ok(commands);
                 }
                 if m.flags & FLAG_HEARTBEAT != 0 {
                     continue;
                 }
-                if last_tick.is_some_and(|t| m.tick <= t)
-                    || newest.is_some_and(|n| m.tick <= n.tick)
+                let known = newest.or(pending.map(|p| p.0));
+                if last_tick.is_some_and(|t| m.tick <= t) || known.is_some_and(|n| m.tick <= n.tick)
                 {
                     self.refuse(Reason::StaleTick);
                     continue;
@@ -646,47 +704,64 @@ impl<L: MemberLink> Member<L> {
                 newest = Some(m);
                 started.get_or_insert_with(Instant::now);
             }
-            let arrived = Instant::now();
             if let Some(m) = newest {
+                // a newer state overtakes one still waiting for its parents: that tick is
+                // missed, the plant holds the previous command
                 self.newest = self.newest.max(m.tick);
                 self.note_epoch(&m.epoch)?;
                 if let Some((info, leader)) = self.switch_if_due(m.tick) {
                     epoch_tick = info.tick;
                     ctl.apply_epoch(&info, leader.as_ref());
                 }
+                let msg = ctl.publish(m.tick, &m.x);
+                self.publish(msg)?;
+                pending = Some((m, self.now));
             }
             self.drain_parents(None, epoch_tick)?;
             if let Some(t0) = started {
                 // a parent never heard counts as quiet since this member started
-                self.check_parents(|p| Some(p.heard_at.unwrap_or(t0).elapsed()));
-            }
-            if let Some(m) = newest {
-                let msg = ctl.publish(m.tick, &m.x);
-                self.publish(msg)?;
-                self.gather(false, &mut heard, &mut held);
-                let oldest = heard
-                    .iter()
-                    .filter(|h| !held.contains(&(h.sender as usize)))
-                    .map(|h| h.tick)
-                    .min()
-                    .unwrap_or(m.tick)
-                    .min(m.tick);
-                let gap = last_tick.map_or(1, |t| m.tick - t);
-                let mut cmd = ctl.command(&Tick {
-                    k: m.tick,
-                    x: &m.x,
-                    parents: &heard,
-                    held: &held,
-                    gap,
+                let now = self.now;
+                self.check_parents(|p| {
+                    Some(now.saturating_duration_since(p.heard_at.unwrap_or(t0)))
                 });
-                let age = (m.tick - oldest) as f64 * self.dt + arrived.elapsed().as_secs_f64();
-                cmd.age_us = (age * 1e6).min(f64::from(u32::MAX)) as u32;
-                self.send(cmd)?;
-                last_tick = Some(m.tick);
-                commands += 1;
-                continue;
             }
-            self.link.wait(Instant::now() + WAIT_SLICE)?;
+            if let Some((m, arrived)) = pending {
+                let k = m.tick;
+                let all_in = self
+                    .parents
+                    .iter()
+                    .all(|p| p.lost || p.slot.is_some_and(|s| s.tick >= k));
+                if all_in || self.now >= arrived + budget {
+                    self.gather(false, &mut heard, &mut held);
+                    let oldest = heard
+                        .iter()
+                        .filter(|h| !held.contains(&(h.sender as usize)))
+                        .map(|h| h.tick)
+                        .min()
+                        .unwrap_or(k)
+                        .min(k);
+                    let gap = last_tick.map_or(1, |t| k - t);
+                    let mut cmd = ctl.command(&Tick {
+                        k,
+                        x: &m.x,
+                        parents: &heard,
+                        held: &held,
+                        gap,
+                    });
+                    let age = (k - oldest) as f64 * self.dt + arrived.elapsed().as_secs_f64();
+                    cmd.age_us = (age * 1e6).min(f64::from(u32::MAX)) as u32;
+                    self.send(cmd)?;
+                    last_tick = Some(k);
+                    commands += 1;
+                    pending = None;
+                }
+            }
+            let until = match pending {
+                Some((_, arrived)) => (arrived + budget).min(self.now + WAIT_SLICE),
+                None => self.now + WAIT_SLICE,
+            };
+            self.link.wait(until)?;
+            self.now = Instant::now();
             self.after_wait(started, last_tick.unwrap_or(0), &mut plant_heard, since)?;
         }
     }

@@ -235,6 +235,14 @@ impl<L: PlantLink> PlantSide<L> {
                     Some(Arrival::Command(m)) if m.tick == k => {
                         out[i] = Some(m);
                         self.heard(i, k)?;
+                        if expect
+                            .iter()
+                            .zip(out.iter())
+                            .all(|(e, o)| !e || o.is_some())
+                        {
+                            // the tick is complete: no need to look at every channel again
+                            return Ok(());
+                        }
                     }
                     Some(Arrival::Command(m)) => {
                         // a stopped process that continues sends its old command first:
@@ -318,13 +326,7 @@ impl<L: PlantLink> PlantSide<L> {
                 std::thread::sleep(deadline - now);
                 break;
             }
-            let left = deadline - now;
-            // a blocking wait's timeout is coarse; wake a little early and poll the rest
-            if left > Duration::from_micros(200) {
-                self.link.wait(deadline - Duration::from_micros(150))?;
-            } else {
-                std::hint::spin_loop();
-            }
+            self.link.wait(deadline)?;
         }
         let after = Instant::now();
         if after - self.last_check < CHECK_EVERY {

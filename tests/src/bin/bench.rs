@@ -199,24 +199,71 @@ fn hist() -> Histogram<u64> {
 // ---------------------------------------------------------------------------------------
 // iceoryx2 ping-pong
 
+/// How an iceoryx2 hop is sent and waited for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Flavor {
+    /// the swarm's settings (its config, 4-sample buffers, loan and send), busy-polling
+    Spin,
+    /// the same, then an iceoryx2 event notification the receiver blocks on
+    Blocking,
+    /// the same, then a ring of the receiver's bell in a latch (crate link-iceoryx2), on
+    /// which the receiver sleeps: how the swarm's processes wait
+    Latch,
+    /// iceoryx2's own publish-subscribe benchmark: its default config, one publisher,
+    /// history 0, buffer 1, safe overflow, loan and send, busy-polling
+    Floor,
+}
+
+impl Flavor {
+    fn name(self) -> &'static str {
+        match self {
+            Flavor::Spin => "iceoryx2_spin",
+            Flavor::Blocking => "iceoryx2_blocking",
+            Flavor::Latch => "iceoryx2_latch",
+            Flavor::Floor => "iceoryx2_floor",
+        }
+    }
+
+    fn of(name: &str) -> Option<Self> {
+        [Flavor::Spin, Flavor::Blocking, Flavor::Latch, Flavor::Floor]
+            .into_iter()
+            .find(|f| f.name() == name)
+    }
+}
+
 struct IoxPort {
     node: Node<ipc::Service>,
+    flavor: Flavor,
     tx: iceoryx2::port::publisher::Publisher<ipc::Service, Msg, ()>,
     rx: iceoryx2::port::subscriber::Subscriber<ipc::Service, Msg, ()>,
     notify: iceoryx2::port::notifier::Notifier<ipc::Service>,
     listen: iceoryx2::port::listener::Listener<ipc::Service>,
+    /// the latch of the pair (slot 0: ping, 1: pong) and this side's slot
+    latch: Option<(iox::latch::Latch, usize)>,
+    seen: std::cell::Cell<u32>,
     _keep: Vec<Box<dyn std::any::Any>>,
 }
 
-fn iox_port(name: &str, me: &str, other: &str) -> Result<IoxPort> {
-    let config = iox::config(name)?;
+fn iox_port(name: &str, me: &str, other: &str, flavor: Flavor) -> Result<IoxPort> {
+    let mut config = iox::config(name)?;
+    let buffer = if flavor == Flavor::Floor {
+        // iceoryx2's own defaults, the swarm's prefix aside
+        config.defaults.publish_subscribe = iceoryx2::config::Config::default()
+            .defaults
+            .publish_subscribe;
+        1
+    } else {
+        4
+    };
     let node = iox::node(&config, me)?;
     let pubsub = |dir: &str| -> Result<_> {
         node.service_builder(&ServiceName::new(&format!("bench/{dir}"))?)
             .publish_subscribe::<Msg>()
             .max_publishers(1)
             .max_subscribers(1)
-            .subscriber_max_buffer_size(4)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .subscriber_max_buffer_size(buffer)
             .open_or_create()
             .map_err(|e| anyhow::anyhow!("{e:?}"))
     };
@@ -242,6 +289,7 @@ fn iox_port(name: &str, me: &str, other: &str) -> Result<IoxPort> {
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let rx = in_s
         .subscriber_builder()
+        .buffer_size(buffer)
         .create()
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let notify = out_e
@@ -252,12 +300,36 @@ fn iox_port(name: &str, me: &str, other: &str) -> Result<IoxPort> {
         .listener_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let latch = if flavor == Flavor::Latch {
+        let slot = usize::from(me == "pong");
+        let l = if slot == 0 {
+            iox::latch::Latch::create(name, 0)?
+        } else {
+            let start = Instant::now();
+            loop {
+                if let Some(l) = iox::latch::Latch::open(name, 0) {
+                    break l;
+                }
+                if start.elapsed() > Duration::from_secs(10) {
+                    bail!("no latch from the ping side");
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        };
+        Some((l, slot))
+    } else {
+        None
+    };
+    let seen = std::cell::Cell::new(latch.as_ref().map_or(0, |(l, s)| l.bell(*s)));
     Ok(IoxPort {
         node,
+        flavor,
         tx,
         rx,
         notify,
         listen,
+        latch,
+        seen,
         _keep: vec![
             Box::new(out_s),
             Box::new(in_s),
@@ -268,72 +340,95 @@ fn iox_port(name: &str, me: &str, other: &str) -> Result<IoxPort> {
 }
 
 impl IoxPort {
-    fn send(&self, m: Msg, blocking: bool) -> Result<()> {
-        self.tx.send_copy(m).map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        if blocking {
-            self.notify.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    fn send(&self, m: Msg) -> Result<()> {
+        // loan, write in place, send: what the swarm's link does too (a copy through the
+        // stack, `send_copy`, measured 10 % slower on this hop)
+        {
+            let sample = self
+                .tx
+                .loan_uninit()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            sample
+                .write_payload(m)
+                .send()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        }
+        match (self.flavor, &self.latch) {
+            (Flavor::Blocking, _) => {
+                self.notify.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            }
+            (Flavor::Latch, Some((l, slot))) => l.ring(1 - slot),
+            _ => {}
         }
         Ok(())
     }
 
-    /// The next message, waiting up to `timeout`.
-    fn recv(&self, blocking: bool, timeout: Duration) -> Result<Option<Msg>> {
+    /// The next message, waiting up to `timeout`. The clock is read only every 1024
+    /// polls: a busy-poll that reads it every time measures the clock, not the hop.
+    fn recv(&self, timeout: Duration) -> Result<Option<Msg>> {
         let deadline = Instant::now() + timeout;
+        let mut polls = 0u32;
         loop {
             if let Some(s) = self.rx.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
                 return Ok(Some(*s.payload()));
             }
-            if Instant::now() > deadline {
-                return Ok(None);
-            }
-            if blocking {
-                self.listen
-                    .timed_wait(|_| {}, Duration::from_millis(10))
-                    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            } else {
-                std::hint::spin_loop();
+            polls = polls.wrapping_add(1);
+            match (self.flavor, &self.latch) {
+                (Flavor::Blocking, _) => {
+                    if Instant::now() > deadline {
+                        return Ok(None);
+                    }
+                    self.listen
+                        .timed_wait(|_| {}, Duration::from_millis(10))
+                        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+                }
+                (Flavor::Latch, Some((l, slot))) => {
+                    if Instant::now() > deadline {
+                        return Ok(None);
+                    }
+                    self.seen
+                        .set(l.sleep(*slot, self.seen.get(), Duration::from_millis(10)));
+                }
+                _ => {
+                    if polls.is_multiple_of(1024) && Instant::now() > deadline {
+                        return Ok(None);
+                    }
+                    std::hint::spin_loop();
+                }
             }
         }
     }
 }
 
-fn iox_pingpong(blocking: bool, warmup: usize, samples: usize) -> Result<Histogram<u64>> {
-    let name = format!(
-        "bench-{}-{}",
-        std::process::id(),
-        if blocking { "b" } else { "s" }
-    );
-    let port = iox_port(&name, "ping", "pong")?;
-    let transport = if blocking {
-        "iceoryx2_blocking"
-    } else {
-        "iceoryx2_spin"
-    };
+fn iox_pingpong(flavor: Flavor, warmup: usize, samples: usize) -> Result<Histogram<u64>> {
+    let name = format!("bench-{}-{}", std::process::id(), flavor.name());
+    let name = name.replace('_', "-");
+    let port = iox_port(&name, "ping", "pong", flavor)?;
     let mut child = Guard(vec![spawn_self(&[
         "echo".into(),
         "--transport".into(),
-        transport.into(),
+        flavor.name().into(),
         "--name".into(),
         name.clone(),
     ])?]);
     // handshake: ping until the echo answers (its subscriber may not exist yet)
     let start = Instant::now();
     loop {
-        port.send(msg(u64::MAX), blocking)?;
-        if port.recv(blocking, Duration::from_millis(20))?.is_some() {
+        port.send(msg(u64::MAX))?;
+        if port.recv(Duration::from_millis(20))?.is_some() {
             break;
         }
         if start.elapsed() > Duration::from_secs(10) {
             bail!("the echo process never answered");
         }
     }
-    while port.recv(false, Duration::ZERO)?.is_some() {}
+    while port.recv(Duration::ZERO)?.is_some() {}
     let mut h = hist();
     for i in 0..warmup + samples {
         let t0 = Instant::now();
-        port.send(msg(i as u64), blocking)?;
+        port.send(msg(i as u64))?;
         loop {
-            match port.recv(blocking, Duration::from_secs(5))? {
+            match port.recv(Duration::from_secs(5))? {
                 Some(m) if m.0.tick == i as u64 => break,
                 Some(_) => continue,
                 None => bail!("lost message {i}"),
@@ -343,23 +438,26 @@ fn iox_pingpong(blocking: bool, warmup: usize, samples: usize) -> Result<Histogr
             h.record((t0.elapsed().as_nanos() as u64 / 2).max(1))?;
         }
     }
-    port.send(msg(u64::MAX - 1), blocking)?;
+    port.send(msg(u64::MAX - 1))?;
     // the echo exits on the stop message; only then is nothing of this pair alive
     child.0[0].wait()?;
+    if let Some((l, _)) = &port.latch {
+        l.remove();
+    }
     drop(port);
     let _ = iox::release_swarm(&iox::config(&name)?);
     Ok(h)
 }
 
-fn iox_echo(name: &str, blocking: bool) -> Result<()> {
-    let port = iox_port(name, "pong", "ping")?;
+fn iox_echo(name: &str, flavor: Flavor) -> Result<()> {
+    let port = iox_port(name, "pong", "ping", flavor)?;
     loop {
         terminated(&port.node)?;
-        if let Some(m) = port.recv(blocking, Duration::from_millis(100))? {
+        if let Some(m) = port.recv(Duration::from_millis(100))? {
             if m.0.tick == u64::MAX - 1 {
                 return Ok(());
             }
-            port.send(m, blocking)?;
+            port.send(m)?;
         }
     }
 }
@@ -728,6 +826,23 @@ fn fanout_sub(name: &str, k: usize, out: &Path) -> Result<()> {
 // ---------------------------------------------------------------------------------------
 // the swarm's tick: lockstep processes against the in-process reference
 
+/// Runs `graph` in process into `out` and returns its summary.
+fn in_process(graph: &Path, out: &Path) -> Result<Value> {
+    let st = Command::new(swarm_tests::bin("plant-sim"))
+        .arg("in-process")
+        .arg(graph)
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null())
+        .status()?;
+    if !st.success() {
+        bail!("in-process run of {} failed", graph.display());
+    }
+    Ok(serde_json::from_str(&std::fs::read_to_string(
+        out.join("summary.json"),
+    )?)?)
+}
+
 fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
     let name = format!("bench-{}-n{n}", std::process::id());
     let mut g = RandomSwarm::new(&name, n, 42 + n as u64, Protocol::Adaptive);
@@ -735,29 +850,30 @@ fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
     let graph = dir.join(format!("{name}.toml"));
     std::fs::write(&graph, g.to_toml())?;
     let ip = dir.join(format!("ip-{n}"));
-    let st = Command::new(swarm_tests::bin("plant-sim"))
-        .arg("in-process")
-        .arg(&graph)
-        .arg("--out")
-        .arg(&ip)
-        .stdout(Stdio::null())
-        .status()?;
-    if !st.success() {
-        bail!("in-process run of N = {n} failed");
-    }
-    let ip_s: Value = serde_json::from_str(&std::fs::read_to_string(ip.join("summary.json"))?)?;
+    let ip_s = in_process(&graph, &ip)?;
     let ls = dir.join(format!("ls-{n}"));
-    let ctxt_before = context_switches();
-    run_processes(&graph, &ls, false)?;
-    let ctxt = context_switches().saturating_sub(ctxt_before);
+    let ctxt = run_processes(&graph, &ls, false)?;
     let ls_s: Value = serde_json::from_str(&std::fs::read_to_string(ls.join("summary.json"))?)?;
     let same =
         std::fs::read(ip.join("trajectory.csv"))? == std::fs::read(ls.join("trajectory.csv"))?;
-    // the same graph against the wall clock at 1 kHz
+    let ticks = ls_s["ticks"].as_f64().unwrap_or(1.0);
+    // the same graph against the wall clock at 1 kHz, and at 200 Hz (dt = 5 ms) next to
+    // its own in-process reference
     let rt = dir.join(format!("rt-{n}"));
     run_processes(&graph, &rt, true)?;
     let rt_s: Value = serde_json::from_str(&std::fs::read_to_string(rt.join("summary.json"))?)?;
     let r = &rt_s["realtime"];
+    let graph200 = dir.join(format!("{name}-200.toml"));
+    std::fs::write(&graph200, g.to_toml().replace("dt = 0.001", "dt = 0.005"))?;
+    let ip200 = in_process(&graph200, &dir.join(format!("ip200-{n}")))?;
+    let rt200 = dir.join(format!("rt200-{n}"));
+    run_processes(&graph200, &rt200, true)?;
+    let rt200_s: Value =
+        serde_json::from_str(&std::fs::read_to_string(rt200.join("summary.json"))?)?;
+    let r200 = &rt200_s["realtime"];
+    let one_core = ls_s["placement"]["plant"]
+        .as_array()
+        .is_some_and(|c| c.len() == 1);
     Ok(json!({
         "n": n,
         "ticks": ls_s["ticks"],
@@ -767,8 +883,10 @@ fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
         "tick_p99_us": ls_s["tick_wall_us"]["p99"],
         "realtime_factor": ls_s["ticks_per_second"].as_f64().unwrap_or(0.0) * g_dt(),
         "trajectory_identical": same,
-        // machine-wide context switches during the lockstep run (start-up included), per tick
-        "lockstep_context_switches_per_tick": ctxt as f64 / ls_s["ticks"].as_f64().unwrap_or(1.0),
+        "placement": if one_core { "one core" } else { "all cores" },
+        // machine-wide context switches from "every agent joined" to the plant's exit
+        "lockstep_context_switches_per_tick": ctxt as f64 / ticks,
+        "lockstep_context_switches_per_process_per_tick": ctxt as f64 / ticks / (n as f64 + 2.0),
         "realtime_missed_ticks": r["missed_ticks"],
         "realtime_agent_ticks": (n as u64 + 1) * (rt_s["ticks"].as_u64().unwrap_or(0) + 1),
         "realtime_late_commands": r["late_commands"],
@@ -776,16 +894,48 @@ fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
         "realtime_age_ms_p50": r["age_ms_p50"],
         "realtime_age_ms_p99": r["age_ms_p99"],
         "realtime_age_ms_max": r["age_ms_max"],
+        "realtime_final_max_error": rt_s["final_max_error"],
+        "in_process_final_max_error": ip_s["final_max_error"],
+        "realtime_200hz_missed_ticks": r200["missed_ticks"],
+        "realtime_200hz_agent_ticks": (n as u64 + 1) * (rt200_s["ticks"].as_u64().unwrap_or(0) + 1),
+        "realtime_200hz_age_ms_p50": r200["age_ms_p50"],
+        "realtime_200hz_age_ms_p99": r200["age_ms_p99"],
+        "realtime_200hz_final_max_error": rt200_s["final_max_error"],
+        "in_process_200hz_final_max_error": ip200["final_max_error"],
     }))
 }
 
 /// Runs plant-sim, the leader and every agent of `graph` into `out` and waits for all;
 /// the guard stops and reaps them and frees the swarm's shared memory whatever happens.
-fn run_processes(graph: &Path, out: &Path, realtime: bool) -> Result<()> {
+/// Returns the machine's context switches from the moment every agent had joined (the
+/// plant's log says so; start-up is no part of a tick) to the plant's exit.
+fn run_processes(graph: &Path, out: &Path, realtime: bool) -> Result<u64> {
     let extra: &[&str] = if realtime { &["--realtime"] } else { &[] };
     let mut procs = Procs::new(graph);
     spawn_swarm_with(&mut procs, graph, out, extra);
-    for (label, s) in procs.wait_all(Duration::from_secs(3600)) {
+    let log = out.join("plant-sim.log");
+    let started = Instant::now();
+    let mut before = None;
+    while before.is_none() && procs.running("plant-sim") {
+        if std::fs::read_to_string(&log).is_ok_and(|t| t.contains("every agent joined")) {
+            before = Some(context_switches());
+        } else if started.elapsed() > Duration::from_secs(600) {
+            bail!("{} never started", graph.display());
+        } else {
+            // polling a log file: a benchmark's bookkeeping, no part of what it measures
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    let status = procs.wait("plant-sim", Duration::from_secs(3600));
+    let after = context_switches();
+    if !status.success() {
+        bail!(
+            "plant-sim of {} failed ({status}); logs in {}",
+            graph.display(),
+            out.display()
+        );
+    }
+    for (label, s) in procs.wait_all(Duration::from_secs(60)) {
         if !s.success() {
             bail!(
                 "{label} of {} failed ({s}); logs in {}",
@@ -794,7 +944,7 @@ fn run_processes(graph: &Path, out: &Path, realtime: bool) -> Result<()> {
             );
         }
     }
-    Ok(())
+    Ok(after.saturating_sub(before.unwrap_or(after)))
 }
 
 /// Context switches of the whole machine so far (`ctxt` of /proc/stat).
@@ -834,51 +984,85 @@ fn us(v: &Value) -> String {
         .map_or("-".into(), |x| format!("{:.2}", x / 1000.0))
 }
 
-/// The issue's targets, each met or missed as this run measured it.
+/// The row of swarm size `n`, if it was run.
+fn row(r: &Value, n: u64) -> Option<&Value> {
+    r["swarm"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .find(|w| w["n"].as_u64() == Some(n))
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+/// The targets of issue "The tick at the limit", each met or missed as this run measured it.
 fn targets(r: &Value) -> String {
-    let p50 = |t: &str| r["one_hop"][t]["p50_ns"].as_f64().unwrap_or(f64::NAN);
-    let row = |n: u64| {
-        r["swarm"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .find(|w| w["n"].as_u64() == Some(n))
-            .and_then(|w| w["realtime_factor"].as_f64())
-    };
+    let p50 = |t: &str| f(&r["one_hop"][t]["p50_ns"]);
     let verdict = |ok: bool| if ok { "met" } else { "missed" };
-    let spin = p50("iceoryx2_spin") / p50("shm_pingpong");
     let mut s = String::from("\n## Targets\n\n| target | measured | |\n|---|---|---|\n");
+    let mut line = |what: &str, n: u64, get: &dyn Fn(&Value) -> (String, bool)| match row(r, n) {
+        Some(w) => {
+            let (m, ok) = get(w);
+            s.push_str(&format!("| {what} | {m} | {} |\n", verdict(ok)));
+        }
+        None => s.push_str(&format!("| {what} | not run | |\n")),
+    };
+    line(
+        "lockstep, N = 4, at least 30x real time (dt = 1 ms)",
+        4,
+        &|w| {
+            let x = f(&w["realtime_factor"]);
+            (format!("{x:.1}x"), x >= 30.0)
+        },
+    );
+    line("lockstep, N = 128, at least 1x real time", 128, &|w| {
+        let x = f(&w["realtime_factor"]);
+        (format!("{x:.2}x"), x >= 1.0)
+    });
+    line(
+        "context switches per process per tick, N = 128, at most 2",
+        128,
+        &|w| {
+            let x = f(&w["lockstep_context_switches_per_process_per_tick"]);
+            (format!("{x:.2}"), x <= 2.0)
+        },
+    );
+    line(
+        "real time 200 Hz, N = 64: no missed agent-tick, converges as in lockstep",
+        64,
+        &|w| {
+            let m = f(&w["realtime_200hz_missed_ticks"]);
+            let t = f(&w["realtime_200hz_agent_ticks"]);
+            let (e, e0) = (
+                f(&w["realtime_200hz_final_max_error"]),
+                f(&w["in_process_200hz_final_max_error"]),
+            );
+            (
+                format!(
+                    "{m:.0} missed ({:.2} %), final error {e:.3} against {e0:.3} in-process",
+                    100.0 * m / t
+                ),
+                m == 0.0 && (e - e0).abs() <= 0.1 * e0.max(0.01),
+            )
+        },
+    );
+    for (n, cap) in [(64, 1.0), (128, 5.0)] {
+        line(
+            &format!("real time 1 kHz, N = {n}: at most {cap} % missed agent-ticks"),
+            n,
+            &|w| {
+                let pct = 100.0 * f(&w["realtime_missed_ticks"]) / f(&w["realtime_agent_ticks"]);
+                (format!("{pct:.2} %"), pct <= cap)
+            },
+        );
+    }
+    let ratio = p50("iceoryx2_spin") / p50("iceoryx2_floor");
     s.push_str(&format!(
-        "| one-hop p50 within 2x of the raw ping-pong (spin) | {spin:.2}x | {} |\n",
-        verdict(spin <= 2.0)
+        "| iceoryx2 spin hop / iceoryx2_floor, p50, at most 1.1x | {ratio:.2}x | {} |\n",
+        verdict(ratio <= 1.1)
     ));
-    match row(4) {
-        Some(f) => s.push_str(&format!(
-            "| the 5-agent case in lockstep at least 20x faster than real time | {f:.1}x | {} |\n",
-            verdict(f >= 20.0)
-        )),
-        None => s.push_str(
-            "| the 5-agent case in lockstep at least 20x faster than real time | not run | |\n",
-        ),
-    }
-    match row(64) {
-        Some(f) => s.push_str(&format!(
-            "| 64 followers in lockstep at least real time | {f:.2}x | {} |\n",
-            verdict(f >= 1.0)
-        )),
-        None => s.push_str("| 64 followers in lockstep at least real time | not run | |\n"),
-    }
-    s.push_str("\nThe lockstep targets are missed by the wake-up chain described above: with blocking waits\n");
-    s.push_str("each tick costs a few cross-process wake-ups per agent (context switches / tick), and one\n");
-    s.push_str("wake-up across cores costs about the iceoryx2_blocking one-hop latency on this machine, so the\n");
-    s.push_str("tick cannot be shorter than their chain; batching the plant's wake-ups or spinning on spare\n");
-    s.push_str("cores (`--spin`) would shorten it, the latter at the price of a burnt core per process. The\n");
-    s.push_str("spin-mode gap to the raw cache-line exchange lies in iceoryx2's publish and receive path (both\n");
-    s.push_str("sides otherwise busy-poll alike). `perf record -g -- target/release/bench --samples 300000 ...`\n");
-    s.push_str("puts the user-space time of that phase in `Subscriber::receive` (the polling loop) and in the\n");
-    s.push_str("publisher's `retrieve_returned_chunks`, which every send runs to take back released samples:\n");
-    s.push_str("each iceoryx2 message moves more cache lines between the cores (queue indices, the sample, the\n");
-    s.push_str("returned-sample queue) than the raw exchange's two.\n");
     s
 }
 
@@ -900,11 +1084,21 @@ fn markdown(r: &Value, command: &str) -> String {
         "## One hop, one-way latency (half a ping-pong round trip, 72-byte neighbour message)\n\n",
     );
     s.push_str("Ping pinned to CPU 0, echo to CPU 1, for every transport alike.\n\n");
+    s.push_str("- `shm_pingpong`: two cache lines of raw shared memory, busy-polled: the physical floor.\n");
+    s.push_str("- `iceoryx2_floor`: iceoryx2's own publish-subscribe benchmark settings (its default config,\n  one publisher, history 0, buffer 1, safe overflow, loan and send), busy-polled.\n");
+    s.push_str("- `iceoryx2_spin`: the swarm's services (its config, 4-sample buffers, loan and send), busy-polled.\n");
+    s.push_str("- `iceoryx2_blocking`: the same, then an iceoryx2 event notification the receiver blocks on.\n");
+    s.push_str("- `iceoryx2_latch`: the same, then a ring of the receiver's bell in the swarm's latch, on which\n  it sleeps: how the swarm's processes wait.\n");
+    s.push_str(
+        "- `uds`, `udp`: a Unix datagram socket and UDP on loopback, blocking in `recv`.\n\n",
+    );
     s.push_str("| transport | p50 us | p90 us | p99 us | p99.9 us | max us | samples |\n|---|---|---|---|---|---|---|\n");
     for t in [
         "shm_pingpong",
+        "iceoryx2_floor",
         "iceoryx2_spin",
         "iceoryx2_blocking",
+        "iceoryx2_latch",
         "uds",
         "udp",
     ] {
@@ -920,72 +1114,72 @@ fn markdown(r: &Value, command: &str) -> String {
         ));
     }
     let ratio = |a: &str, b: &str| {
-        let x = r["one_hop"][a]["p50_ns"].as_f64().unwrap_or(f64::NAN);
-        let y = r["one_hop"][b]["p50_ns"].as_f64().unwrap_or(f64::NAN);
+        let x = f(&r["one_hop"][a]["p50_ns"]);
+        let y = f(&r["one_hop"][b]["p50_ns"]);
         format!("{:.2}", x / y)
     };
     s.push_str(&format!(
-        "\nRatios of p50: iceoryx2_spin / shm_pingpong = {} (target: within 2x), iceoryx2_blocking / shm_pingpong = {}, uds / iceoryx2_blocking = {}, udp / iceoryx2_blocking = {}, uds / iceoryx2_spin = {}, udp / iceoryx2_spin = {}.\n\n",
+        "\nRatios of p50: iceoryx2_spin / iceoryx2_floor = {}, iceoryx2_floor / shm_pingpong = {}, iceoryx2_spin / shm_pingpong = {}, iceoryx2_latch / iceoryx2_blocking = {}, uds / iceoryx2_blocking = {}, udp / iceoryx2_blocking = {}.\n\n",
+        ratio("iceoryx2_spin", "iceoryx2_floor"),
+        ratio("iceoryx2_floor", "shm_pingpong"),
         ratio("iceoryx2_spin", "shm_pingpong"),
-        ratio("iceoryx2_blocking", "shm_pingpong"),
+        ratio("iceoryx2_latch", "iceoryx2_blocking"),
         ratio("uds", "iceoryx2_blocking"),
         ratio("udp", "iceoryx2_blocking"),
-        ratio("uds", "iceoryx2_spin"),
-        ratio("udp", "iceoryx2_spin"),
     ));
-    s.push_str("The sockets block in `recv`, so the fair comparison for them is iceoryx2_blocking (publish, then\nnotify an event the receiver blocks on); iceoryx2_spin busy-polls like the raw shared-memory limit.\n\n");
     s.push_str("## Fan-out: the leader's message to K subscribers (one-way, blocking, paced at 1 kHz)\n\n| K | p50 us | p99 us | samples |\n|---|---|---|---|\n");
-    for f in r["fanout"].as_array().into_iter().flatten() {
+    for w in r["fanout"].as_array().into_iter().flatten() {
         s.push_str(&format!(
             "| {} | {} | {} | {} |\n",
-            f["k"],
-            us(&f["p50_ns"]),
-            us(&f["p99_ns"]),
-            f["samples"]
+            w["k"],
+            us(&w["p50_ns"]),
+            us(&w["p99_ns"]),
+            w["samples"]
         ));
     }
     s.push_str("\nWith K subscriber processes on 2 cores the later subscribers wait for a core: the tail grows with K/cores.\n\n");
     s.push_str("## The swarm's tick: lockstep processes vs the in-process reference (random directed graphs, adaptive protocol, dt = 1 ms)\n\n");
-    s.push_str("| N | ticks | lockstep ticks/s | x real time | tick p50 us | tick p99 us | context switches / tick | in-process ticks/s | in-process / lockstep | trajectory identical |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| N | placement | ticks | lockstep ticks/s | x real time | tick p50 us | tick p99 us | context switches / tick | per process | in-process ticks/s | in-process / lockstep | trajectory identical |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for w in r["swarm"].as_array().into_iter().flatten() {
-        let l = w["lockstep_ticks_per_s"].as_f64().unwrap_or(f64::NAN);
-        let i = w["in_process_ticks_per_s"].as_f64().unwrap_or(f64::NAN);
+        let l = f(&w["lockstep_ticks_per_s"]);
+        let i = f(&w["in_process_ticks_per_s"]);
         s.push_str(&format!(
-            "| {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {:.0} | {:.0} | {} |\n",
+            "| {} | {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {:.2} | {:.0} | {:.0} | {} |\n",
             w["n"],
+            w["placement"].as_str().unwrap_or("?"),
             w["ticks"],
             l,
-            w["realtime_factor"].as_f64().unwrap_or(0.0),
-            w["tick_p50_us"].as_f64().unwrap_or(f64::NAN),
-            w["tick_p99_us"].as_f64().unwrap_or(f64::NAN),
-            w["lockstep_context_switches_per_tick"]
-                .as_f64()
-                .unwrap_or(f64::NAN),
+            f(&w["realtime_factor"]),
+            f(&w["tick_p50_us"]),
+            f(&w["tick_p99_us"]),
+            f(&w["lockstep_context_switches_per_tick"]),
+            f(&w["lockstep_context_switches_per_process_per_tick"]),
             i,
             i / l,
             w["trajectory_identical"]
         ));
     }
-    s.push_str("\nN = 4 is the size of the paper's cases (a leader and four followers, 5 processes and the plant).\n");
-    s.push_str("\nWhere the time goes: a lockstep tick is a chain of wake-ups (the plant wakes every agent, each\nagent wakes its children and the plant), so its cost is the context switches per tick above times\nthe cost of one cross-process wake-up (compare iceoryx2_blocking in the one-hop table); on 2 cores\nthe agents also queue for a core. The in-process reference does the same arithmetic without any of\nit, which is the in-process / lockstep ratio. `perf stat -a -e context-switches` over a run shows\nthe same count.\n");
+    s.push_str("\nN = 4 is the size of the paper's cases (a leader and four followers, 5 processes and the plant).\nPlacement is `swarm.sh`'s default (`--cpus auto`): one core up to 24 followers, every core above.\nContext switches are the machine's, from the moment every agent joined to the plant's exit.\n");
     s.push_str(&targets(r));
-    s.push_str("\n## The same graphs in real time at 1 kHz\n\n");
-    s.push_str("A missed tick is an agent-tick whose command was not at the plant by the tick's deadline (the\nprevious command was held); the age is that of the oldest neighbour message behind a command.\n\n");
-    s.push_str("| N | agent-ticks | missed ticks | missed % | late commands | plant overruns | age p50 ms | age p99 ms | age max ms |\n|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("\n## The same graphs in real time\n\n");
+    s.push_str("A missed tick is an agent-tick whose command was not at the plant by the tick's deadline (the\nprevious command was held); the age is that of the oldest neighbour message behind a command, in\nms with microsecond resolution. At 1 kHz followers act on the freshest data (`[realtime]\nparent_wait = \"auto\"` waits only at periods of 2 ms and longer); at 200 Hz they wait up to half a\nperiod for their parents' messages of the tick, as lockstep does, and the final error is next to\nthe in-process run of the same graph at that period.\n\n");
+    s.push_str("| N | 1 kHz agent-ticks | missed | missed % | late | plant overruns | age p50 ms | age p99 ms | age max ms | 200 Hz missed % | 200 Hz age p50 ms | 200 Hz final error | in-process final error |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for w in r["swarm"].as_array().into_iter().flatten() {
-        let missed = w["realtime_missed_ticks"].as_f64().unwrap_or(f64::NAN);
-        let total = w["realtime_agent_ticks"].as_f64().unwrap_or(f64::NAN);
         s.push_str(&format!(
-            "| {} | {} | {} | {:.2} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {:.2} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.3} | {:.4} | {:.4} |\n",
             w["n"],
             w["realtime_agent_ticks"],
             w["realtime_missed_ticks"],
-            100.0 * missed / total,
+            100.0 * f(&w["realtime_missed_ticks"]) / f(&w["realtime_agent_ticks"]),
             w["realtime_late_commands"],
             w["realtime_plant_overruns"],
-            w["realtime_age_ms_p50"],
-            w["realtime_age_ms_p99"],
-            w["realtime_age_ms_max"]
+            f(&w["realtime_age_ms_p50"]),
+            f(&w["realtime_age_ms_p99"]),
+            f(&w["realtime_age_ms_max"]),
+            100.0 * f(&w["realtime_200hz_missed_ticks"]) / f(&w["realtime_200hz_agent_ticks"]),
+            f(&w["realtime_200hz_age_ms_p50"]),
+            f(&w["realtime_200hz_final_max_error"]),
+            f(&w["in_process_200hz_final_max_error"]),
         ));
     }
     s
@@ -999,10 +1193,14 @@ const END: &str = "<!-- generated by scripts/bench-latency.sh: end -->";
 /// Writes the generated report into `path`, between the markers when the file has them.
 fn write_markdown(path: &Path, generated: &str) -> Result<()> {
     let old = std::fs::read_to_string(path).unwrap_or_default();
-    let block = format!("{BEGIN}\n{generated}{END}\n");
+    let block = format!("{BEGIN}\n{generated}{END}\n\n");
     let text = match (old.find(BEGIN), old.find(END)) {
         (Some(b), Some(e)) if b < e => {
-            format!("{}{block}{}", &old[..b], old[e + END.len()..].trim_start_matches('\n'))
+            format!(
+                "{}{block}{}",
+                &old[..b],
+                old[e + END.len()..].trim_start_matches('\n')
+            )
         }
         _ => block,
     };
@@ -1020,8 +1218,7 @@ fn main() -> Result<()> {
         }) => {
             pin_to(1);
             return match transport.as_str() {
-                "iceoryx2_spin" => iox_echo(name, false),
-                "iceoryx2_blocking" => iox_echo(name, true),
+                t if Flavor::of(t).is_some() => iox_echo(name, Flavor::of(t).expect("matched")),
                 "shm_pingpong" => shm_echo(name),
                 "uds" => socket_echo(false, name, peer.as_deref().context("--peer")?),
                 "udp" => socket_echo(true, name, peer.as_deref().context("--peer")?),
@@ -1054,16 +1251,15 @@ fn main() -> Result<()> {
         .swarm_seconds
         .unwrap_or(if cli.quick { 2.0 } else { 5.0 });
     let mut results = json!({ "machine": machine(), "date": std::env::var("BENCH_DATE").unwrap_or_else(|_| "unknown".into()), "one_hop": {}, "fanout": [], "swarm": [] });
-    let transports: [(&str, Measure); 5] = [
+    let hop = |f: Flavor| -> (&'static str, Measure) {
+        (f.name(), Box::new(move || iox_pingpong(f, warmup, samples)))
+    };
+    let transports: [(&str, Measure); 7] = [
         ("shm_pingpong", Box::new(|| shm_pingpong(warmup, samples))),
-        (
-            "iceoryx2_spin",
-            Box::new(|| iox_pingpong(false, warmup, samples)),
-        ),
-        (
-            "iceoryx2_blocking",
-            Box::new(|| iox_pingpong(true, warmup, samples)),
-        ),
+        hop(Flavor::Floor),
+        hop(Flavor::Spin),
+        hop(Flavor::Blocking),
+        hop(Flavor::Latch),
         ("uds", Box::new(|| socket_pingpong(false, warmup, samples))),
         ("udp", Box::new(|| socket_pingpong(true, warmup, samples))),
     ];

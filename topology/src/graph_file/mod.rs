@@ -264,6 +264,50 @@ impl Default for FaultPolicy {
     }
 }
 
+/// `[realtime] parent_wait`: how long a real-time follower waits for its parents'
+/// messages of a tick before it commands with the freshest it has, as a fraction of the
+/// period. Waiting gives the lockstep tick (every follower computes from its parents' data
+/// of the same tick); not waiting saves a wake-up per follower per tick, which fast
+/// periods need on small machines.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ParentWait {
+    /// half the period when the period is 2 ms or longer, else none
+    Auto,
+    /// this fraction of the period, in [0, 0.9]
+    Fraction(f64),
+}
+
+/// The `[realtime]` section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RealtimePolicy {
+    /// see [`ParentWait`]
+    pub parent_wait: ParentWait,
+}
+
+impl Default for RealtimePolicy {
+    fn default() -> Self {
+        Self {
+            parent_wait: ParentWait::Auto,
+        }
+    }
+}
+
+/// Periods from this long on get the parent wait by default (`parent_wait = "auto"`): a
+/// chain of wake-ups through the graph fits in half of them with room to spare.
+pub const AUTO_PARENT_WAIT_FROM: f64 = 0.002;
+
+impl RealtimePolicy {
+    /// The wait in seconds for a control period of `period` seconds.
+    pub fn parent_wait_seconds(&self, period: f64) -> f64 {
+        match self.parent_wait {
+            ParentWait::Auto if period >= AUTO_PARENT_WAIT_FROM => 0.5 * period,
+            ParentWait::Auto => 0.0,
+            ParentWait::Fraction(f) => f * period,
+        }
+    }
+}
+
 /// A validated swarm description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Swarm {
@@ -291,6 +335,8 @@ pub struct Swarm {
     pub mode: Mode,
     /// what happens when processes die (`[faults]`)
     pub faults: FaultPolicy,
+    /// how real time is flown (`[realtime]`)
+    pub realtime: RealtimePolicy,
     /// `mu1` of eq. 4
     pub mu1: f64,
     /// `rho` of eq. 4

@@ -22,6 +22,7 @@ pub(super) struct RawFile {
     pub(super) mode: Option<Spanned<String>>,
     pub(super) observer: Option<Spanned<RawObserver>>,
     pub(super) faults: Option<RawFaults>,
+    pub(super) realtime: Option<RawRealtime>,
     #[serde(rename = "static")]
     pub(super) static_section: Option<Spanned<RawStatic>>,
     pub(super) leader: Spanned<RawLeader>,
@@ -46,6 +47,20 @@ pub(super) struct RawFaults {
     pub(super) neighbour_timeout: Option<Spanned<f64>>,
     pub(super) silent_neighbour: Option<SilentNeighbour>,
     pub(super) command_timeout: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawRealtime {
+    pub(super) parent_wait: Option<Spanned<RawAuto>>,
+}
+
+/// `"auto"` or a number.
+#[derive(Deserialize)]
+#[serde(untagged)]
+pub(super) enum RawAuto {
+    Text(String),
+    Number(f64),
 }
 
 #[derive(Deserialize)]

@@ -1,7 +1,8 @@
-//! `[faults]`: what the swarm does when processes die or go silent.
+//! `[faults]`: what the swarm does when processes die or go silent; `[realtime]`: how real
+//! time is flown.
 
-use super::super::raw::RawFaults;
-use super::super::FaultPolicy;
+use super::super::raw::{RawAuto, RawFaults, RawRealtime};
+use super::super::{FaultPolicy, ParentWait, RealtimePolicy};
 use super::Validator;
 
 impl Validator<'_> {
@@ -43,6 +44,31 @@ impl Validator<'_> {
     }
 }
 
+impl Validator<'_> {
+    /// The real-time policy, defaults for what the file leaves out.
+    pub(in crate::graph_file) fn realtime(&mut self, raw: Option<&RawRealtime>) -> RealtimePolicy {
+        let mut out = RealtimePolicy::default();
+        let Some(w) = raw.and_then(|r| r.parent_wait.as_ref()) else {
+            return out;
+        };
+        match w.get_ref() {
+            RawAuto::Text(t) if t == "auto" => {}
+            RawAuto::Number(f) if f.is_finite() && (0.0..=0.9).contains(f) => {
+                out.parent_wait = ParentWait::Fraction(*f);
+            }
+            RawAuto::Text(t) => self.err(
+                w.span(),
+                format!("realtime.parent_wait = {t:?} is not understood: write \"auto\" or a fraction of the period from 0 to 0.9"),
+            ),
+            RawAuto::Number(f) => self.err(
+                w.span(),
+                format!("realtime.parent_wait = {f} must be a fraction of the period from 0 (never wait) to 0.9, or \"auto\""),
+            ),
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::testing::check;
@@ -62,6 +88,30 @@ mod tests {
         assert_eq!(s.out.dead_follower, DeadFollower::Zero);
         assert_eq!(s.out.silent_neighbour, SilentNeighbour::Hold);
         assert_eq!(s.out.command_timeout, 2.0);
+    }
+
+    #[test]
+    fn the_parent_wait_is_auto_or_a_fraction() {
+        let s = check("", false, |v, _: &toml::Table| v.realtime(None));
+        assert_eq!(s.out.parent_wait, ParentWait::Auto);
+        assert_eq!(s.out.parent_wait_seconds(0.005), 0.0025);
+        assert_eq!(s.out.parent_wait_seconds(0.001), 0.0);
+        let s = check("parent_wait = 0.25\n", false, |v, raw: &RawRealtime| {
+            v.realtime(Some(raw))
+        });
+        assert_eq!(s.out.parent_wait_seconds(0.001), 0.00025);
+        for bad in ["1.5", "-0.1", "\"always\""] {
+            let s = check(
+                &format!("parent_wait = {bad}\n"),
+                false,
+                |v, raw: &RawRealtime| v.realtime(Some(raw)),
+            );
+            assert!(
+                s.errors()[0].starts_with("1:15: realtime.parent_wait"),
+                "{:?}",
+                s.errors()
+            );
+        }
     }
 
     #[test]

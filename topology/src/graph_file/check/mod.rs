@@ -112,6 +112,7 @@ impl<'a> Validator<'a> {
     pub(super) fn validate(&mut self, raw: RawFile) -> Option<Swarm> {
         let top = self.top(&raw)?;
         let faults = self.faults(raw.faults.as_ref());
+        let realtime = self.realtime(raw.realtime.as_ref());
         let observer = self.observer(raw.observer.as_ref());
         let (gamma, delta) = self.bounds(&raw);
         let leader = raw.leader.get_ref();
@@ -140,6 +141,7 @@ impl<'a> Validator<'a> {
             allow_violations: self.allow,
             mode: top.mode,
             faults,
+            realtime,
             mu1: observer.mu1,
             rho: observer.rho,
             seed: observer.seed,
