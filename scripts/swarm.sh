@@ -49,7 +49,10 @@ done
 # for callers that built already (the tests, which run under cargo themselves).
 if [ "${SWARM_NO_BUILD:-0}" != 1 ]; then
   "$here/scripts/setup.sh" >&2
-  (cd "$here" && cargo build --release --quiet --bins)
+  if [ ! -x "$here/target/release/plant-sim" ]; then
+    echo "swarm.sh: building the swarm's programs in release mode (the first build takes about 3 minutes on 2 cores; later runs start at once)" >&2
+  fi
+  (cd "$here" && cargo build --release --bins)
 fi
 bin="$here/target/release"
 

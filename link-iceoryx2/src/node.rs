@@ -163,8 +163,9 @@ pub fn claim_member(config: &Config, node_name: &str) -> Result<usize, IoxError>
 
 /// Releases a finished swarm's shared memory: removes what dead nodes left and, when no
 /// node of the swarm is alive any more, the per-prefix management segment that iceoryx2
-/// keeps across runs. Returns true when nothing of the swarm is left.
-pub fn release_swarm(config: &Config) -> Result<bool, IoxError> {
+/// keeps across runs, and the tick latch a killed plant could not remove. Returns true when
+/// nothing of the swarm is left.
+pub fn release_swarm(config: &Config, swarm_name: &str) -> Result<bool, IoxError> {
     cleanup_dead_nodes(config)?;
     if !alive_nodes(config)?.is_empty() {
         return Ok(false);
@@ -173,6 +174,20 @@ pub fn release_swarm(config: &Config) -> Result<bool, IoxError> {
     // is the swarm's own, so no other process uses this iceoryx2 domain.
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(config) }
         .map_err(ice("removing the management segment"))?;
+    // The latch is a plain file beside iceoryx2's: the plant removes it on a clean stop,
+    // and a SIGKILLed plant leaves it for this call.
+    match std::fs::remove_file(crate::latch::path(swarm_name)) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(IoxError::Iceoryx {
+                what: format!(
+                    "removing the tick latch {}",
+                    crate::latch::path(swarm_name).display()
+                ),
+                detail: e.to_string(),
+            })
+        }
+        _ => {}
+    }
     Ok(true)
 }
 

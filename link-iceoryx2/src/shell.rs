@@ -124,13 +124,14 @@ pub fn run_member(
         "{name} joined swarm {:?}",
         swarm.name
     );
-    let ticks = if realtime {
+    let commands = if realtime {
         member.run_realtime(ctl)?
     } else {
         member.run_lockstep(ctl)?
     };
-    tracing::info!(ticks, rejected = ?member.rejected, "run finished");
-    Ok(ticks)
+    // a run of T ticks has T + 1 commands: ticks 0 to T
+    tracing::info!(commands, rejected = ?member.rejected, "run finished: {commands} commands sent");
+    Ok(commands)
 }
 
 /// The whole `main` of a member process: logging, the graph file, the member's id

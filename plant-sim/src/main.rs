@@ -107,7 +107,7 @@ fn real_main() -> anyhow::Result<()> {
                     swarm.name
                 );
             }
-            if !link_iceoryx2::release_swarm(&config)? {
+            if !link_iceoryx2::release_swarm(&config, &swarm.name)? {
                 let alive = link_iceoryx2::alive_nodes(&config)?;
                 let who: Vec<String> = alive
                     .iter()
@@ -142,9 +142,9 @@ fn real_main() -> anyhow::Result<()> {
         } => {
             init_logging(log.as_deref()).context("opening the log file")?;
             let swarm = Swarm::load(&graph)?;
+            // the log keeps them; the console has them from `topology check` (swarm.sh)
             for w in &swarm.warnings {
                 tracing::warn!("{w}");
-                eprintln!("warning: {w}");
             }
             raise_fd_limit();
             let mode = if realtime || swarm.mode == Mode::Realtime {

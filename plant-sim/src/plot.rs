@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use thiserror::Error;
@@ -54,6 +55,8 @@ struct Series {
     u: Vec<Vec<f64>>,
     gamma_hat: Vec<f64>,
     alpha: Vec<f64>,
+    /// the graph epoch in force at each row
+    epoch: Vec<u32>,
 }
 
 /// What the figures are drawn from.
@@ -64,7 +67,10 @@ struct Run {
     gamma: f64,
     delta: f64,
     edges: Vec<(usize, usize)>,
-    offsets: Vec<Vec<f64>>,
+    /// per graph epoch, each follower's offset (index = agent id; the leader's is empty)
+    epoch_offsets: Vec<Vec<Vec<f64>>>,
+    /// events to mark on the time axes: (t, label, is a fault)
+    events: Vec<(f64, String, bool)>,
     agents: Vec<Series>,
 }
 
@@ -80,11 +86,27 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
     let s = crate::record::Summary::load(dir).map_err(|e| input_err(&sp, e))?;
     let (n, dim) = (s.n, s.dim);
     let edges = s.edges.iter().map(|e| (e[0], e[1])).collect();
-    let mut offsets = vec![vec![0.0; dim]; n + 1];
-    for f in &s.followers {
-        if let Some(o) = offsets.get_mut(f.id) {
-            *o = f.offset.clone();
+    let per_agent = |offsets: &[Vec<f64>]| -> Vec<Vec<f64>> {
+        std::iter::once(Vec::new())
+            .chain((0..n).map(|i| offsets.get(i).cloned().unwrap_or_else(|| vec![0.0; dim])))
+            .collect()
+    };
+    let mut epoch_offsets = vec![per_agent(&s.initial_offsets)];
+    let mut events = Vec::new();
+    for e in &s.epochs {
+        while epoch_offsets.len() < e.epoch as usize {
+            let last = epoch_offsets.last().cloned().unwrap_or_default();
+            epoch_offsets.push(last);
         }
+        epoch_offsets.push(per_agent(&e.offsets));
+        events.push((e.t, format!("epoch {}", e.epoch), false));
+    }
+    for f in &s.faults {
+        events.push((
+            f.t,
+            format!("{} {}", wire::member_name(f.agent), f.event.as_str()),
+            true,
+        ));
     }
     let tp = dir.join("trajectory.csv");
     let text = std::fs::read_to_string(&tp).map_err(|e| input_err(&tp, e))?;
@@ -97,6 +119,7 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
     let (Some(gcol), Some(acol)) = (col("gamma_hat"), col("alpha")) else {
         return Err(input_err(&tp, "header lacks gamma_hat or alpha"));
     };
+    let ecol = col("epoch");
     let mut agents = vec![Series::default(); n + 1];
     for (k, line) in lines.enumerate() {
         let cells: Vec<&str> = line.split(',').collect();
@@ -116,6 +139,11 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
         a.u.push(ucols.iter().filter_map(|&c| f(c)).collect());
         a.gamma_hat.push(f(gcol).unwrap_or(f64::NAN));
         a.alpha.push(f(acol).unwrap_or(f64::NAN));
+        a.epoch.push(
+            ecol.and_then(|c| cells.get(c))
+                .and_then(|c| c.parse().ok())
+                .unwrap_or(0),
+        );
     }
     Ok(Run {
         name: s.name,
@@ -124,7 +152,8 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
         gamma: s.gamma,
         delta: s.delta,
         edges,
-        offsets,
+        epoch_offsets,
+        events,
         agents,
     })
 }
@@ -214,7 +243,12 @@ macro_rules! plot_fn {
     };
 }
 
-/// Positions in one plane (axes `a`, `b`), with the formation polygon at a few instants.
+/// The instants, as fractions of the run, at which the figure joins the leader to each
+/// follower.
+const FORMATION_AT: [f64; 4] = [0.0, 0.25, 0.5, 1.0];
+
+/// Positions in one plane (axes `a`, `b`), with grey lines from the leader to each
+/// follower at a few instants: the formation's shape as it forms.
 fn plane<DB: DrawingBackend>(
     run: &Run,
     area: &DrawingArea<DB, Shift>,
@@ -226,8 +260,9 @@ fn plane<DB: DrawingBackend>(
     let xr = range(run.agents.iter().flat_map(|s| s.p.iter().map(|p| p[a])));
     let yr = range(run.agents.iter().flat_map(|s| s.p.iter().map(|p| p[b])));
     let mut chart = ChartBuilder::on(area)
-        .caption(title, (FONT, 20))
+        .caption(title, (FONT, 18))
         .margin(10)
+        .margin_right(20)
         .x_label_area_size(40)
         .y_label_area_size(55)
         .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
@@ -237,34 +272,31 @@ fn plane<DB: DrawingBackend>(
         .y_desc(format!("p{} (m)", axes[b]))
         .label_style((FONT, 14))
         .draw()?;
-    // formation polygon (followers in id order, closed) at 4 instants
     let rows = run.agents[0].t.len();
-    for frac in [0.0, 0.25, 0.5, 1.0] {
+    let grey = RGBColor(170, 170, 170);
+    for frac in FORMATION_AT {
         let k = ((rows.saturating_sub(1)) as f64 * frac) as usize;
-        let mut poly: Vec<(f64, f64)> = run.agents[1..]
-            .iter()
-            .filter_map(|s| s.p.get(k).map(|p| (p[a], p[b])))
-            .collect();
-        if poly.len() > 2 {
-            poly.push(poly[0]);
+        let Some(l) = run.agents[0].p.get(k) else {
+            continue;
+        };
+        for s in &run.agents[1..] {
+            if let Some(p) = s.p.get(k) {
+                chart.draw_series(LineSeries::new(
+                    [(l[a], l[b]), (p[a], p[b])],
+                    grey.stroke_width(1),
+                ))?;
+            }
         }
-        chart.draw_series(LineSeries::new(
-            poly,
-            RGBColor(170, 170, 170).stroke_width(1),
-        ))?;
     }
     // followers first, the leader last so that its path stays visible on top
     let order = (1..run.agents.len()).chain(std::iter::once(0));
     for i in order {
         let s = &run.agents[i];
         let c = color(i);
-        chart
-            .draw_series(LineSeries::new(
-                s.p.iter().map(|p| (p[a], p[b])),
-                c.stroke_width(2),
-            ))?
-            .label(label(i))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+        chart.draw_series(LineSeries::new(
+            s.p.iter().map(|p| (p[a], p[b])),
+            c.stroke_width(2),
+        ))?;
         if let (Some(first), Some(last)) = (s.p.first(), s.p.last()) {
             chart.draw_series(std::iter::once(Circle::new(
                 (first[a], first[b]),
@@ -278,31 +310,65 @@ fn plane<DB: DrawingBackend>(
             )))?;
         }
     }
-    chart
-        .configure_series_labels()
-        .label_font((FONT, 13))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()?;
+    Ok(())
+}
+
+/// The legend of the trajectory figure, in a strip of its own below the plot, where it
+/// covers no data.
+fn legend_strip<DB: DrawingBackend>(
+    run: &Run,
+    area: &DrawingArea<DB, Shift>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let mut x = 20;
+    let mut y = 6;
+    let grey = RGBColor(170, 170, 170);
+    let mut items: Vec<(String, RGBColor)> = (0..run.agents.len())
+        .map(|i| (label(i), color(i)))
+        .collect();
+    items.push(("leader to followers at 0, 1/4, 1/2, end".into(), grey));
+    for (text, c) in items {
+        let w = 34 + 8 * text.len() as i32;
+        if x + w > WIDTH as i32 - 10 {
+            x = 20;
+            y += 18;
+        }
+        area.draw(&PathElement::new(
+            vec![(x, y + 7), (x + 22, y + 7)],
+            c.stroke_width(3),
+        ))?;
+        area.draw(&Text::new(text, (x + 28, y), (FONT, 13).into_font()))?;
+        x += w;
+    }
     Ok(())
 }
 
 plot_fn!(trajectories, |run: &Run, root: &DrawingArea<DB, Shift>| {
-    let title = format!(
-        "{}: trajectories (o start, x end, grey: formation)",
-        run.name
-    );
+    let rows = 1 + (run.agents.len() as u32 + 1) / 6;
+    let (plot, strip) = root.split_vertically(HEIGHT - 18 * rows - 10);
     if run.dim == 3 {
-        let (l, r) = root.split_horizontally(WIDTH / 2);
-        plane(run, &l, 0, 1, &format!("{} - x-y", run.name))?;
-        plane(run, &r, 0, 2, "x-z")
+        let (l, r) = plot.split_horizontally(WIDTH / 2);
+        plane(
+            run,
+            &l,
+            0,
+            1,
+            &format!("{}: x-y (o start, x end)", run.name),
+        )?;
+        plane(run, &r, 0, 2, "x-z")?;
     } else {
-        plane(run, root, 0, 1, &title)
+        plane(
+            run,
+            &plot,
+            0,
+            1,
+            &format!("{}: trajectories (o start, x end)", run.name),
+        )?;
     }
+    legend_strip(run, &strip)
 });
 
-/// `|e_i| = |xbar_i - x_0|` per follower and their max, on a log axis.
+/// `|e_i| = |xbar_i - x_0|` per follower, each row against the offsets of the graph epoch
+/// in force at that row (a live edit may change the formation's shape).
 fn errors_of(run: &Run) -> Vec<Vec<(f64, f64)>> {
     let leader = &run.agents[0];
     let d = run.dim;
@@ -314,14 +380,23 @@ fn errors_of(run: &Run) -> Vec<Vec<(f64, f64)>> {
             s.t.iter()
                 .zip(&s.x)
                 .zip(&leader.x)
-                .map(|((t, x), x0)| {
+                .zip(&s.epoch)
+                .map(|(((t, x), x0), &ep)| {
+                    let offsets = run
+                        .epoch_offsets
+                        .get(ep as usize)
+                        .or(run.epoch_offsets.last());
                     let e: f64 = x
                         .iter()
                         .zip(x0)
                         .enumerate()
                         .map(|(k, (xi, x0k))| {
                             let off = if k < d {
-                                run.offsets[i].get(k).copied().unwrap_or(0.0)
+                                offsets
+                                    .and_then(|o| o.get(i))
+                                    .and_then(|o| o.get(k))
+                                    .copied()
+                                    .unwrap_or(0.0)
                             } else {
                                 0.0
                             };
@@ -334,6 +409,35 @@ fn errors_of(run: &Run) -> Vec<Vec<(f64, f64)>> {
                 .collect()
         })
         .collect()
+}
+
+/// Marks every graph epoch (blue, dashed) and every fault (red, dotted) on a time axis,
+/// labelled at the top of the plot.
+fn mark_events<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, Y>>,
+    run: &Run,
+    (lo, hi): (f64, f64),
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    for (t, label, fault) in &run.events {
+        let c = if *fault {
+            RGBColor(200, 30, 30)
+        } else {
+            RGBColor(40, 90, 200)
+        };
+        let (dash, gap) = if *fault { (2, 3) } else { (6, 4) };
+        chart.draw_series(DashedLineSeries::new(
+            vec![(*t, lo), (*t, hi)],
+            dash,
+            gap,
+            c.stroke_width(1),
+        ))?;
+        chart.draw_series(std::iter::once(Text::new(
+            label.clone(),
+            (*t, hi),
+            (FONT, 11).into_font().color(&c),
+        )))?;
+    }
+    Ok(())
 }
 
 plot_fn!(errors, |run: &Run, root: &DrawingArea<DB, Shift>| {
@@ -355,6 +459,7 @@ plot_fn!(errors, |run: &Run, root: &DrawingArea<DB, Shift>| {
             (FONT, 20),
         )
         .margin(10)
+        .margin_right(28)
         .x_label_area_size(40)
         .y_label_area_size(65)
         .build_cartesian_2d(0.0..t_end, (lo * 0.5..hi * 2.0).log_scale())?;
@@ -365,6 +470,7 @@ plot_fn!(errors, |run: &Run, root: &DrawingArea<DB, Shift>| {
         .label_style((FONT, 14))
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .draw()?;
+    mark_events(&mut chart, run, (lo * 0.5, hi * 2.0))?;
     for (i, p) in per.iter().enumerate() {
         let c = color(i + 1);
         chart
@@ -403,6 +509,7 @@ fn time_series<DB: DrawingBackend>(
     let mut chart = ChartBuilder::on(root)
         .caption(title, (FONT, 20))
         .margin(10)
+        .margin_right(28)
         .x_label_area_size(40)
         .y_label_area_size(65)
         .build_cartesian_2d(0.0..t_end, yr.0..yr.1)?;
@@ -412,6 +519,7 @@ fn time_series<DB: DrawingBackend>(
         .y_desc(y_desc)
         .label_style((FONT, 14))
         .draw()?;
+    mark_events(&mut chart, run, yr)?;
     for (g, name) in guides {
         chart
             .draw_series(DashedLineSeries::new(
@@ -464,6 +572,29 @@ plot_fn!(alpha, |run: &Run, root: &DrawingArea<DB, Shift>| {
     )
 });
 
+/// A moving window over a series: for each row, the min, mean and max of the rows within
+/// `half` seconds either side. Sampled chatter (the adaptive `gamma_i g_i` term flips sign
+/// every few ticks) draws as a solid band; the band shows its envelope and the mean line
+/// what the follower does on average.
+fn moving(t: &[f64], v: &[f64], half: f64) -> Vec<(f64, f64, f64, f64)> {
+    let mut out = Vec::with_capacity(t.len());
+    let (mut lo, mut hi) = (0usize, 0usize);
+    for (k, &tk) in t.iter().enumerate() {
+        while t[lo] < tk - half {
+            lo += 1;
+        }
+        while hi + 1 < t.len() && t[hi + 1] <= tk + half {
+            hi += 1;
+        }
+        let w = &v[lo..=hi.max(k)];
+        let mean = w.iter().sum::<f64>() / w.len() as f64;
+        let min = w.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = w.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        out.push((tk, min, mean, max));
+    }
+    out
+}
+
 plot_fn!(inputs, |run: &Run, root: &DrawingArea<DB, Shift>| {
     let (top, bottom) = root.split_vertically(HEIGHT * 2 / 5);
     let t_end = run.agents[0].t.last().copied().unwrap_or(1.0);
@@ -476,6 +607,7 @@ plot_fn!(inputs, |run: &Run, root: &DrawingArea<DB, Shift>| {
             (FONT, 18),
         )
         .margin(8)
+        .margin_right(28)
         .x_label_area_size(30)
         .y_label_area_size(65)
         .build_cartesian_2d(0.0..t_end, -g * 1.2..g * 1.2)?;
@@ -509,44 +641,58 @@ plot_fn!(inputs, |run: &Run, root: &DrawingArea<DB, Shift>| {
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()?;
-    // followers, with +-Delta
+    // followers: the largest component |u_i|_inf after saturation, against Delta and
+    // gamma; a moving band (min to max) with its mean
     let d = run.delta;
+    let half = (t_end / 200.0).max(1e-3);
     let mut chart = ChartBuilder::on(&bottom)
         .caption(
-            format!("follower inputs after saturation (bound Delta = {d})"),
-            (FONT, 18),
+            format!(
+                "followers |u_i|_inf after saturation: mean and min-max over {:.2} s (Delta = {d})",
+                2.0 * half
+            ),
+            (FONT, 16),
         )
         .margin(8)
+        .margin_right(28)
         .x_label_area_size(40)
         .y_label_area_size(65)
-        .build_cartesian_2d(0.0..t_end, -d * 1.1..d * 1.1)?;
+        .build_cartesian_2d(0.0..t_end, 0.0..d * 1.1)?;
     chart
         .configure_mesh()
         .x_desc("t (s)")
-        .y_desc("u_i (m/s^2)")
+        .y_desc("|u_i|_inf (m/s^2)")
         .label_style((FONT, 13))
         .draw()?;
-    for b in [d, -d, g, -g] {
-        chart.draw_series(DashedLineSeries::new(
-            vec![(0.0, b), (t_end, b)],
-            8,
-            5,
-            RGBColor(120, 120, 120).stroke_width(1),
-        ))?;
+    for (b, name) in [(d, "Delta"), (g, "gamma")] {
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(0.0, b), (t_end, b)],
+                8,
+                5,
+                RGBColor(120, 120, 120).stroke_width(1),
+            ))?
+            .label(name)
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(120, 120, 120)));
     }
+    mark_events(&mut chart, run, (0.0, d * 1.1))?;
     for (i, s) in run.agents.iter().enumerate().skip(1) {
         let c = color(i);
-        for k in 0..run.dim {
-            let series = chart.draw_series(LineSeries::new(
-                (0..s.t.len()).map(|r| (s.t[r], s.u[r][k])),
-                c.stroke_width(1),
-            ))?;
-            if k == 0 {
-                series.label(label(i)).legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3))
-                });
-            }
-        }
+        let norm: Vec<f64> =
+            s.u.iter()
+                .map(|u| u.iter().fold(0.0f64, |m, v| m.max(v.abs())))
+                .collect();
+        let w = moving(&s.t, &norm, half);
+        let mut band: Vec<(f64, f64)> = w.iter().map(|r| (r.0, r.3)).collect();
+        band.extend(w.iter().rev().map(|r| (r.0, r.1)));
+        chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.18).filled())))?;
+        chart
+            .draw_series(LineSeries::new(
+                w.iter().map(|r| (r.0, r.2)),
+                c.stroke_width(2),
+            ))?
+            .label(label(i))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
     }
     chart
         .configure_series_labels()
@@ -557,6 +703,63 @@ plot_fn!(inputs, |run: &Run, root: &DrawingArea<DB, Shift>| {
     Ok(())
 });
 
+/// Radius of a node of the graph figure, px.
+const NODE_R: f64 = 16.0;
+
+/// Node centres of the graph figure: every agent on one circle, the leader at the top. A
+/// chord meets a circle only at its two ends, so no straight edge can pass through a node
+/// it does not join (with the leader in the middle, an edge between opposite followers
+/// ran straight through it).
+fn graph_layout(n: usize) -> Vec<(f64, f64)> {
+    let (cx, cy, r) = (
+        WIDTH as f64 / 2.0,
+        HEIGHT as f64 / 2.0 + 10.0,
+        HEIGHT as f64 * 0.36,
+    );
+    (0..=n)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / (n + 1) as f64 - std::f64::consts::FRAC_PI_2;
+            (cx + r * a.cos(), cy + r * a.sin())
+        })
+        .collect()
+}
+
+/// One line of the graph figure: a one-way edge (drawn with an arrow head at the
+/// receiver) or a two-way pair (one line, no arrow), from node edge to node edge.
+#[derive(Debug, Clone, PartialEq)]
+struct Segment {
+    from: usize,
+    to: usize,
+    both_ways: bool,
+    start: (f64, f64),
+    end: (f64, f64),
+}
+
+fn graph_segments(edges: &[(usize, usize)], pos: &[(f64, f64)]) -> Vec<Segment> {
+    let mut out = Vec::new();
+    for &(from, to) in edges {
+        let both_ways = edges.contains(&(to, from));
+        if both_ways && from > to {
+            continue;
+        }
+        let (a, b) = (pos[from], pos[to]);
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let len = (dx * dx + dy * dy).sqrt().max(1.0);
+        let (ux, uy) = (dx / len, dy / len);
+        out.push(Segment {
+            from,
+            to,
+            both_ways,
+            start: (a.0 + ux * NODE_R, a.1 + uy * NODE_R),
+            end: (b.0 - ux * NODE_R, b.1 - uy * NODE_R),
+        });
+    }
+    out
+}
+
+/// The colour of two-way lines, apart from every node's.
+const TWO_WAY: RGBColor = RGBColor(120, 60, 170);
+
 plot_fn!(graph, |run: &Run, root: &DrawingArea<DB, Shift>| {
     let n = run.agents.len() - 1;
     let title = format!(
@@ -564,53 +767,30 @@ plot_fn!(graph, |run: &Run, root: &DrawingArea<DB, Shift>| {
         run.name, run.protocol
     );
     root.draw(&Text::new(title, (20, 15), (FONT, 20).into_font()))?;
-    let (cx, cy, r) = (
-        WIDTH as f64 / 2.0,
-        HEIGHT as f64 / 2.0 + 15.0,
-        HEIGHT as f64 * 0.36,
-    );
-    let pos = |i: usize| -> (i32, i32) {
-        if i == 0 {
-            (cx as i32, cy as i32)
-        } else {
-            let a = std::f64::consts::TAU * (i - 1) as f64 / n as f64 - std::f64::consts::FRAC_PI_2;
-            ((cx + r * a.cos()) as i32, (cy + r * a.sin()) as i32)
-        }
-    };
-    let node_r = 16.0;
-    for &(from, to) in &run.edges {
-        let two_way = run.edges.contains(&(to, from));
-        if two_way && from > to {
+    let pos = graph_layout(n);
+    let px = |p: (f64, f64)| (p.0.round() as i32, p.1.round() as i32);
+    for seg in graph_segments(&run.edges, &pos) {
+        let (start, end) = (px(seg.start), px(seg.end));
+        if seg.both_ways {
+            root.draw(&PathElement::new(vec![start, end], TWO_WAY.stroke_width(3)))?;
             continue;
         }
-        let (a, b) = (pos(from), pos(to));
-        let (dx, dy) = ((b.0 - a.0) as f64, (b.1 - a.1) as f64);
+        root.draw(&PathElement::new(vec![start, end], BLACK.stroke_width(2)))?;
+        // arrow head at the receiver
+        let (dx, dy) = (seg.end.0 - seg.start.0, seg.end.1 - seg.start.1);
         let len = (dx * dx + dy * dy).sqrt().max(1.0);
         let (ux, uy) = (dx / len, dy / len);
-        let start = (
-            (a.0 as f64 + ux * node_r) as i32,
-            (a.1 as f64 + uy * node_r) as i32,
-        );
-        let end = (
-            (b.0 as f64 - ux * node_r) as i32,
-            (b.1 as f64 - uy * node_r) as i32,
-        );
-        root.draw(&PathElement::new(vec![start, end], BLACK.stroke_width(2)))?;
-        if !two_way {
-            // arrow head at the receiver
-            let (hx, hy) = (end.0 as f64, end.1 as f64);
-            let l = 12.0;
-            let w = 5.0;
-            let p1 = ((hx - ux * l - uy * w) as i32, (hy - uy * l + ux * w) as i32);
-            let p2 = ((hx - ux * l + uy * w) as i32, (hy - uy * l - ux * w) as i32);
-            root.draw(&Polygon::new(vec![end, p1, p2], BLACK.filled()))?;
-        }
+        let (hx, hy) = seg.end;
+        let (l, w) = (12.0, 5.0);
+        let p1 = px((hx - ux * l - uy * w, hy - uy * l + ux * w));
+        let p2 = px((hx - ux * l + uy * w, hy - uy * l - ux * w));
+        root.draw(&Polygon::new(vec![end, p1, p2], BLACK.filled()))?;
     }
-    for i in 0..=n {
-        let p = pos(i);
+    for (i, &p) in pos.iter().enumerate() {
         let c = color(i);
-        root.draw(&Circle::new(p, node_r as i32, WHITE.filled()))?;
-        root.draw(&Circle::new(p, node_r as i32, c.stroke_width(3)))?;
+        let p = px(p);
+        root.draw(&Circle::new(p, NODE_R as i32, WHITE.filled()))?;
+        root.draw(&Circle::new(p, NODE_R as i32, c.stroke_width(3)))?;
         let text = i.to_string();
         let off = 4 * text.len() as i32;
         root.draw(&Text::new(
@@ -620,7 +800,7 @@ plot_fn!(graph, |run: &Run, root: &DrawingArea<DB, Shift>| {
         ))?;
     }
     root.draw(&Text::new(
-        "arrows j -> i: i receives j; plain lines: both ways; 0 = leader".to_string(),
+        "black arrow j -> i: i receives j; purple line: both ways; 0 = leader".to_string(),
         (20, HEIGHT as i32 - 25),
         (FONT, 14).into_font(),
     ))?;
@@ -669,4 +849,140 @@ pub fn plot_run(run_dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     }
     out.extend(both(&dir, "graph", |a| graph(&run, a), |a| graph(&run, a))?);
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn edges_of(graph: &str) -> (usize, Vec<(usize, usize)>) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../graphs")
+            .join(graph);
+        let swarm = topology::Swarm::load(&path).unwrap();
+        let edges = swarm.graph.edges().iter().map(|e| (e.from, e.to)).collect();
+        (swarm.n(), edges)
+    }
+
+    /// Distance from `p` to the segment `a`-`b`.
+    fn dist(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let t = (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+        ((p.0 - a.0 - t * dx).powi(2) + (p.1 - a.1 - t * dy).powi(2)).sqrt()
+    }
+
+    #[test]
+    fn each_drawn_segment_joins_exactly_the_nodes_of_one_edge() {
+        for g in [
+            "paper-static.toml",
+            "paper-static-flight.toml",
+            "paper-adaptive.toml",
+            "paper-adaptive-flight.toml",
+        ] {
+            let (n, edges) = edges_of(g);
+            let pos = graph_layout(n);
+            let segs = graph_segments(&edges, &pos);
+            let pairs: usize = edges
+                .iter()
+                .filter(|&&(a, b)| !edges.contains(&(b, a)) || a < b)
+                .count();
+            assert_eq!(segs.len(), pairs, "{g}: one line per edge or two-way pair");
+            for s in &segs {
+                // its ends sit on the rims of exactly its two nodes
+                for (end, node) in [(s.start, s.from), (s.end, s.to)] {
+                    let near: Vec<usize> = (0..=n)
+                        .filter(|&i| {
+                            let d =
+                                ((pos[i].0 - end.0).powi(2) + (pos[i].1 - end.1).powi(2)).sqrt();
+                            d <= NODE_R + 1.0
+                        })
+                        .collect();
+                    assert_eq!(near, vec![node], "{g}: {s:?}");
+                }
+                // and it passes no other node
+                for (i, &p) in pos.iter().enumerate() {
+                    if i != s.from && i != s.to {
+                        assert!(
+                            dist(p, s.start, s.end) > 2.0 * NODE_R,
+                            "{g}: {s:?} passes node {i}"
+                        );
+                    }
+                }
+                // a two-way line stands for both directions, a one-way one for its own
+                assert!(edges.contains(&(s.from, s.to)));
+                assert_eq!(s.both_ways, edges.contains(&(s.to, s.from)), "{g}: {s:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_paper_graphs_draw_as_the_text_says() {
+        // paper-adaptive: 2 -> 4 is one-way from 2 to 4, and no edge touches 0 but 0 -> 1
+        let (n, edges) = edges_of("paper-adaptive.toml");
+        let segs = graph_segments(&edges, &graph_layout(n));
+        assert!(segs
+            .iter()
+            .any(|s| (s.from, s.to, s.both_ways) == (2, 4, false)));
+        let at_leader: Vec<(usize, usize)> = segs
+            .iter()
+            .filter(|s| s.from == 0 || s.to == 0)
+            .map(|s| (s.from, s.to))
+            .collect();
+        assert_eq!(at_leader, vec![(0, 1)]);
+        // paper-static: 1 -- 3 and 2 -- 4 are two-way lines between followers
+        let (n, edges) = edges_of("paper-static.toml");
+        let segs = graph_segments(&edges, &graph_layout(n));
+        for (a, b) in [(1, 3), (2, 4), (1, 2)] {
+            assert!(segs
+                .iter()
+                .any(|s| (s.from, s.to, s.both_ways) == (a, b, true)));
+        }
+    }
+
+    #[test]
+    fn errors_use_the_offsets_of_the_epoch_in_force_at_each_row() {
+        // a leader at rest at the origin, one follower sitting at (1, 0) throughout; its
+        // offset is (1, 0) in epoch 0 and (0, 1) from the second row on (a live edit)
+        let at_rest = |p: Vec<f64>, epoch: Vec<u32>| Series {
+            t: vec![0.0, 1.0, 2.0],
+            p: vec![p.clone(); 3],
+            x: vec![[p, vec![0.0, 0.0]].concat(); 3],
+            u: vec![vec![0.0, 0.0]; 3],
+            gamma_hat: vec![1.0; 3],
+            alpha: vec![f64::NAN; 3],
+            epoch,
+        };
+        let run = Run {
+            name: "t".into(),
+            protocol: "adaptive".into(),
+            dim: 2,
+            gamma: 1.0,
+            delta: 3.0,
+            edges: vec![(0, 1)],
+            epoch_offsets: vec![vec![vec![], vec![1.0, 0.0]], vec![vec![], vec![0.0, 1.0]]],
+            events: vec![(1.0, "epoch 1".into(), false)],
+            agents: vec![
+                at_rest(vec![0.0, 0.0], vec![0, 1, 1]),
+                at_rest(vec![1.0, 0.0], vec![0, 1, 1]),
+            ],
+        };
+        let e = errors_of(&run);
+        assert_eq!(e[0][0], (0.0, 1e-12), "in formation under epoch 0");
+        assert!(
+            (e[0][1].1 - 2f64.sqrt()).abs() < 1e-12,
+            "off the new shape by sqrt 2"
+        );
+        assert!((e[0][2].1 - 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_moving_window_brackets_the_series() {
+        let t: Vec<f64> = (0..10).map(f64::from).collect();
+        let v: Vec<f64> = (0..10)
+            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        let w = moving(&t, &v, 1.0);
+        assert_eq!(w[5], (5.0, -1.0, 1.0 / 3.0, 1.0));
+        assert_eq!(w[0], (0.0, -1.0, 0.0, 1.0));
+    }
 }

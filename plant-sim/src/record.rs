@@ -97,6 +97,9 @@ pub struct RealtimeReport {
     /// how long followers waited for their parents' messages of a tick, ms
     /// (`[realtime] parent_wait`)
     pub parent_wait_ms: f64,
+    /// false when the swarm missed more than [`KEPT_UP_PERCENT`] of its agent-ticks: the
+    /// run was then no real-time flight
+    pub kept_up: bool,
     /// ticks the plant itself started late (its own work overran the period)
     pub plant_overruns: u64,
     /// missed ticks summed over all agents
@@ -122,6 +125,9 @@ pub struct Summary {
     pub name: String,
     /// how the run was flown
     pub mode: Mode,
+    /// false when the run stopped before its last tick (interrupted, or summarised from
+    /// what a crashed plant left): the figures below then describe what was flown
+    pub complete: bool,
     /// "static" or "adaptive"
     pub protocol: String,
     /// number of followers
@@ -158,6 +164,9 @@ pub struct Summary {
     pub final_max_error: f64,
     /// per follower
     pub followers: Vec<FollowerSummary>,
+    /// every follower's offset `p_di` at the start, index = id - 1 (those of later graph
+    /// epochs are in `epochs`)
+    pub initial_offsets: Vec<Vec<f64>>,
     /// wall-clock time of the run, s
     pub wall_seconds: f64,
     /// simulated ticks per wall-clock second
@@ -217,6 +226,8 @@ pub struct RunFacts {
     pub realtime: Option<RealtimeReport>,
     /// where the processes ran
     pub placement: Option<Placement>,
+    /// the last tick flown when the run stopped early (None: it ran to the end)
+    pub last_tick: Option<u64>,
 }
 
 /// The values of one tick that every mode computes and the record keeps, index = agent
@@ -265,6 +276,27 @@ impl<const D: usize> TickState<D> {
     }
 }
 
+/// `P` for the record: symmetrised (the solver's rounding leaves a difference of 1e-33
+/// between `p_ij` and `p_ji`) and with entries below rounding, relative to the largest,
+/// written as 0.
+fn clean_symmetric(p: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
+    let scale = p.amax();
+    (0..p.nrows())
+        .map(|r| {
+            (0..p.ncols())
+                .map(|c| {
+                    let v = 0.5 * (p[(r, c)] + p[(c, r)]);
+                    if v.abs() <= 1e-14 * scale {
+                        0.0
+                    } else {
+                        v
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
 /// "Stays below `tol` from some tick to the end": remembers the last tick at or above it.
 #[derive(Debug, Clone, Copy, Default)]
 struct Settle {
@@ -282,7 +314,7 @@ impl Settle {
         match self.last_bad {
             None => Some(0.0),
             Some(k) if k >= last_tick => None,
-            Some(k) => Some((k + 1) as f64 * dt),
+            Some(k) => Some(topology::tick_time(k + 1, dt)),
         }
     }
 }
@@ -298,6 +330,9 @@ pub struct Recorder<const D: usize, const N: usize> {
     gamma: f64,
     delta: f64,
     offsets: Vec<SVector<f64, D>>,
+    initial_offsets: Vec<Vec<f64>>,
+    /// decimals of dt, those of every time written
+    time_decimals: usize,
     settle_01: Settle,
     settle_001: Settle,
     settle_gamma: Settle,
@@ -349,6 +384,8 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             gamma: swarm.leader.gamma,
             delta: swarm.delta,
             offsets,
+            initial_offsets: swarm.followers.iter().map(|f| f.offset.clone()).collect(),
+            time_decimals: topology::dt_decimals(swarm.dt),
             settle_01: Settle::default(),
             settle_001: Settle::default(),
             settle_gamma: Settle::default(),
@@ -392,9 +429,11 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         self.settle_gamma.observe(k, max_g, GAMMA_TOL);
         if k.is_multiple_of(self.record_every) || k == self.last_tick {
             let t = k as f64 * self.dt;
+            let dec = self.time_decimals;
             for (i, xi) in x.iter().enumerate() {
                 self.line.clear();
-                write!(self.line, "{t},{i}").ok();
+                // t from k and dt, to dt's decimals: 30.06, not 30.060000000000002
+                write!(self.line, "{t:.dec$},{i}").ok();
                 for c in xi.iter() {
                     write!(self.line, ",{c}").ok();
                 }
@@ -416,6 +455,10 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
     /// Flushes the trajectory and writes `summary.json`, once, with every section:
     /// `swarm` is the graph in force at the end, `facts` what the run adds.
     pub fn finish(mut self, swarm: &Swarm, mode: Mode, facts: RunFacts) -> io::Result<Summary> {
+        if let Some(k) = facts.last_tick {
+            // an early stop: the settle times run to the last tick flown
+            self.last_tick = k;
+        }
         self.csv.flush()?;
         let p = topology::analysis::riccati_p(swarm, swarm.epsilon)
             .map_err(|e| io::Error::other(e.to_string()))?;
@@ -429,11 +472,12 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
                 offset: self.offsets[i].iter().copied().collect(),
             })
             .collect();
-        let ticks = swarm.ticks();
+        let ticks = facts.last_tick.unwrap_or(swarm.ticks());
         let wall_seconds = facts.wall_seconds;
         let summary = Summary {
             name: swarm.name.clone(),
             mode,
+            complete: facts.last_tick.is_none(),
             protocol: swarm.protocol.to_string(),
             n: swarm.n(),
             dim: swarm.dim,
@@ -444,9 +488,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             dt: swarm.dt,
             duration: swarm.duration,
             ticks,
-            P: (0..p.nrows())
-                .map(|r| p.row(r).iter().copied().collect())
-                .collect(),
+            P: clean_symmetric(&p),
             lambda_min_L1: swarm.graph.lambda_min_l1(),
             mu2: match swarm.protocol {
                 Protocol::Static => swarm.mu2_value(),
@@ -457,6 +499,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             settled_0_01_at: self.settle_001.at(self.last_tick, self.dt),
             final_max_error: followers.iter().map(|f| f.final_error).fold(0.0, f64::max),
             followers,
+            initial_offsets: std::mem::take(&mut self.initial_offsets),
             wall_seconds,
             ticks_per_second: if wall_seconds > 0.0 {
                 ticks as f64 / wall_seconds
@@ -483,8 +526,19 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
 pub fn describe(s: &Summary) -> String {
     let t = |x: Option<f64>| x.map_or("never".to_string(), |t| format!("{t:.3} s"));
     let mut out = format!(
-        "{} ({}, {}, N = {}): {} ticks in {:.2} s wall ({:.0} ticks/s)\n",
-        s.name, s.mode, s.protocol, s.n, s.ticks, s.wall_seconds, s.ticks_per_second
+        "{} ({}, {}, N = {}): {} ticks in {:.2} s wall ({:.0} ticks/s){}\n",
+        s.name,
+        s.mode,
+        s.protocol,
+        s.n,
+        s.ticks,
+        s.wall_seconds,
+        s.ticks_per_second,
+        if s.complete {
+            ""
+        } else {
+            " - INCOMPLETE: the run stopped early; this is what was flown"
+        }
     );
     writeln!(
         out,
@@ -498,11 +552,15 @@ pub fn describe(s: &Summary) -> String {
     for f in &s.followers {
         writeln!(
             out,
-            "  follower {}: final error {:.3e}, max |u| {:.3}{}{}",
+            "  follower {}: final error {:.3e}, largest commanded |u| {:.3}{}{}",
             f.id,
             f.final_error,
             f.max_abs_input,
-            if f.saturated { " (saturated)" } else { "" },
+            if f.saturated {
+                format!(" (above Delta = {}: clipped)", s.delta)
+            } else {
+                String::new()
+            },
             f.final_alpha
                 .map_or(String::new(), |a| format!(", alpha {a:.4}"))
         )
@@ -518,5 +576,27 @@ pub fn describe(s: &Summary) -> String {
         )
         .ok();
     }
+    if let Some(r) = &s.realtime {
+        let ticks = (s.n as f64 + 1.0) * (s.ticks as f64 + 1.0);
+        let pct = 100.0 * r.missed_ticks as f64 / ticks;
+        writeln!(
+            out,
+            "  real time: {} of {} agent-ticks missed ({pct:.2} %), {} late commands, {} plant overruns; neighbour data age p50 {:.3} ms, p99 {:.3} ms",
+            r.missed_ticks, ticks as u64, r.late_commands, r.plant_overruns, r.age_ms_p50, r.age_ms_p99
+        )
+        .ok();
+        if !r.kept_up {
+            writeln!(
+                out,
+                "  WARNING: this was not a real-time flight: the swarm missed {pct:.1} % of its agent-ticks (more than {} %), so commands were held and the trajectory is not what the laws fly at dt; run in lockstep, lengthen dt, or use more cores",
+                KEPT_UP_PERCENT
+            )
+            .ok();
+        }
+    }
     out
 }
+
+/// A real-time run that missed more than this share of its agent-ticks, %, was no
+/// real-time flight: `summary.json` says so (`realtime.kept_up`) and the console warns.
+pub const KEPT_UP_PERCENT: f64 = 5.0;

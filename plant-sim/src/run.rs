@@ -25,7 +25,8 @@ use link_iceoryx2::placement::Placement;
 use crate::live::{Change, LiveGraph};
 use crate::plant::Plant;
 use crate::record::{
-    AgentTiming, RealtimeReport, Recorder, RunFacts, Summary, TickState, TickWall, PLANT_RECEIVER,
+    AgentTiming, RealtimeReport, Recorder, RunFacts, Summary, TickState, TickWall, KEPT_UP_PERCENT,
+    PLANT_RECEIVER,
 };
 
 /// Options of a run of the plant process.
@@ -126,6 +127,8 @@ struct Timing {
     ages_us: Vec<Vec<u32>>,
     seen_tick: Vec<Option<u64>>,
     overruns: u64,
+    /// ticks flown
+    ticks: u64,
 }
 
 fn quantiles_ms(mut v: Vec<u32>) -> (f64, f64, f64) {
@@ -145,11 +148,15 @@ impl Timing {
             ages_us: vec![Vec::new(); n + 1],
             seen_tick: vec![None; n + 1],
             overruns: 0,
+            ticks: 0,
         }
     }
 
     /// Agent `i`'s newest command at the end of tick `k`.
     fn note(&mut self, i: usize, k: u64, c: Option<&CommandMsg>) {
+        if i == 0 {
+            self.ticks += 1;
+        }
         if c.is_none_or(|c| c.tick != k) {
             self.missed[i] += 1;
         }
@@ -178,8 +185,11 @@ impl Timing {
             })
             .collect();
         let (p50, p99, max) = quantiles_ms(self.ages_us.concat());
+        let ticks = self.missed.len() as f64 * self.ticks as f64;
+        let missed: u64 = self.missed.iter().sum();
         RealtimeReport {
             parent_wait_ms,
+            kept_up: 100.0 * missed as f64 <= KEPT_UP_PERCENT * ticks,
             plant_overruns: self.overruns,
             missed_ticks: self.missed.iter().sum(),
             late_commands: self.late.iter().sum(),
@@ -187,6 +197,25 @@ impl Timing {
             age_ms_p99: p99,
             age_ms_max: max,
             agents,
+        }
+    }
+}
+
+/// Prints to the console (stderr, where `swarm.sh` shows it) at most once per `every`.
+struct Console {
+    every: Duration,
+    last: Option<Instant>,
+}
+
+impl Console {
+    fn new(every: Duration) -> Self {
+        Self { every, last: None }
+    }
+
+    fn say(&mut self, msg: impl FnOnce() -> String) {
+        if self.last.is_none_or(|t| t.elapsed() >= self.every) {
+            self.last = Some(Instant::now());
+            eprintln!("plant-sim: {}", msg());
         }
     }
 }
@@ -202,8 +231,19 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     let mut rec = Recorder::<D, N>::create(out, swarm)?;
     let mut side = PlantSide::new(link, swarm);
     tracing::info!(n, "plant up, waiting for the leader and {n} followers");
+    let started = Instant::now();
+    let mut joining = Console::new(Duration::from_secs(2));
     side.await_members(opts.startup_timeout, |joined, total| {
         tracing::info!("{joined} of {total} members joined");
+        if joined < total && started.elapsed() > Duration::from_secs(2) {
+            joining.say(|| {
+                format!(
+                    "{joined} of {total} members joined ({:.0} s of at most {:.0} s)",
+                    started.elapsed().as_secs_f64(),
+                    opts.startup_timeout.as_secs_f64()
+                )
+            });
+        }
     })?;
     tracing::info!("every agent joined; starting");
 
@@ -217,49 +257,98 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     let bar = Progress::new(swarm, opts.progress);
     let period = Duration::from_secs_f64(swarm.dt);
     let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
+    let mut slow = Console::new(Duration::from_secs(5));
+    let mut faults_told = 0;
+    let mut behind = (0u64, Instant::now());
     let t0 = Instant::now();
+    let mut flown: Option<u64> = None;
+    let mut stopped: Option<anyhow::Error> = None;
     for k in 0..=ticks {
         let tick_start = Instant::now();
         if realtime && tick_start > t0 + period * k as u32 + period {
             timing.overruns += 1;
         }
-        match live.poll(k, lead) {
-            Change::Announced { leader: Some(e) } => side.send_leader_epoch(e.to_bytes())?,
-            Change::Switched => {
-                rec.offsets_from(&live.current);
-                side.set_graph(&live.current.graph, k);
-            }
-            Change::Announced { leader: None } | Change::None => {}
-        }
-        side.send_states(k, |i| pad(&plant.x[i]), live.infos())?;
-        if realtime {
-            // real time: the newest command of each agent, held until a newer one
-            let deadline = (t0 + period * (k as u32 + 1)).max(tick_start);
-            side.collect_realtime(k, deadline, &mut cmds, &mut timing.late)?;
-            for (i, cmd) in cmds.iter().enumerate() {
-                timing.note(i, k, cmd.as_ref());
-                if let Some(c) = cmd {
-                    ts.take(i, c);
+        let step = (|| -> anyhow::Result<()> {
+            match live.poll(k, lead) {
+                Change::Announced { leader: Some(e) } => side.send_leader_epoch(e.to_bytes())?,
+                Change::Switched => {
+                    rec.offsets_from(&live.current);
+                    side.set_graph(&live.current.graph, k);
                 }
-                if side.input(i) == Input::Zero {
-                    ts.commanded[i] = SVector::zeros();
+                Change::Announced { leader: None } | Change::None => {}
+            }
+            side.send_states(k, |i| pad(&plant.x[i]), live.infos())?;
+            if realtime {
+                // real time: the newest command of each agent, held until a newer one
+                let deadline = (t0 + period * (k as u32 + 1)).max(tick_start);
+                side.collect_realtime(k, deadline, &mut cmds, &mut timing.late)?;
+                for (i, cmd) in cmds.iter().enumerate() {
+                    timing.note(i, k, cmd.as_ref());
+                    if let Some(c) = cmd {
+                        ts.take(i, c);
+                    }
+                    if side.input(i) == Input::Zero {
+                        ts.commanded[i] = SVector::zeros();
+                    }
+                }
+            } else {
+                side.collect_lockstep(k, &mut cmds, |waited, missing| {
+                    if waited > Duration::from_secs(2) {
+                        slow.say(|| {
+                            format!(
+                                "tick {k} (t = {:.3} s) has waited {:.1} s for {}",
+                                k as f64 * swarm.dt,
+                                waited.as_secs_f64(),
+                                names(missing)
+                            )
+                        });
+                    }
+                })?;
+                for (i, cmd) in cmds.iter().enumerate() {
+                    match (cmd, side.input(i)) {
+                        (Some(c), _) => ts.take(i, c),
+                        (None, Input::Zero) => ts.commanded[i] = SVector::zeros(),
+                        // held: the last command (and the last gamma_hat, alpha it reported)
+                        (None, _) => {}
+                    }
                 }
             }
-        } else {
-            side.collect_lockstep(k, &mut cmds)?;
-            for (i, cmd) in cmds.iter().enumerate() {
-                match (cmd, side.input(i)) {
-                    (Some(c), _) => ts.take(i, c),
-                    (None, Input::Zero) => ts.commanded[i] = SVector::zeros(),
-                    // held: the last command (and the last gamma_hat, alpha it reported)
-                    (None, _) => {}
-                }
-            }
+            Ok(())
+        })();
+        if let Err(e) = step {
+            stopped = Some(e);
+            break;
         }
         ts.saturate(&plant);
         rec.tick(k, &plant.x, &ts, live.epoch())?;
+        flown = Some(k);
         bar.tick(k);
         tick_ns.push(tick_start.elapsed().as_nanos() as u64);
+        // what a user must hear of at once, not only in the log
+        for e in &side.health.events[faults_told..] {
+            eprintln!(
+                "plant-sim: fault at t = {:.3} s: {} {}",
+                e.t,
+                wire::member_name(e.agent),
+                e.event.as_str()
+            );
+        }
+        faults_told = side.health.events.len();
+        if realtime && behind.1.elapsed() >= Duration::from_secs(1) {
+            let missed: u64 = timing.missed.iter().sum();
+            let in_second = missed - behind.0;
+            let share = in_second as f64 / ((n + 1) as f64 / swarm.dt);
+            if share > 0.1 {
+                slow.say(|| {
+                    format!(
+                        "real time is falling behind at t = {:.1} s: {:.0} % of the last second's agent-ticks were missed",
+                        k as f64 * swarm.dt,
+                        100.0 * share
+                    )
+                });
+            }
+            behind = (missed, Instant::now());
+        }
         if k == ticks {
             break;
         }
@@ -267,7 +356,9 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     }
     let wall = t0.elapsed().as_secs_f64();
     bar.finish();
-    side.stop(ticks + 1, live.infos())?;
+    if stopped.is_none() {
+        side.stop(ticks + 1, live.infos())?;
+    }
     let parent_wait_ms = swarm.realtime.parent_wait_seconds(swarm.dt) * 1e3;
     let realtime_report = realtime.then(|| timing.report(parent_wait_ms));
     if let Some(r) = &realtime_report {
@@ -287,6 +378,21 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
         faults: std::mem::take(&mut side.health.events),
         realtime: realtime_report,
         placement: opts.placement.clone(),
+        last_tick: stopped.as_ref().map(|_| flown.unwrap_or(0)),
     };
-    Ok(rec.finish(&live.current, opts.mode, facts)?)
+    // whatever stopped the run, what was flown is written, marked incomplete
+    let summary = rec.finish(&live.current, opts.mode, facts)?;
+    match stopped {
+        Some(e) => Err(e.context(format!(
+            "stopped after tick {} of {ticks}; the run directory has what was flown, marked \"complete\": false",
+            flown.map_or("none".to_string(), |k| k.to_string())
+        ))),
+        None => Ok(summary),
+    }
+}
+
+/// "agent-3, agent-7" for a list of agent ids.
+fn names(ids: &[usize]) -> String {
+    let v: Vec<String> = ids.iter().map(|&i| wire::member_name(i)).collect();
+    v.join(", ")
 }

@@ -208,3 +208,33 @@ proptest! {
         prop_assert!(s.final_max_error < 0.1);
     }
 }
+
+/// What a person reads is clean: times to dt's decimals (30.06, never
+/// 30.060000000000002), P symmetric with no rounding noise, and the console's words for
+/// an input clipped at Delta.
+#[test]
+fn the_record_has_clean_times_a_clean_p_and_plain_words() {
+    let swarm = Swarm::load(graph("paper-adaptive.toml")).unwrap();
+    let out = tmp("clean");
+    let s = plant_sim::run_in_process(&swarm, &out).unwrap();
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    for line in csv.lines().skip(1) {
+        let t = line.split(',').next().unwrap();
+        let decimals = t.split_once('.').map_or(0, |(_, f)| f.len());
+        assert!(decimals <= 3, "t = {t} has more decimals than dt = 0.001");
+    }
+    assert!(csv.contains("\n30.060,0,"), "t written from k and dt");
+    for r in 0..4 {
+        for c in 0..4 {
+            assert_eq!(s.P[r][c], s.P[c][r], "P is symmetric");
+        }
+    }
+    assert_eq!(s.P[0][1], 0.0, "no 1e-33 noise between the axes");
+    assert!(s.P[0][0] > 0.0);
+    assert!(s.complete);
+    let text = plant_sim::describe(&s);
+    assert!(text.contains("largest commanded |u| 3.3"), "{text}");
+    assert!(text.contains("(above Delta = 3: clipped)"), "{text}");
+    assert!(!text.contains("(saturated)"));
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -343,3 +343,182 @@ fn after_kill_9_of_every_process_a_fresh_start_runs_to_the_end() {
     drop(procs);
     assert!(shm_files(&name).is_empty(), "left: {:?}", shm_files(&name));
 }
+
+/// `plant-sim clean` is the documented way out after a crash: it must leave nothing of the
+/// swarm in /dev/shm, the tick latch (a file of ours, not iceoryx2's) included.
+#[test]
+fn plant_sim_clean_removes_everything_a_kill_9_left() {
+    let name = unique_name("clean9");
+    let dir = TempDir::new(&name);
+    let graph = write_graph(&dir, &shipped("paper-static.toml"), &name, Some(600.0));
+    let mut procs = Procs::new(&graph);
+    let out = dir.join("run");
+    spawn_swarm(&mut procs, &graph, &out);
+    await_log(
+        &out.join("plant-sim.log"),
+        "every agent joined",
+        Duration::from_secs(30),
+    );
+    procs.kill9_all();
+    let left = shm_files(&name);
+    assert!(
+        left.iter().any(|f| f.ends_with("_latch")),
+        "a killed plant leaves its latch: {left:?}"
+    );
+    let clean = Command::new(bin("plant-sim"))
+        .arg("clean")
+        .arg(&graph)
+        .output()
+        .unwrap();
+    assert!(clean.status.success(), "{clean:?}");
+    let stdout = String::from_utf8_lossy(&clean.stdout);
+    assert!(stdout.contains("dead process(es)"), "{stdout}");
+    assert!(shm_files(&name).is_empty(), "left: {:?}", shm_files(&name));
+}
+
+/// Members started in any order, some seconds apart, the plant among them: every process
+/// waits for the others' services and nobody gives up (a start-up race once killed an agent
+/// with "service out/99: DoesNotExist").
+#[test]
+fn members_started_in_any_order_and_late_all_join() {
+    let name = unique_name("order");
+    let dir = TempDir::new(&name);
+    let mut gen = RandomSwarm::new(&name, 12, 5, Protocol::Adaptive);
+    gen.duration = 2.0;
+    let graph = dir.join("g.toml");
+    std::fs::write(&graph, gen.to_toml()).unwrap();
+    let out = dir.join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    let log = |n: &str| out.join(format!("{n}.log"));
+    let mut procs = Procs::new(&graph);
+    // a fixed shuffle of the plant (-1), the leader (0) and the followers, with pauses
+    let order: [i32; 14] = [7, 3, 12, -1, 1, 9, 0, 11, 2, 5, 10, 4, 8, 6];
+    for (pos, &who) in order.iter().enumerate() {
+        if pos % 4 == 3 {
+            // a deliberate gap in the start-up, the scenario under test
+            std::thread::sleep(Duration::from_millis(700));
+        }
+        let (label, mut cmd) = match who {
+            -1 => {
+                let mut c = Command::new(bin("plant-sim"));
+                c.arg("run")
+                    .arg(&graph)
+                    .arg("--out")
+                    .arg(&out)
+                    .arg("--no-progress")
+                    .arg("--log")
+                    .arg(log("plant-sim"));
+                ("plant-sim".to_string(), c)
+            }
+            0 => {
+                let mut c = Command::new(bin("leader"));
+                c.arg("--graph").arg(&graph).arg("--log").arg(log("leader"));
+                ("leader".to_string(), c)
+            }
+            i => {
+                let label = format!("agent-{i}");
+                let mut c = Command::new(bin("agent"));
+                c.arg("--graph")
+                    .arg(&graph)
+                    .args(["--id", &i.to_string()])
+                    .arg("--log")
+                    .arg(log(&label));
+                (label, c)
+            }
+        };
+        procs.spawn(&label, cmd.stdout(Stdio::null()).stderr(Stdio::null()));
+    }
+    for (label, s) in procs.wait_all(Duration::from_secs(120)) {
+        assert!(s.success(), "{label} failed: {s}");
+    }
+    assert_eq!(summary(&out)["ticks"], 2000);
+    drop(procs);
+    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+}
+
+/// Ctrl-C of a running swarm leaves a run directory that can be inspected: a summary of
+/// what was flown, marked incomplete, and figures drawn from it.
+#[test]
+fn an_interrupted_run_leaves_a_summary_marked_incomplete() {
+    let name = unique_name("interrupted");
+    let dir = TempDir::new(&name);
+    let graph = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(600.0));
+    let out = dir.join("run");
+    let mut procs = Procs::new(&graph);
+    spawn_swarm(&mut procs, &graph, &out);
+    let plant_log = out.join("plant-sim.log");
+    await_log(&plant_log, "sim time 5 s", Duration::from_secs(60));
+    let plant = pids_mentioning(&plant_log.to_string_lossy());
+    assert_eq!(plant.len(), 1);
+    signal(plant[0], libc::SIGINT);
+    let status = procs.wait("plant-sim", Duration::from_secs(30));
+    assert!(!status.success(), "an interrupted run is no success");
+    let s = summary(&out);
+    assert_eq!(s["complete"], false);
+    let ticks = s["ticks"].as_u64().unwrap();
+    assert!((5000..600_000).contains(&ticks), "flown {ticks} ticks");
+    let plot = Command::new(bin("plant-sim"))
+        .arg("plot")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        plot.status.success(),
+        "{}",
+        String::from_utf8_lossy(&plot.stderr)
+    );
+    assert!(out.join("figures/errors.png").exists());
+}
+
+/// A user's own iceoryx2.toml (`iox2 config generate local` writes one in
+/// ~/.config/iceoryx2/, and `plant-sim iox2-config` one in ./config/) must not change the
+/// config a swarm process builds: every process gets the defaults plus the swarm's prefix.
+#[test]
+fn a_stray_iceoryx2_config_does_not_reach_the_swarm() {
+    let name = unique_name("stray");
+    let dir = TempDir::new(&name);
+    let graph = write_graph(&dir, &shipped("paper-static.toml"), &name, None);
+    let write_config = |home: &std::path::Path, cwd: &std::path::Path, into: &std::path::Path| {
+        let out = Command::new(bin("plant-sim"))
+            .arg("iox2-config")
+            .arg(&graph)
+            .arg("--dir")
+            .arg(into)
+            .env("HOME", home)
+            .current_dir(cwd)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{out:?}");
+        std::fs::read_to_string(into.join("config/iceoryx2.toml")).unwrap()
+    };
+    let clean_home = dir.join("clean-home");
+    std::fs::create_dir_all(&clean_home).unwrap();
+    let reference = write_config(&clean_home, &clean_home, &dir.join("reference"));
+    assert!(
+        reference.contains(&format!("prefix = \"iox2_{name}_\"")),
+        "{reference}"
+    );
+    // a stray file in both places iceoryx2 looks, with other timeouts, buffers and prefix
+    let stray = reference
+        .replace(&format!("iox2_{name}_"), "stray_")
+        .replace("secs = 1\n", "secs = 7\n")
+        .replace(
+            "subscriber-max-buffer-size = 2",
+            "subscriber-max-buffer-size = 9",
+        );
+    assert_ne!(stray, reference);
+    let home = dir.join("home");
+    let cwd = dir.join("cwd");
+    for f in [
+        home.join(".config/iceoryx2/iceoryx2.toml"),
+        cwd.join("config/iceoryx2.toml"),
+    ] {
+        std::fs::create_dir_all(f.parent().unwrap()).unwrap();
+        std::fs::write(&f, &stray).unwrap();
+    }
+    let seen = write_config(&home, &cwd, &dir.join("seen"));
+    assert_eq!(
+        seen, reference,
+        "a stray iceoryx2.toml changed the swarm's config"
+    );
+}

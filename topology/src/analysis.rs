@@ -91,3 +91,29 @@ pub fn largest_admissible_epsilon(swarm: &Swarm) -> Result<Option<f64>, RiccatiE
     }
     Ok(Some(10f64.powf(lo)))
 }
+
+/// CPU time one process spends per tick, s: its wake-ups and bookkeeping, from the
+/// benchmark machine (BENCHMARKS.md, "Where the time goes": a 66-process swarm on one
+/// core spent about 24 us a process per lockstep tick, 14 of them on messages).
+const PROCESS_TICK_S: f64 = 20e-6;
+/// CPU time per neighbour message and tick, s (BENCHMARKS.md: iceoryx2's floor hop is
+/// 0.6 us, about twice that with the caches shared by a hundred processes).
+const MESSAGE_S: f64 = 1e-6;
+/// Above this share of the cores a real-time swarm starts missing ticks (measured: at 87 %
+/// by this estimate, 64 followers at 1 kHz missed 1.4-3.3 % of agent-ticks).
+pub const REALTIME_LOAD_WARN: f64 = 0.8;
+
+/// The share of `cores` that flying `swarm` in real time at its `dt` needs, from the
+/// per-process and per-message costs measured on the benchmark machine: above 1 the
+/// processes cannot keep up and ticks are missed. An estimate, for a warning, not a
+/// promise.
+pub fn realtime_load(swarm: &Swarm, cores: usize) -> f64 {
+    let processes = (swarm.n() + 2) as f64;
+    let messages = swarm.graph.edges().len() as f64;
+    (processes * PROCESS_TICK_S + messages * MESSAGE_S) / (swarm.dt * cores.max(1) as f64)
+}
+
+/// CPUs online.
+pub fn online_cpus() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}

@@ -82,6 +82,14 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             }
         };
+        if *n == 0 || *n >= topology::MAX_AGENTS {
+            eprintln!(
+                "topology random: --n {n}: give 1 to {} followers (the wire format addresses {} agents, the leader included)",
+                topology::MAX_AGENTS - 1,
+                topology::MAX_AGENTS
+            );
+            return ExitCode::from(2);
+        }
         let mut g = topology::generate::RandomSwarm::new(name, *n, *seed, protocol);
         g.duration = *duration;
         print!("{}", g.to_toml());
@@ -97,7 +105,6 @@ fn main() -> ExitCode {
         Ok(s) => s,
         Err(e) => {
             eprintln!("{e}");
-            eprintln!("{}: invalid graph file", file.display());
             return ExitCode::from(1);
         }
     };
@@ -162,7 +169,7 @@ fn check(swarm: &Swarm) -> ExitCode {
         swarm.ticks()
     );
     println!(
-        "  agents: leader 0 (gamma = {}), followers 1..={} (Delta = {})",
+        "  agents: leader 0 (gamma = {}), followers 1 to {} (Delta = {})",
         swarm.leader.gamma,
         swarm.n(),
         swarm.delta
@@ -194,14 +201,17 @@ fn check(swarm: &Swarm) -> ExitCode {
         yes(swarm.leader.gamma < swarm.delta)
     );
     let reach = g.unreachable_followers().is_empty();
-    println!(
-        "  3 (reachable, undirected followers; static): {}",
-        yes(reach && g.followers_undirected())
-    );
-    println!(
-        "  4 (reachable, directed allowed; adaptive): {}",
-        yes(reach)
-    );
+    // only the assumption of the file's own protocol: the other one's is beside the point
+    match swarm.protocol {
+        Protocol::Static => println!(
+            "  3 (every follower reachable, undirected follower edges; static protocol): {}",
+            yes(reach && g.followers_undirected())
+        ),
+        Protocol::Adaptive => println!(
+            "  4 (every follower reachable, directed edges allowed; adaptive protocol): {}",
+            yes(reach)
+        ),
+    }
     println!("L1 =\n{}", fmt_matrix(&g.l1(), 0));
     let ev: Vec<String> = g
         .l1_eigenvalues()
@@ -258,11 +268,32 @@ fn check(swarm: &Swarm) -> ExitCode {
                 Ok(Some(e)) => format!("epsilon <= {e:.3e} would fit"),
                 _ => "no epsilon >= 1e-12 fits: bring the initial states closer".into(),
             };
-            println!(
+            let msg = format!(
                 "semi-global check: feedback at t = 0 is {fb:.4} > Delta - gamma = {room}: the followers will saturate at first; {hint}"
             );
+            println!("{msg}");
+            // a warning the user must see: scripts keep stdout for the report and show stderr
+            eprintln!("warning: {}: {msg}", swarm.path.display());
         }
         Err(e) => println!("semi-global check: {e}"),
+    }
+    let load = analysis::realtime_load(swarm, analysis::online_cpus());
+    println!(
+        "real time at dt = {} s: about {:.0} % of {} core(s) for {} processes",
+        swarm.dt,
+        100.0 * load,
+        analysis::online_cpus(),
+        swarm.n() + 2
+    );
+    if load > analysis::REALTIME_LOAD_WARN {
+        eprintln!(
+            "warning: {}: in real time at dt = {} s the {} processes need about {:.0} % of this machine's {} core(s): expect missed ticks; run in lockstep, lengthen dt, or run on more cores",
+            swarm.path.display(),
+            swarm.dt,
+            swarm.n() + 2,
+            100.0 * load,
+            analysis::online_cpus()
+        );
     }
     println!("valid");
     ExitCode::SUCCESS

@@ -30,6 +30,11 @@ const CASES: &[(&str, &str, &str)] = &[
         "13:17",
         "unknown variant `freeze`, expected `hold_last` or `zero`",
     ),
+    (
+        "followers-typo",
+        "31:3",
+        "duplicate key [[followers]]: write [[follower]] (one table per follower)",
+    ),
     ("gamma-not-below-delta", "29:15", "Assumption 2"),
     ("id-out-of-range", "50:6", "must be exactly 1 to 4"),
     ("missing-field", "1:1", "missing field `epsilon`; add it"),

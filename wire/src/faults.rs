@@ -122,7 +122,7 @@ impl Liveness {
     }
 
     fn push(&mut self, k: u64, agent: usize, event: FaultKind) {
-        let t = k as f64 * self.dt;
+        let t = topology::tick_time(k, self.dt);
         tracing::warn!(
             agent,
             tick = k,

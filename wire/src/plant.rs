@@ -215,10 +215,12 @@ impl<L: PlantLink> PlantSide<L> {
     /// `command_timeout`, and the run goes on under the `[faults]` policies; a command of
     /// tick k from an agent not waited for (one that rejoins) is taken too. While it
     /// waits, the plant sends heartbeats, so that its agents do not take it for gone.
+    /// `on_wait(waited, missing)` hears every check while agents are missing.
     pub fn collect_lockstep(
         &mut self,
         k: u64,
         out: &mut [Option<CommandMsg>],
+        mut on_wait: impl FnMut(Duration, &[usize]),
     ) -> Result<(), ProtocolError> {
         out.iter_mut().for_each(|o| *o = None);
         let mut expect: Vec<bool> = (0..=self.n).map(|i| self.health.expected(i)).collect();
@@ -279,6 +281,7 @@ impl<L: PlantLink> PlantSide<L> {
                 }
                 let left = expect.iter().filter(|e| **e).count();
                 self.link.expect_commands(left);
+                on_wait(waited, &missing);
                 if waited > warned + Duration::from_secs(1) {
                     warned = waited;
                     tracing::info!(tick = k, ?missing, "waiting for commands");

@@ -152,7 +152,7 @@ fn fly(
         plant
             .send_states(k, |i| [i as f64, k as f64, 0.0, 0.0, 0.0, 0.0], &info)
             .unwrap();
-        plant.collect_lockstep(k, &mut cmds).unwrap();
+        plant.collect_lockstep(k, &mut cmds, |_, _| {}).unwrap();
     }
     plant.stop(last + 1, &info).unwrap();
     plant

@@ -445,7 +445,7 @@ fn iox_pingpong(flavor: Flavor, warmup: usize, samples: usize) -> Result<Histogr
         l.remove();
     }
     drop(port);
-    let _ = iox::release_swarm(&iox::config(&name)?);
+    let _ = iox::release_swarm(&iox::config(&name)?, &name);
     Ok(h)
 }
 
@@ -784,7 +784,7 @@ fn fanout(k: usize, samples: usize) -> Result<Histogram<u64>> {
         }
     }
     drop((tx, notify, svc, ev, node));
-    let _ = iox::release_swarm(&config);
+    let _ = iox::release_swarm(&config, &name);
     let _ = std::fs::remove_dir_all(&dir);
     Ok(h)
 }

@@ -17,6 +17,32 @@ use crate::math::graph::Graph;
 mod check;
 mod raw;
 
+/// The decimals of `dt` as written (its shortest round-trip form): as many as a time
+/// `k dt` needs.
+pub fn dt_decimals(dt: f64) -> usize {
+    let s = format!("{dt}");
+    match s.split_once('.') {
+        Some((_, frac)) if !s.contains('e') => frac.len(),
+        _ => {
+            let e = dt.log10().floor();
+            if e < 0.0 {
+                (-e) as usize
+            } else {
+                0
+            }
+        }
+    }
+    .min(12)
+}
+
+/// The time of tick `k`, `k dt`, rounded to the decimals of `dt`: 30.06 rather than
+/// 30.060000000000002, in every record a person reads.
+pub fn tick_time(k: u64, dt: f64) -> f64 {
+    let t = k as f64 * dt;
+    let d = dt_decimals(dt);
+    format!("{t:.d$}").parse().unwrap_or(t)
+}
+
 /// Longest swarm name: it prefixes every shared-memory file and service name, whose
 /// lengths are bounded.
 pub const MAX_NAME: usize = 40;
@@ -368,6 +394,11 @@ impl Swarm {
         self.model.state_dim(self.dim)
     }
 
+    /// Simulated time of tick `k`, to the decimals of `dt` (see [`tick_time`]).
+    pub fn time_of(&self, k: u64) -> f64 {
+        tick_time(k, self.dt)
+    }
+
     /// Number of ticks of the whole run, `round(duration / dt)`.
     pub fn ticks(&self) -> u64 {
         (self.duration / self.dt).round() as u64
@@ -414,7 +445,16 @@ impl Swarm {
         let src = Source { text, path };
         let raw: raw::RawFile = toml::from_str(text).map_err(|e| {
             let span = e.span().unwrap_or(0..0);
-            ConfigError::Invalid(vec![src.diag(span, toml_hint(e.message()))])
+            let line = text[..span.start.min(text.len())]
+                .rsplit('\n')
+                .next()
+                .unwrap_or("")
+                .to_string()
+                + text[span.start.min(text.len())..]
+                    .split('\n')
+                    .next()
+                    .unwrap_or("");
+            ConfigError::Invalid(vec![src.diag(span, toml_hint(e.message(), &line))])
         })?;
         let mut v = check::Validator::new(src, raw.allow_violations.unwrap_or(false));
         let swarm = v.validate(raw);
@@ -477,9 +517,23 @@ fn join_diags(d: &[Diagnostic]) -> String {
         .join("\n")
 }
 
-fn toml_hint(msg: &str) -> String {
+/// TOML's own message, with what to change where a common slip explains it; `line` is the
+/// line of the file the message points at.
+fn toml_hint(msg: &str, line: &str) -> String {
     let msg = msg.trim();
-    if msg.starts_with("unknown field") {
+    let table = line.trim();
+    if msg.starts_with("duplicate key") && table.starts_with('[') {
+        // the tables of one name must all be [name] or all [[name]]: the usual slip is
+        // [[followers]] for [[follower]] (or [follower] for [[follower]])
+        let name = table.trim_matches(|c| c == '[' || c == ']');
+        let fix = match name {
+            "followers" => "write [[follower]] (one table per follower); [followers] with one pair of brackets holds what they share (input_bound)".to_string(),
+            "follower" if table.starts_with("[[") => "an earlier [follower] (one pair of brackets) clashes with it: write [[follower]] for every follower".to_string(),
+            "follower" => "write [[follower]], with two pairs of brackets: one table per follower".to_string(),
+            _ => format!("{table} repeats a table of that name given above: merge them, or write [{name}] or [[{name}]] as the file reference in README.md has it"),
+        };
+        format!("{msg} {table}: {fix}")
+    } else if msg.starts_with("unknown field") {
         format!(
             "{msg}; remove it or correct its spelling (the graph file reference is in README.md)"
         )
