@@ -2,11 +2,12 @@
 # Spawn a local formation swarm: one plant-sim, one leader and one agent process per
 # follower, talking over iceoryx2 as the graph file says.
 #
-#   scripts/swarm.sh [--in-process | --realtime] [--restart on-failure] [--cpus SPEC] GRAPH [--out DIR] [--no-plots]
+#   scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] GRAPH [--out DIR] [--no-plots]
 #
 # --in-process runs the single-process reference instead (same laws, same order, no IPC).
 # --realtime steps against the wall clock (also `mode = "realtime"` in the graph file);
-# the default is lockstep, deterministic and as fast as the processes go.
+# the default is lockstep, deterministic and as fast as the processes go; --pace X keeps
+# lockstep at most X times real time (--pace 1 to follow it by hand), same numbers.
 # The run directory (default runs/<name>-<time>) gets trajectory.csv, summary.json and a
 # log per process. Ctrl-C stops every process this script started and frees the swarm's
 # shared memory. --restart on-failure supervises the leader and the agents: one that dies
@@ -19,9 +20,9 @@
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime] [--restart on-failure] [--cpus SPEC] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
+usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
 
-in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto
+in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto pace=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --in-process) in_process=1 ;;
@@ -29,6 +30,7 @@ while [ $# -gt 0 ]; do
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
     --no-plots) plots=0 ;;
     --cpus) [ $# -ge 2 ] || usage; cpus=$2; shift ;;
+    --pace) [ $# -ge 2 ] || usage; pace=(--pace "$2"); shift ;;
     --restart)
       [ $# -ge 2 ] || usage
       case "$2" in
@@ -92,7 +94,7 @@ trap 'echo "swarm.sh: interrupted, stopping the swarm" >&2; exit 130' INT TERM
 
 progress=()
 [ -t 2 ] || progress=(--no-progress)
-"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" --cpus "$cpus" "${progress[@]}" ${rt[@]+"${rt[@]}"} > "$out/plant-sim.out" &
+"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" --cpus "$cpus" "${progress[@]}" ${rt[@]+"${rt[@]}"} ${pace[@]+"${pace[@]}"} > "$out/plant-sim.out" &
 plant=$!
 pids+=("$plant")
 # Runs one member of the swarm; with --restart on-failure starts it again when it dies

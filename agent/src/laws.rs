@@ -65,21 +65,40 @@ pub fn unit_or_zero<const D: usize>(w: &SVector<f64, D>) -> SVector<f64, D> {
     }
 }
 
+/// The switching vector `f_i` of eq. 6 (`g_i` of eq. 17) as flown: the paper's
+/// [`unit_or_zero`] when `delta = 0`, else `w / max(|w|, delta)` (`[laws] boundary_layer`,
+/// SPEC.md "Beyond the paper"): continuous, and the linear `w / delta` inside the layer,
+/// which trades a steady error of the order of delta for no chatter when sampled.
+pub fn switching<const D: usize>(w: &SVector<f64, D>, delta: f64) -> SVector<f64, D> {
+    if delta > 0.0 {
+        w / w.norm().max(delta)
+    } else {
+        unit_or_zero(w)
+    }
+}
+
 /// The static protocol (eq. 5): `u_i = -mu2 B^T P zeta_i - gamma_i f_i`, given
-/// `w = B^T P zeta_i`. Unsaturated: the plant applies `sat_Delta`.
-pub fn static_law<const D: usize>(w: &SVector<f64, D>, mu2: f64, gamma_i: f64) -> SVector<f64, D> {
-    -(w * mu2) - unit_or_zero(w) * gamma_i
+/// `w = B^T P zeta_i` and the boundary layer `delta` of [`switching`]. Unsaturated: the
+/// plant applies `sat_Delta`.
+pub fn static_law<const D: usize>(
+    w: &SVector<f64, D>,
+    mu2: f64,
+    gamma_i: f64,
+    delta: f64,
+) -> SVector<f64, D> {
+    -(w * mu2) - switching(w, delta) * gamma_i
 }
 
 /// The adaptive protocol (eq. 15): `u_i = -B^T P (alpha_i + zeta_i^T P zeta_i) zeta_i - gamma_i g_i`,
-/// given `w = B^T P zeta_i` and `zpz = zeta_i^T P zeta_i`.
+/// given `w = B^T P zeta_i`, `zpz = zeta_i^T P zeta_i` and the boundary layer `delta`.
 pub fn adaptive_law<const D: usize>(
     w: &SVector<f64, D>,
     alpha_i: f64,
     zpz: f64,
     gamma_i: f64,
+    delta: f64,
 ) -> SVector<f64, D> {
-    -(w * (alpha_i + zpz)) - unit_or_zero(w) * gamma_i
+    -(w * (alpha_i + zpz)) - switching(w, delta) * gamma_i
 }
 
 /// The adaptive gain's rate (eq. 16): `alpha_i' = zeta_i^T P B B^T P zeta_i = |B^T P zeta_i|^2`,
@@ -116,7 +135,7 @@ mod tests {
             gamma in 0.0f64..2.0, delta in 0.1f64..5.0, zpz in 0.0f64..10.0
         ) {
             let w = Vector2::new(a, b);
-            for u in [static_law(&w, 2.9, gamma), adaptive_law(&w, alpha, zpz, gamma)] {
+            for u in [static_law(&w, 2.9, gamma, 0.0), adaptive_law(&w, alpha, zpz, gamma, 0.0)] {
                 let s = sat(&u, delta);
                 prop_assert!(s.amax() <= delta);
                 // saturation never flips a sign and is the identity inside the box
@@ -171,11 +190,33 @@ mod tests {
         let p = nalgebra::DMatrix::identity(4, 4);
         let btp = btp_from::<2, 4>(&p);
         let w = btp * zeta(&xb2, [&x0, &xb1]);
-        assert_eq!(static_law(&w, 3.0, 1.0), Vector2::zeros());
+        assert_eq!(static_law(&w, 3.0, 1.0, 0.0), Vector2::zeros());
         // moved off formation: zeta is the sum of differences
         let x1m = x1 + nalgebra::Vector4::new(0.5, 0.0, 0.0, 0.0);
         let z = zeta(&xbar(&x1m, &off1), [&x0, &xb2]);
         assert_eq!(z, nalgebra::Vector4::new(1.0, 0.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn inside_the_boundary_layer_the_law_is_linear() {
+        // |w| = 0.05 < delta = 0.2: f = w / delta, by hand [0.15, 0.2] ([0.03, 0.04] / 0.2)
+        let w = Vector2::new(0.03, 0.04);
+        assert!((switching(&w, 0.2) - Vector2::new(0.15, 0.2)).amax() < 1e-15);
+        // static, mu2 = 2, gamma = 1: -(2 w) - f = [-0.21, -0.28]
+        let u = static_law(&w, 2.0, 1.0, 0.2);
+        assert!((u - Vector2::new(-0.21, -0.28)).amax() < 1e-15, "{u}");
+        // adaptive, alpha + zpz = 0.5: -(0.5 w) - f = [-0.165, -0.22]
+        let u = adaptive_law(&w, 0.25, 0.25, 1.0, 0.2);
+        assert!((u - Vector2::new(-0.165, -0.22)).amax() < 1e-15, "{u}");
+        // outside the layer it is the paper's unit vector
+        let far = Vector2::new(3.0, 4.0);
+        assert_eq!(switching(&far, 0.2), Vector2::new(0.6, 0.8));
+        assert_eq!(switching(&far, 0.0), unit_or_zero(&far));
+        // and the layer removes the dead zone's jump: f is continuous at 0
+        assert_eq!(
+            switching(&Vector2::new(1e-13, 0.0), 0.2),
+            Vector2::new(5e-13, 0.0)
+        );
     }
 
     #[test]

@@ -3,12 +3,15 @@
 //! ([`member::FollowerMember`]). The same controller runs in the in-process reference and
 //! in the `agent` process, so the two agree to the last digit.
 
+pub mod delay;
 pub mod laws;
 pub mod member;
 
+pub use delay::DelayLine;
+
 use nalgebra::{DMatrix, SMatrix, SVector};
 use topology::math::dynamics;
-use topology::{OddRatio, Protocol, Swarm};
+use topology::{Laws, OddRatio, Protocol, Swarm};
 
 /// What a follower hears from one neighbour at tick k: its formation-frame state and its
 /// estimate of gamma (the leader sends `x_0` and the true `gamma`).
@@ -51,6 +54,12 @@ pub struct Follower<const D: usize, const N: usize> {
     // rates of tick k, applied by `advance` (step 4 of SPEC.md "Discrete time")
     gamma_rate: f64,
     alpha_rate: f64,
+    /// boundary layer and control period (`[laws]`)
+    laws: Laws,
+    /// the command of the last compute tick, held in between
+    held: SVector<f64, D>,
+    /// the tick up to which `gamma_hat` and `alpha` have been integrated (None: never)
+    valid_until: Option<u64>,
 }
 
 impl<const D: usize, const N: usize> Follower<D, N> {
@@ -84,6 +93,9 @@ impl<const D: usize, const N: usize> Follower<D, N> {
             alpha: spec.alpha0,
             gamma_rate: 0.0,
             alpha_rate: 0.0,
+            laws: swarm.laws,
+            held: SVector::zeros(),
+            valid_until: None,
         }
     }
 
@@ -134,14 +146,53 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         match self.law {
             Law::Static { mu2 } => {
                 self.alpha_rate = 0.0;
-                laws::static_law(&w, mu2, self.gamma_hat)
+                laws::static_law(&w, mu2, self.gamma_hat, self.laws.boundary_layer)
             }
             Law::Adaptive => {
                 self.alpha_rate = laws::alpha_rate(&w);
                 let zpz = zeta.dot(&(self.p * zeta));
-                laws::adaptive_law(&w, self.alpha, zpz, self.gamma_hat)
+                laws::adaptive_law(
+                    &w,
+                    self.alpha,
+                    zpz,
+                    self.gamma_hat,
+                    self.laws.boundary_layer,
+                )
             }
         }
+    }
+
+    /// Whether tick `k` is one at which this follower computes a new command: the first
+    /// tick of a control period it has not computed in yet. From tick 0 in lockstep that
+    /// is `k mod M = 0` (SPEC.md "Beyond the paper"); a real-time member that missed that
+    /// tick computes at the next one it gets.
+    pub fn computes_at(&self, k: u64) -> bool {
+        self.valid_until.is_none_or(|v| k >= v)
+    }
+
+    /// Steps 2 and 4 of tick `k` under the control period: at a compute tick the command
+    /// from `x_i(k)` and the neighbours' messages (already delayed, see [`DelayLine`]),
+    /// then one Euler step of `gamma_hat_i` and `alpha_i` to the end of the period
+    /// (`M dt` in the regular case, longer over ticks a real-time member missed); at the
+    /// other ticks the held command, internal states unchanged. With `control_period =
+    /// dt` this is [`Follower::command`] and [`Follower::advance`] of `dt` every tick.
+    pub fn tick(
+        &mut self,
+        k: u64,
+        x: &SVector<f64, N>,
+        neighbours: &[Neighbour<N>],
+        dt: f64,
+    ) -> SVector<f64, D> {
+        if !self.computes_at(k) {
+            return self.held;
+        }
+        let m = self.laws.control_ticks;
+        let end = (k / m + 1) * m;
+        let from = self.valid_until.unwrap_or(k).min(k);
+        self.held = self.command(x, neighbours);
+        self.advance((end - from) as f64 * dt);
+        self.valid_until = Some(end);
+        self.held
     }
 
     /// Step 4 of a tick: one explicit Euler step of `gamma_hat_i` (eq. 4) and `alpha_i`
@@ -151,5 +202,94 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         if let Law::Adaptive = self.law {
             self.alpha += dt * self.alpha_rate;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Vector2, Vector4};
+
+    fn swarm(extra: &str) -> Swarm {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let path = root.join("graphs/paper-adaptive.toml");
+        let text = std::fs::read_to_string(&path).unwrap() + extra;
+        Swarm::parse(&text, &path).unwrap()
+    }
+
+    fn leader_at(x: f64) -> Neighbour<4> {
+        Neighbour {
+            id: 0,
+            xbar: Vector4::new(x, 2.5, 0.0, 0.0),
+            gamma: 1.0,
+        }
+    }
+
+    #[test]
+    fn a_control_period_of_three_ticks_holds_the_command_and_steps_3_dt() {
+        let s = swarm("\n[laws]\ncontrol_period = 0.003\n");
+        assert_eq!(s.laws.control_ticks, 3);
+        let p = topology::analysis::riccati_p(&s, s.epsilon).unwrap();
+        let mut f = Follower::<2, 4>::from_swarm(&s, 1, &p);
+        let mut twin = f.clone();
+        let x = Vector4::new(-1.8, 3.5, 0.0, -0.3);
+        let g0 = f.gamma_hat();
+        let mut u = Vec::new();
+        for k in 0..7u64 {
+            // the leader moves every tick; only ticks 0, 3 and 6 may see it
+            u.push(f.tick(k, &x, &[leader_at(-1.0 + 0.1 * k as f64)], 0.001));
+            if k == 0 {
+                // by hand: gamma_hat' = -mu1 pow_rho(gamma_hat - gamma) over 3 dt
+                let rate = -laws::pow_rho(g0 - 1.0, s.rho) * s.mu1;
+                assert!((f.gamma_hat() - (g0 + 0.003 * rate)).abs() < 1e-15);
+            }
+            if k == 1 || k == 2 {
+                assert_eq!(u[k as usize], u[0], "held at tick {k}");
+            }
+        }
+        assert_eq!(u[4], u[3]);
+        assert_eq!(u[5], u[3]);
+        // the compute ticks are the paper's law on that tick's messages, with 3 dt steps
+        for k in [0u64, 3, 6] {
+            let want = twin.command(&x, &[leader_at(-1.0 + 0.1 * k as f64)]);
+            twin.advance(0.003);
+            assert_eq!(u[k as usize], want, "tick {k}");
+        }
+        assert_ne!(u[3], u[0]);
+        assert_eq!(f.gamma_hat(), twin.gamma_hat());
+        assert_eq!(f.alpha(), twin.alpha());
+    }
+
+    #[test]
+    fn without_laws_the_tick_is_command_and_advance_every_tick() {
+        let s = swarm("");
+        let p = topology::analysis::riccati_p(&s, s.epsilon).unwrap();
+        let mut f = Follower::<2, 4>::from_swarm(&s, 4, &p);
+        let mut twin = f.clone();
+        let x = Vector4::new(0.2, 3.5, 0.0, -1.2);
+        for k in 0..5u64 {
+            let n = [leader_at(-1.0 + 0.01 * k as f64)];
+            let want = twin.command(&x, &n);
+            twin.advance(0.001);
+            assert_eq!(f.tick(k, &x, &n, 0.001), want);
+        }
+        assert_eq!(f.gamma_hat(), twin.gamma_hat());
+        assert_eq!(f.alpha(), twin.alpha());
+    }
+
+    #[test]
+    fn a_wide_boundary_layer_gives_the_linear_law() {
+        let s = swarm("\n[laws]\nboundary_layer = 1e6\n");
+        let p = topology::analysis::riccati_p(&s, s.epsilon).unwrap();
+        let mut f = Follower::<2, 4>::from_swarm(&s, 1, &p);
+        let x = Vector4::new(-1.8, 3.5, 0.0, -0.3);
+        let n = [leader_at(-1.0)];
+        let u = f.command(&x, &n);
+        // |w| << delta: u = -(alpha + zpz) w - gamma_hat w / delta, by hand from zeta
+        let zeta = x - n[0].xbar;
+        let pp = laws::p_from::<4>(&p);
+        let w: Vector2<f64> = laws::btp_from::<2, 4>(&p) * zeta;
+        let want = -(w * (0.01 + zeta.dot(&(pp * zeta)))) - w * (f.gamma_hat() / 1e6);
+        assert!((u - want).amax() < 1e-15, "{u} vs {want}");
     }
 }

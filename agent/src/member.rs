@@ -3,11 +3,12 @@
 
 use nalgebra::SVector;
 use topology::math::dynamics::coast;
-use topology::Swarm;
+use topology::math::noise::measured;
+use topology::{Disturbance, Swarm};
 use wire::member::{Controller, Tick};
 use wire::msg::{CommandMsg, EpochInfo, LeaderEpoch, NeighbourMsg, MAX_INPUT, MAX_STATE};
 
-use crate::{Follower, Neighbour};
+use crate::{DelayLine, Follower, Neighbour};
 
 /// A wire state as a state vector of `N` components.
 fn state<const N: usize>(x: &[f64; MAX_STATE]) -> SVector<f64, N> {
@@ -18,7 +19,11 @@ fn state<const N: usize>(x: &[f64; MAX_STATE]) -> SVector<f64, N> {
 pub struct FollowerMember<const D: usize, const N: usize> {
     follower: Follower<D, N>,
     dt: f64,
+    disturbance: Disturbance,
+    line: DelayLine<N>,
     inbox: Vec<Neighbour<N>>,
+    delayed: Vec<Neighbour<N>>,
+    ids: Vec<usize>,
 }
 
 impl<const D: usize, const N: usize> FollowerMember<D, N> {
@@ -30,7 +35,11 @@ impl<const D: usize, const N: usize> FollowerMember<D, N> {
         Self {
             follower: Follower::from_swarm(swarm, id, p),
             dt: swarm.dt,
+            disturbance: swarm.disturbance,
+            line: DelayLine::new(swarm.disturbance.link_delay),
             inbox: Vec::new(),
+            delayed: Vec::new(),
+            ids: Vec::new(),
         }
     }
 
@@ -38,11 +47,23 @@ impl<const D: usize, const N: usize> FollowerMember<D, N> {
     pub fn follower(&self) -> &Follower<D, N> {
         &self.follower
     }
+
+    /// What the follower measures of its own state at tick `k` (position noise).
+    fn measured(&self, k: u64, x: &[f64; MAX_STATE]) -> SVector<f64, N> {
+        let d = &self.disturbance;
+        measured::<D, N>(
+            &state::<N>(x),
+            d.position_noise,
+            d.seed,
+            self.follower.id,
+            k,
+        )
+    }
 }
 
 impl<const D: usize, const N: usize> Controller for FollowerMember<D, N> {
     fn publish(&mut self, k: u64, x: &[f64; MAX_STATE]) -> NeighbourMsg {
-        let xb = self.follower.xbar(&state::<N>(x));
+        let xb = self.follower.xbar(&self.measured(k, x));
         let mut out = [0.0; MAX_STATE];
         out[..N].copy_from_slice(xb.as_slice());
         NeighbourMsg::new(self.follower.id, k, out, self.follower.gamma_hat())
@@ -51,24 +72,38 @@ impl<const D: usize, const N: usize> Controller for FollowerMember<D, N> {
     fn command(&mut self, t: &Tick<'_>) -> CommandMsg {
         self.inbox.clear();
         let (k, dt) = (t.k, self.dt);
-        self.inbox.extend(t.parents.iter().map(|m| {
-            let id = m.sender as usize;
-            let mut xbar = state::<N>(&m.xbar);
-            if id == 0 && t.held.contains(&0) {
+        let as_neighbour = |m: &NeighbourMsg| Neighbour {
+            id: m.sender as usize,
+            xbar: state::<N>(&m.xbar),
+            gamma: m.gamma,
+        };
+        if self.line.is_active() {
+            self.ids.clear();
+            for m in t.parents {
+                self.line.push(m.tick, as_neighbour(m));
+                self.ids.push(m.sender as usize);
+            }
+            self.line.at(k, &self.ids, &mut self.delayed);
+            std::mem::swap(&mut self.inbox, &mut self.delayed);
+        } else {
+            self.inbox.extend(t.parents.iter().map(as_neighbour));
+        }
+        if let Some(m) = t.parents.iter().find(|m| m.sender == 0) {
+            if t.held.contains(&0) {
                 // the leader is lost: fly about its last state, predicted with zero input
-                xbar = coast::<D, N>(&xbar, (k - m.tick.min(k)) as f64 * dt);
+                // to now (past any link delay: the prediction is of the present)
+                let xbar = coast::<D, N>(&state::<N>(&m.xbar), (k - m.tick.min(k)) as f64 * dt);
+                if let Some(n) = self.inbox.iter_mut().find(|n| n.id == 0) {
+                    n.xbar = xbar;
+                }
             }
-            Neighbour {
-                id,
-                xbar,
-                gamma: m.gamma,
-            }
-        }));
+        }
         let gamma_hat = self.follower.gamma_hat();
         let alpha = self.follower.alpha();
-        let u = self.follower.command(&state::<N>(t.x), &self.inbox);
-        // in real time a missed state leaves a gap: integrate over all of it
-        self.follower.advance(self.dt * t.gap as f64);
+        let x = self.measured(k, t.x);
+        // a compute tick, or the held command; in real time a missed state leaves a gap
+        // that the internal states integrate over
+        let u = self.follower.tick(k, &x, &self.inbox, dt);
         let mut uu = [0.0; MAX_INPUT];
         uu[..D].copy_from_slice(u.as_slice());
         CommandMsg::new(self.follower.id, t.k, uu, gamma_hat, alpha)

@@ -4,7 +4,8 @@
 
 use nalgebra::SVector;
 use topology::math::dynamics::split_pv;
-use topology::{LeaderInput, Swarm};
+use topology::math::noise::measured;
+use topology::{Disturbance, LeaderInput, Swarm};
 use wire::member::{Controller, Tick};
 use wire::msg::{CommandMsg, EpochInfo, LeaderEpoch, NeighbourMsg, MAX_INPUT, MAX_STATE};
 
@@ -15,6 +16,7 @@ pub struct LeaderMember<const D: usize, const N: usize> {
     profile: Profile<D>,
     gamma: f64,
     dt: f64,
+    disturbance: Disturbance,
     input: LeaderInput,
     /// a new input profile, built at the next command from the leader's position then
     pending: Option<LeaderInput>,
@@ -27,19 +29,31 @@ impl<const D: usize, const N: usize> LeaderMember<D, N> {
             profile: Profile::new(&swarm.leader.input, swarm.leader.gamma, &swarm.leader.p),
             gamma: swarm.leader.gamma,
             dt: swarm.dt,
+            disturbance: swarm.disturbance,
             input: swarm.leader.input.clone(),
             pending: None,
         }
     }
 }
 
+impl<const D: usize, const N: usize> LeaderMember<D, N> {
+    /// What the leader measures of its own state at tick `k` (position noise).
+    fn measured(&self, k: u64, x: &[f64; MAX_STATE]) -> SVector<f64, N> {
+        let d = &self.disturbance;
+        let x = SVector::<f64, N>::from_fn(|r, _| x[r]);
+        measured::<D, N>(&x, d.position_noise, d.seed, 0, k)
+    }
+}
+
 impl<const D: usize, const N: usize> Controller for LeaderMember<D, N> {
     fn publish(&mut self, k: u64, x: &[f64; MAX_STATE]) -> NeighbourMsg {
-        NeighbourMsg::new(0, k, *x, self.gamma)
+        let mut out = *x;
+        out[..N].copy_from_slice(self.measured(k, x).as_slice());
+        NeighbourMsg::new(0, k, out, self.gamma)
     }
 
     fn command(&mut self, t: &Tick<'_>) -> CommandMsg {
-        let x = SVector::<f64, N>::from_fn(|k, _| t.x[k]);
+        let x = self.measured(t.k, t.x);
         let (p, v) = split_pv::<D, N>(&x);
         let now = t.k as f64 * self.dt;
         if let Some(input) = self.pending.take() {

@@ -1,7 +1,8 @@
 //! The plant simulator: the exact zero-order-hold integration of every agent under its
 //! own saturation ([`plant`]), the run directory every mode writes ([`record`]), the
 //! single-process reference run ([`reference`]), the plant of a swarm of processes on any
-//! link ([`run`]), live edits of the graph file ([`live`]) and the figures ([`plot`]).
+//! link ([`run`]), live edits of the graph file ([`live`]), the figures ([`plot`]) and the
+//! study beyond the paper's ideal law ([`study`]).
 
 pub mod live;
 pub mod plant;
@@ -9,6 +10,7 @@ pub mod plot;
 pub mod record;
 pub mod reference;
 pub mod run;
+pub mod study;
 
 pub use record::{describe, Summary};
 pub use reference::{run_in_process, RunError};

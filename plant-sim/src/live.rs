@@ -450,6 +450,37 @@ fn restart_needed(old: &Swarm, next: &Swarm, text: &str) -> Vec<(usize, usize, S
     if next.realtime != old.realtime {
         push(Some("realtime"), "parent_wait", "[realtime]".into());
     }
+    // every agent would have to switch at one tick, and a study compares whole runs
+    let (ol, nl) = (&old.laws, &next.laws);
+    if nl.boundary_layer != ol.boundary_layer {
+        push(
+            Some("laws"),
+            "boundary_layer",
+            "[laws] boundary_layer".into(),
+        );
+    }
+    if nl.control_ticks != ol.control_ticks {
+        push(
+            Some("laws"),
+            "control_period",
+            "[laws] control_period".into(),
+        );
+    }
+    let (od, nd) = (&old.disturbance, &next.disturbance);
+    if nd.link_delay != od.link_delay {
+        push(
+            Some("disturbance"),
+            "link_delay",
+            "[disturbance] link_delay".into(),
+        );
+    }
+    if nd.position_noise != od.position_noise || nd.seed != od.seed {
+        push(
+            Some("disturbance"),
+            "position_noise",
+            "[disturbance] position_noise or seed".into(),
+        );
+    }
     out
 }
 

@@ -45,6 +45,10 @@ enum Cmd {
         /// seconds to wait for every process to join
         #[arg(long, default_value_t = 30.0)]
         startup_timeout: f64,
+        /// lockstep at most this many times real time (e.g. 1 to follow a run by hand);
+        /// the trajectory is the same, only slower
+        #[arg(long, value_parser = positive_pace)]
+        pace: Option<f64>,
         /// no progress bar
         #[arg(long)]
         no_progress: bool,
@@ -55,6 +59,16 @@ enum Cmd {
         /// or a list such as 0 or 0,1 or 0-3; give every process of a swarm the same
         #[arg(long, default_value = "auto")]
         cpus: CpuSpec,
+    },
+    /// Run the study of docs/beyond-the-paper.md (boundary layer, control period, link
+    /// delay, position noise) in process and write its tables and figures.
+    Study {
+        /// the folder of the shipped graph files
+        #[arg(long, default_value = "graphs")]
+        graphs: PathBuf,
+        /// the document to update (its generated part) and whose folder gets the figures
+        #[arg(long, default_value = "docs/beyond-the-paper.md")]
+        doc: PathBuf,
     },
     /// Write the iceoryx2 config of GRAPH's swarm to DIR/config/iceoryx2.toml, so that the
     /// iceoryx2 tools run from DIR (`iox2 service list`, `iox2 node list`) see the swarm.
@@ -116,6 +130,33 @@ fn real_main() -> anyhow::Result<()> {
                 println!("swarm {:?} is running: {}", swarm.name, who.join(", "));
             }
         }
+        Cmd::Study { graphs, doc } => {
+            let scratch = std::env::temp_dir().join(format!("study-{}", std::process::id()));
+            let started = std::time::Instant::now();
+            let results = plant_sim::study::run(&graphs, &scratch);
+            let _ = std::fs::remove_dir_all(&scratch);
+            let results = results?;
+            let stem = doc.with_extension("");
+            let figures = plant_sim::study::figures(&results, &stem)?;
+            let old = std::fs::read_to_string(&doc).unwrap_or_default();
+            let text = plant_sim::study::splice(&old, &plant_sim::study::markdown(&results));
+            std::fs::write(&doc, text).with_context(|| format!("writing {}", doc.display()))?;
+            let json = doc.with_extension("json");
+            std::fs::write(&json, serde_json::to_string_pretty(&results)?)
+                .with_context(|| format!("writing {}", json.display()))?;
+            println!(
+                "study: {} runs in {:.1} s; wrote {}, {} and {} figures in {}",
+                results.boundary_layer.len()
+                    + results.control_period.len()
+                    + results.link_delay.len()
+                    + results.position_noise.len(),
+                started.elapsed().as_secs_f64(),
+                doc.display(),
+                json.display(),
+                figures.len(),
+                stem.display()
+            );
+        }
         Cmd::Iox2Config { graph, dir } => {
             let swarm = Swarm::load(&graph)?;
             let path = dir.join("config").join("iceoryx2.toml");
@@ -136,6 +177,7 @@ fn real_main() -> anyhow::Result<()> {
             spin,
             realtime,
             startup_timeout,
+            pace,
             no_progress,
             log,
             cpus,
@@ -162,6 +204,7 @@ fn real_main() -> anyhow::Result<()> {
                 mode,
                 startup_timeout: std::time::Duration::from_secs_f64(startup_timeout),
                 progress: !no_progress,
+                pace,
             };
             let wait = if spin {
                 WaitMode::Spin
@@ -234,5 +277,15 @@ fn raise_fd_limit() {
             lim.rlim_cur = lim.rlim_max;
             libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
         }
+    }
+}
+
+/// `--pace X`: a finite number greater than 0.
+fn positive_pace(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!(
+            "{s:?} is no pace: give how many simulated seconds per wall second, such as 1 or 10"
+        )),
     }
 }

@@ -34,11 +34,11 @@ pub enum PlotError {
 
 const WIDTH: u32 = 800;
 const HEIGHT: u32 = 520;
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The embedded font is valid; if registration failed, text would only be missing.
@@ -158,7 +158,7 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
     })
 }
 
-fn color(i: usize) -> RGBColor {
+pub(crate) fn color(i: usize) -> RGBColor {
     if i == 0 {
         return RGBColor(0, 0, 0);
     }
@@ -186,7 +186,7 @@ fn label(i: usize) -> String {
 }
 
 /// Draws on an SVG and a PNG of the same figure.
-fn both(
+pub(crate) fn both(
     dir: &Path,
     stem: &str,
     mut draw: impl FnMut(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), String>,

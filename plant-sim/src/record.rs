@@ -40,6 +40,10 @@ pub struct FollowerSummary {
     pub max_abs_input: f64,
     /// true if any commanded component was clipped at Delta
     pub saturated: bool,
+    /// sign changes per second of the components of `u_i`, summed over the axes, in
+    /// the second half of the run: the chatter of the switching term `gamma_i f_i`
+    /// (`g_i`) once the formation is near, which `[laws] boundary_layer` removes
+    pub input_sign_changes_per_s: f64,
     /// `alpha_i` at the end (null for the static protocol)
     pub final_alpha: Option<f64>,
     /// `p_di`, the formation offset in force at the end
@@ -79,9 +83,10 @@ impl TickWall {
 pub struct AgentTiming {
     /// agent id (0 = leader)
     pub id: usize,
-    /// ticks whose command was not there by the deadline (the previous one was held)
+    /// ticks whose command was not there by the deadline (the previous one was held): the
+    /// end of the tick, or under `[laws] control_period` the end of the control period
     pub missed_ticks: u64,
-    /// commands that arrived after their deadline
+    /// commands that arrived after the end of their own tick (applied from a later one)
     pub late_commands: u64,
     /// age of the neighbour data behind the commands, ms (microsecond resolution): median
     pub age_ms_p50: f64,
@@ -97,6 +102,9 @@ pub struct RealtimeReport {
     /// how long followers waited for their parents' messages of a tick, ms
     /// (`[realtime] parent_wait`)
     pub parent_wait_ms: f64,
+    /// agent-ticks at which a command was due: every tick of the leader, the control
+    /// ticks of the followers (`[laws] control_period`)
+    pub agent_ticks: u64,
     /// false when the swarm missed more than [`KEPT_UP_PERCENT`] of its agent-ticks: the
     /// run was then no real-time flight
     pub kept_up: bool,
@@ -183,6 +191,10 @@ pub struct Summary {
     pub rejected_edits: Vec<RejectedEdit>,
     /// the `[faults]` policies the run flew with
     pub fault_policy: topology::FaultPolicy,
+    /// the `[laws]` flown (boundary layer, control period)
+    pub laws: topology::Laws,
+    /// the `[disturbance]` flown (link delay, position noise and its seed)
+    pub disturbance: topology::Disturbance,
     /// agents that died, went silent, came back, or were cut off from the leader
     pub faults: Vec<FaultEvent>,
     /// missed ticks, late commands and data ages of a real-time run (null otherwise)
@@ -340,6 +352,9 @@ pub struct Recorder<const D: usize, const N: usize> {
     max_abs_input: Vec<f64>,
     saturated: Vec<bool>,
     final_alpha: Vec<Option<f64>>,
+    /// the previous tick's applied input, and the sign changes since half-time
+    last_u: Vec<SVector<f64, D>>,
+    sign_changes: Vec<u64>,
 }
 
 impl<const D: usize, const N: usize> Recorder<D, N> {
@@ -393,6 +408,8 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             max_abs_input: vec![0.0; n + 1],
             saturated: vec![false; n + 1],
             final_alpha: vec![None; n + 1],
+            last_u: vec![SVector::zeros(); n + 1],
+            sign_changes: vec![0; n + 1],
         })
     }
 
@@ -423,6 +440,12 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
                 self.saturated[i] = true;
             }
             self.final_alpha[i] = ts.alpha[i];
+            if 2 * k > self.last_tick {
+                let u = &ts.applied[i];
+                let flips = u.iter().zip(self.last_u[i].iter());
+                self.sign_changes[i] += flips.filter(|(a, b)| *a * *b < 0.0).count() as u64;
+            }
+            self.last_u[i] = ts.applied[i];
         }
         self.settle_01.observe(k, max_e, 0.1);
         self.settle_001.observe(k, max_e, 0.01);
@@ -468,6 +491,11 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
                 final_error: self.final_errors[i],
                 max_abs_input: self.max_abs_input[i],
                 saturated: self.saturated[i],
+                input_sign_changes_per_s: {
+                    // one (previous, this) pair per tick past half-time, each dt long
+                    let half = self.last_tick - self.last_tick / 2;
+                    self.sign_changes[i] as f64 / (half.max(1) as f64 * self.dt)
+                },
                 final_alpha: self.final_alpha[i],
                 offset: self.offsets[i].iter().copied().collect(),
             })
@@ -512,6 +540,8 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             epochs: facts.epochs,
             rejected_edits: facts.rejected_edits,
             fault_policy: swarm.faults,
+            laws: swarm.laws,
+            disturbance: swarm.disturbance,
             faults: facts.faults,
             realtime: facts.realtime,
             placement: facts.placement,
@@ -577,7 +607,7 @@ pub fn describe(s: &Summary) -> String {
         .ok();
     }
     if let Some(r) = &s.realtime {
-        let ticks = (s.n as f64 + 1.0) * (s.ticks as f64 + 1.0);
+        let ticks = r.agent_ticks.max(1) as f64;
         let pct = 100.0 * r.missed_ticks as f64 / ticks;
         writeln!(
             out,

@@ -5,12 +5,13 @@
 use std::path::Path;
 use std::time::Instant;
 
-use agent::{Follower, Neighbour};
+use agent::{DelayLine, Follower, Neighbour};
 use leader::Profile;
 use nalgebra::SVector;
 use topology::Swarm;
 
 use topology::math::dynamics::split_pv;
+use topology::math::noise::measured;
 use topology::Mode;
 
 use crate::plant::Plant;
@@ -64,40 +65,55 @@ pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<
     ];
     let mut ts = TickState::<D>::new(swarm);
     let mut inbox: Vec<Neighbour<N>> = Vec::with_capacity(n + 1);
+    let mut delayed: Vec<Neighbour<N>> = Vec::with_capacity(n + 1);
+    let dist = swarm.disturbance;
+    let mut lines: Vec<DelayLine<N>> = (0..=n).map(|_| DelayLine::new(dist.link_delay)).collect();
+    // what each agent measures of its own state this tick (SPEC.md "Beyond the paper")
+    let mut seen = plant.x.clone();
     let ticks = swarm.ticks();
     let start = Instant::now();
     for k in 0..=ticks {
         let t = k as f64 * swarm.dt;
+        for (i, x) in seen.iter_mut().enumerate() {
+            *x = measured::<D, N>(&plant.x[i], dist.position_noise, dist.seed, i, k);
+        }
         // 1. everyone publishes xbar_i(k), gamma_i(k); the leader x_0(k) and gamma
-        msgs[0].xbar = plant.x[0];
+        msgs[0].xbar = seen[0];
         for f in &followers {
             msgs[f.id] = Neighbour {
                 id: f.id,
-                xbar: f.xbar(&plant.x[f.id]),
+                xbar: f.xbar(&seen[f.id]),
                 gamma: f.gamma_hat(),
             };
         }
-        // 2. every agent computes its input from tick-k values
-        let (p0, v0) = split_pv::<D, N>(&plant.x[0]);
+        // 2. every agent computes its input from tick-k values (tick k - d of the
+        // neighbours under a link delay; at compute ticks only, under a control period)
+        let (p0, v0) = split_pv::<D, N>(&seen[0]);
         ts.commanded[0] = profile.input(t, &p0, &v0);
         for f in followers.iter_mut() {
             let i = f.id;
             inbox.clear();
             inbox.extend(parents[i].iter().map(|&j| msgs[j]));
+            let used = if lines[i].is_active() {
+                for m in &inbox {
+                    lines[i].push(k, *m);
+                }
+                lines[i].at(k, &parents[i], &mut delayed);
+                &delayed
+            } else {
+                &inbox
+            };
             ts.gamma_hat[i] = f.gamma_hat();
             ts.alpha[i] = f.alpha();
-            ts.commanded[i] = f.command(&plant.x[i], &inbox);
+            ts.commanded[i] = f.tick(k, &seen[i], used, swarm.dt);
         }
         ts.saturate(&plant);
         rec.tick(k, &plant.x, &ts, 0).map_err(io)?;
         if k == ticks {
             break;
         }
-        // 3. the plant steps; 4. followers advance their internal states
+        // 3. the plant steps (4., the followers' internal states, advanced in `tick`)
         plant.step(&ts.applied, swarm.dt);
-        for f in followers.iter_mut() {
-            f.advance(swarm.dt);
-        }
     }
     let wall = start.elapsed().as_secs_f64();
     let facts = RunFacts {

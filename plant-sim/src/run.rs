@@ -40,6 +40,10 @@ pub struct RunOptions {
     pub progress: bool,
     /// where the swarm's processes run, for the record
     pub placement: Option<Placement>,
+    /// lockstep: fly at most this many simulated seconds per wall second (None: as fast
+    /// as the swarm can). The numbers stay those of lockstep; only the wall clock
+    /// stretches, so that a person, or a supervisor restarting a process, can follow.
+    pub pace: Option<f64>,
 }
 
 /// Runs the plant of `swarm` on `link` and writes the run directory `out`.
@@ -129,6 +133,9 @@ struct Timing {
     overruns: u64,
     /// ticks flown
     ticks: u64,
+    /// agent-ticks at which a command was due (every tick for the leader, the control
+    /// ticks for the followers)
+    due: u64,
 }
 
 fn quantiles_ms(mut v: Vec<u32>) -> (f64, f64, f64) {
@@ -149,16 +156,24 @@ impl Timing {
             seen_tick: vec![None; n + 1],
             overruns: 0,
             ticks: 0,
+            due: 0,
         }
     }
 
-    /// Agent `i`'s newest command at the end of tick `k`.
-    fn note(&mut self, i: usize, k: u64, c: Option<&CommandMsg>) {
+    /// Agent `i`'s newest command at the end of tick `k`. `due` is the tick whose command
+    /// must be in by now, when one must: `k` itself for the leader and at the plant's own
+    /// period; under a control period of M ticks a follower's command of compute tick
+    /// `k0` is due by the end of its period (`k = k0 + M - 1`), and arriving after its own
+    /// tick it is late but not missed (the plant applies it from the tick it came).
+    fn note(&mut self, i: usize, c: Option<&CommandMsg>, due: Option<u64>) {
         if i == 0 {
             self.ticks += 1;
         }
-        if c.is_none_or(|c| c.tick != k) {
-            self.missed[i] += 1;
+        if let Some(d) = due {
+            self.due += 1;
+            if c.is_none_or(|c| c.tick < d) {
+                self.missed[i] += 1;
+            }
         }
         if let Some(c) = c {
             if self.seen_tick[i] != Some(c.tick) {
@@ -185,11 +200,11 @@ impl Timing {
             })
             .collect();
         let (p50, p99, max) = quantiles_ms(self.ages_us.concat());
-        let ticks = self.missed.len() as f64 * self.ticks as f64;
         let missed: u64 = self.missed.iter().sum();
         RealtimeReport {
             parent_wait_ms,
-            kept_up: 100.0 * missed as f64 <= KEPT_UP_PERCENT * ticks,
+            agent_ticks: self.due,
+            kept_up: 100.0 * missed as f64 <= KEPT_UP_PERCENT * self.due as f64,
             plant_overruns: self.overruns,
             missed_ticks: self.missed.iter().sum(),
             late_commands: self.late.iter().sum(),
@@ -259,11 +274,18 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
     let mut slow = Console::new(Duration::from_secs(5));
     let mut faults_told = 0;
-    let mut behind = (0u64, Instant::now());
+    let mut behind = (0u64, Instant::now(), 0u64);
     let t0 = Instant::now();
     let mut flown: Option<u64> = None;
     let mut stopped: Option<anyhow::Error> = None;
     for k in 0..=ticks {
+        if let (false, Some(pace)) = (realtime, opts.pace) {
+            let due = t0 + Duration::from_secs_f64(k as f64 * swarm.dt / pace);
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
         let tick_start = Instant::now();
         if realtime && tick_start > t0 + period * k as u32 + period {
             timing.overruns += 1;
@@ -277,13 +299,20 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
                 }
                 Change::Announced { leader: None } | Change::None => {}
             }
-            side.send_states(k, |i| pad(&plant.x[i]), live.infos())?;
+            let followers = !realtime || swarm.followers_active_at(k);
+            side.send_states(k, |i| pad(&plant.x[i]), live.infos(), followers)?;
             if realtime {
                 // real time: the newest command of each agent, held until a newer one
                 let deadline = (t0 + period * (k as u32 + 1)).max(tick_start);
                 side.collect_realtime(k, deadline, &mut cmds, &mut timing.late)?;
                 for (i, cmd) in cmds.iter().enumerate() {
-                    timing.note(i, k, cmd.as_ref());
+                    let m = swarm.laws.control_ticks;
+                    let due = if i == 0 || m == 1 {
+                        Some(k)
+                    } else {
+                        ((k + 1) % m == 0).then(|| k + 1 - m)
+                    };
+                    timing.note(i, cmd.as_ref(), due);
                     if let Some(c) = cmd {
                         ts.take(i, c);
                     }
@@ -336,8 +365,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
         faults_told = side.health.events.len();
         if realtime && behind.1.elapsed() >= Duration::from_secs(1) {
             let missed: u64 = timing.missed.iter().sum();
-            let in_second = missed - behind.0;
-            let share = in_second as f64 / ((n + 1) as f64 / swarm.dt);
+            let share = (missed - behind.0) as f64 / (timing.due - behind.2).max(1) as f64;
             if share > 0.1 {
                 slow.say(|| {
                     format!(
@@ -347,7 +375,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
                     )
                 });
             }
-            behind = (missed, Instant::now());
+            behind = (missed, Instant::now(), timing.due);
         }
         if k == ticks {
             break;

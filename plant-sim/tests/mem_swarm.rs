@@ -12,7 +12,14 @@ use topology::{Mode, Swarm};
 use wire::mem::Hub;
 use wire::member::{Controller, Member, MemberOptions};
 
+/// Every setting beyond the paper on at once (SPEC.md "Beyond the paper").
+const BEYOND: &str = "\n[laws]\nboundary_layer = 0.05\ncontrol_period = 0.005\n[disturbance]\nlink_delay = 7\nposition_noise = 0.01\nseed = 3\n";
+
 fn shipped(name: &str, duration: f64) -> Swarm {
+    shipped_with(name, duration, "")
+}
+
+fn shipped_with(name: &str, duration: f64, extra: &str) -> Swarm {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../graphs")
         .join(name);
@@ -26,7 +33,8 @@ fn shipped(name: &str, duration: f64) -> Swarm {
                 format!("{l}\n")
             }
         })
-        .collect::<String>();
+        .collect::<String>()
+        + extra;
     Swarm::parse(&text, &path).unwrap()
 }
 
@@ -39,6 +47,16 @@ fn dir(tag: &str) -> PathBuf {
 
 /// Flies `swarm` over the in-memory link in `mode` into `out`.
 fn fly(swarm: &Swarm, mode: Mode, out: &Path) -> plant_sim::Summary {
+    fly_and_count(swarm, mode, out).0
+}
+
+/// Flies `swarm` in real time into `out`; returns the commands each member sent.
+fn fly_counting(swarm: &Swarm, out: &Path) -> Vec<u64> {
+    fly_and_count(swarm, Mode::Realtime, out).1
+}
+
+/// [`fly`], with the commands each member sent (index = id).
+fn fly_and_count(swarm: &Swarm, mode: Mode, out: &Path) -> (plant_sim::Summary, Vec<u64>) {
     let hub = Hub::new(swarm.n());
     let p = topology::analysis::riccati_p(swarm, swarm.epsilon).unwrap();
     let mut threads = Vec::new();
@@ -65,25 +83,41 @@ fn fly(swarm: &Swarm, mode: Mode, out: &Path) -> plant_sim::Summary {
         startup_timeout: Duration::from_secs(10),
         progress: false,
         placement: None,
+        pace: None,
     };
     let summary = plant_sim::run::run_plant(swarm, hub.plant(), out, &opts).unwrap();
-    for t in threads {
-        assert!(t.join().unwrap() > 0);
-    }
-    summary
+    let sent: Vec<u64> = threads.into_iter().map(|t| t.join().unwrap()).collect();
+    assert!(sent.iter().all(|&n| n > 0));
+    (summary, sent)
 }
 
 #[test]
 fn lockstep_over_the_in_memory_link_equals_the_reference_byte_for_byte() {
-    for g in ["paper-static.toml", "paper-adaptive.toml"] {
-        let swarm = shipped(g, 5.0);
-        let d = dir(&g[..g.len() - 5]);
+    let mut plain = std::collections::HashMap::new();
+    for (g, extra) in [
+        ("paper-static.toml", ""),
+        ("paper-adaptive.toml", ""),
+        ("paper-static.toml", BEYOND),
+        ("paper-adaptive.toml", BEYOND),
+    ] {
+        let swarm = shipped_with(g, 5.0, extra);
+        let d = dir(&format!("{}{}", &g[..g.len() - 5], extra.len()));
         let reference = plant_sim::run_in_process(&swarm, &d.join("ip")).unwrap();
         let flown = fly(&swarm, Mode::Lockstep, &d.join("mem"));
         let a = std::fs::read(d.join("ip/trajectory.csv")).unwrap();
         let b = std::fs::read(d.join("mem/trajectory.csv")).unwrap();
         assert!(a.len() > 10_000);
-        assert!(a == b, "{g}: the trajectories differ");
+        assert!(a == b, "{g} {extra}: the trajectories differ");
+        if extra.is_empty() {
+            plain.insert(g, a);
+        } else {
+            assert!(
+                plain[g] != a,
+                "{g}: the settings beyond the paper changed nothing"
+            );
+        }
+        assert_eq!(flown.laws, swarm.laws);
+        assert_eq!(flown.disturbance, swarm.disturbance);
         assert_eq!(flown.mode, Mode::Lockstep);
         assert_eq!(flown.final_max_error, reference.final_max_error);
         assert_eq!(flown.followers, reference.followers);
@@ -106,5 +140,32 @@ fn real_time_over_the_in_memory_link_reports_its_timing() {
     assert!(rt.missed_ticks < 5 * 301 / 2, "missed {}", rt.missed_ticks);
     let back = plant_sim::Summary::load(&d).unwrap();
     assert_eq!(back, s, "summary.json reads back as what was written");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Under a 10 ms control period in real time the plant wakes the followers only at their
+/// compute ticks and holds their commands in between: each follower sends one command a
+/// period, and a command is due once a period.
+#[test]
+fn real_time_under_a_control_period_commands_once_a_period() {
+    let swarm = shipped_with(
+        "paper-adaptive.toml",
+        0.3,
+        "\n[laws]\ncontrol_period = 0.01\n",
+    );
+    let d = dir("rt-cp");
+    let hub_commands = fly_counting(&swarm, &d);
+    let s = plant_sim::Summary::load(&d).unwrap();
+    let rt = s.realtime.expect("a real-time section");
+    // the leader every one of the 301 ticks; each of 4 followers at the end of each of
+    // the 30 whole periods
+    assert_eq!(rt.agent_ticks, 301 + 4 * 30);
+    assert!(rt.missed_ticks < 421 / 2, "missed {}", rt.missed_ticks);
+    // a follower answers the states it gets: those of its 31 compute ticks (0, 10, ...,
+    // 300), not 301 of them
+    for (id, n) in hub_commands.iter().enumerate().skip(1) {
+        assert!(*n <= 31, "follower {id} sent {n} commands");
+    }
+    assert!(hub_commands[0] > 250, "the leader commands every tick");
     let _ = std::fs::remove_dir_all(&d);
 }

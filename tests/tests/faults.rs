@@ -124,7 +124,9 @@ fn lockstep_flies_on_past_a_killed_follower_and_leader_and_takes_them_back() {
     );
     let out = dir.join("run");
     let mut procs = Procs::new(&g);
-    supervised(&mut procs, &g, &out, &[]);
+    // paced, so that the supervisor's restart (a second or two of wall time on a loaded
+    // machine) lands mid-run, not after a lockstep run that flies at 40x real time
+    supervised(&mut procs, &g, &out, &["--pace", "5"]);
     let first = kill_follower_2_and_await_rejoin(&out);
     assert_ne!(member_pid(&out, "agent-2"), first, "a new process rejoined");
     let plant = out.join("plant-sim.log");
@@ -204,6 +206,13 @@ fn lockstep_never_hangs_on_a_silent_follower_and_takes_it_back() {
     let two = member_pid(&out, "agent-2");
     signal(two, libc::SIGSTOP);
     await_log(&plant, "fault: agent-2 silent", LIMIT);
+    // agent 3 waits for 2 from the next tick the plant sends (if 2 stopped after its
+    // message of this tick, 3 had that one): it must give 2 up while 2 is still stopped
+    await_log(
+        &out.join("agent-3.log"),
+        "neighbour agent-2 silent for",
+        LIMIT,
+    );
     signal(two, libc::SIGCONT);
     await_log(&plant, "fault: agent-2 back", LIMIT);
     for (label, status) in procs.wait_all(LIMIT) {

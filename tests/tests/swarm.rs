@@ -16,10 +16,16 @@ fn script(args: &[&std::ffi::OsStr]) -> Command {
 
 #[test]
 fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
-    for g in ["paper-static.toml", "paper-adaptive.toml"] {
+    // the last case with every setting beyond the paper on (SPEC.md "Beyond the paper")
+    let beyond = "\n[laws]\nboundary_layer = 0.001\ncontrol_period = 0.005\n[disturbance]\nlink_delay = 7\nposition_noise = 0.002\nseed = 11\n";
+    for (g, extra) in [
+        ("paper-static.toml", ""),
+        ("paper-adaptive.toml", ""),
+        ("paper-adaptive.toml", beyond),
+    ] {
         let name = unique_name(&g[..g.len() - 5]);
         let dir = TempDir::new(&name);
-        let graph = write_graph(&dir, &shipped(g), &name, None);
+        let graph = write_graph(&dir, &(shipped(g) + extra), &name, None);
         let (ip, ls) = (dir.join("in-process"), dir.join("lockstep"));
         let mut procs = Procs::new(&graph);
         procs.spawn(
@@ -64,8 +70,15 @@ fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
         ] {
             assert_eq!(sa[key], sb[key], "{g}: {key}");
         }
-        assert!(sb["settled_0_1_at"].is_number(), "{g} converges");
+        if extra.is_empty() {
+            assert!(sb["settled_0_1_at"].is_number(), "{g} converges");
+        }
         assert_eq!(sb["rejected_samples"], 0);
+        if !extra.is_empty() {
+            assert_eq!(sb["laws"]["control_period"], 0.005);
+            assert_eq!(sb["laws"]["control_ticks"], 5);
+            assert_eq!(sb["disturbance"]["link_delay"], 7);
+        }
         // one log per process
         for p in ["plant-sim", "leader", "agent-1", "agent-4"] {
             assert!(ls.join(format!("{p}.log")).exists(), "{p}.log");

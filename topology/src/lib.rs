@@ -10,9 +10,9 @@ pub mod graph_file;
 pub mod math;
 
 pub use graph_file::{
-    dt_decimals, tick_time, ConfigError, DeadFollower, Diagnostic, FaultPolicy, FollowerSpec,
-    LeaderInput, Mode, Model, Mu2, OddRatio, ParentWait, Protocol, RealtimePolicy, SilentNeighbour,
-    Swarm,
+    dt_decimals, tick_time, ConfigError, DeadFollower, Diagnostic, Disturbance, FaultPolicy,
+    FollowerSpec, Laws, LeaderInput, Mode, Model, Mu2, OddRatio, ParentWait, Protocol,
+    RealtimePolicy, SilentNeighbour, Swarm,
 };
 pub use math::graph::{Edge, Graph};
 

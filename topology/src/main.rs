@@ -195,6 +195,26 @@ fn check(swarm: &Swarm) -> ExitCode {
         r.parent_wait_seconds(swarm.dt) * 1e3,
         swarm.dt
     );
+    let l = &swarm.laws;
+    println!(
+        "  laws: boundary_layer {}{}, control_period {} s ({} tick(s) of dt)",
+        l.boundary_layer,
+        if l.boundary_layer == 0.0 {
+            " (the paper's switching term)"
+        } else {
+            ""
+        },
+        l.control_period,
+        l.control_ticks
+    );
+    let d = &swarm.disturbance;
+    println!(
+        "  disturbance: link_delay {} tick(s) ({} s), position_noise {} m, seed {}",
+        d.link_delay,
+        topology::tick_time(d.link_delay, swarm.dt),
+        d.position_noise,
+        d.seed
+    );
     println!("assumptions");
     println!(
         "  2 (gamma < Delta): {}",

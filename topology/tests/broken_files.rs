@@ -36,6 +36,17 @@ const CASES: &[(&str, &str, &str)] = &[
         "duplicate key [[followers]]: write [[follower]] (one table per follower)",
     ),
     ("gamma-not-below-delta", "29:15", "Assumption 2"),
+    (
+        "laws-control-period",
+        "14:18",
+        "is not a whole number of plant steps dt = 0.001 s: use 0.002 or 0.003",
+    ),
+    ("laws-negative-delta", "13:18", "or a positive width delta"),
+    (
+        "disturbance-negative-delay",
+        "13:14",
+        "must be 0 or more ticks",
+    ),
     ("id-out-of-range", "50:6", "must be exactly 1 to 4"),
     ("missing-field", "1:1", "missing field `epsilon`; add it"),
     ("mu2-too-small", "18:7", "use a number >= 2.891693"),

@@ -189,6 +189,8 @@ impl<L: MemberLink> Member<L> {
             leader_epochs: Vec::new(),
             leader_applied: None,
             faults: swarm.faults,
+            // a share of the plant's period, whose end is the deadline of every command
+            // (also under a longer control period: its command is due at its own tick)
             parent_wait: swarm.realtime.parent_wait_seconds(swarm.dt),
             waits_for_parents: true,
             opts,

@@ -142,14 +142,18 @@ impl<L: PlantLink> PlantSide<L> {
     }
 
     /// Sends every agent its state of tick `k` (`x(i)`) with its part of the newest
-    /// epoch. Dead agents too: a process that rejoins learns the tick from it.
+    /// epoch; the followers only when `followers` (a real-time tick between two of
+    /// their control ticks wakes only the leader). Dead agents too: a process that
+    /// rejoins learns the tick from it.
     pub fn send_states(
         &mut self,
         k: u64,
         x: impl Fn(usize) -> [f64; MAX_STATE],
         infos: &[EpochInfo],
+        followers: bool,
     ) -> Result<(), LinkError> {
-        for (i, info) in infos.iter().enumerate().take(self.n + 1) {
+        let to = if followers { self.n + 1 } else { 1 };
+        for (i, info) in infos.iter().enumerate().take(to) {
             self.link
                 .send_state(i, &StateMsg::new(self.n, k, x(i), 0, *info))?;
         }

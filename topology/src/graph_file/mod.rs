@@ -334,6 +334,59 @@ impl RealtimePolicy {
     }
 }
 
+/// The `[laws]` section: where the flown law departs from the paper's ideal one (SPEC.md
+/// "Beyond the paper"). The defaults are the paper's law at the plant's period.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Laws {
+    /// `delta >= 0`: `f_i`, `g_i` become `w / max(|w|, delta)`, continuous and linear
+    /// inside the layer; 0 is the paper's `w / |w|`
+    pub boundary_layer: f64,
+    /// how often a follower commands, s: `control_ticks * dt`
+    pub control_period: f64,
+    /// `M = control_period / dt`: a follower computes at ticks `k mod M = 0` and the plant
+    /// holds its command in between
+    pub control_ticks: u64,
+}
+
+impl Laws {
+    /// The paper's law, commanding every tick of period `dt`.
+    pub fn paper(dt: f64) -> Self {
+        Self {
+            boundary_layer: 0.0,
+            control_period: dt,
+            control_ticks: 1,
+        }
+    }
+
+    /// Whether a follower computes at tick `k` (SPEC.md: `k mod M = 0`).
+    pub fn computes_at(&self, k: u64) -> bool {
+        k.is_multiple_of(self.control_ticks)
+    }
+}
+
+/// The `[disturbance]` section: what the link and the sensors do to the data. The
+/// defaults are none.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Disturbance {
+    /// ticks: a follower uses its parents' messages of tick `max(k - link_delay, 0)`
+    pub link_delay: u64,
+    /// m, standard deviation of the Gaussian noise on each agent's measured own position
+    pub position_noise: f64,
+    /// seed of that noise
+    pub seed: u64,
+}
+
+impl Disturbance {
+    /// The tick whose parents' messages a follower uses at tick `k`.
+    pub fn source_tick(&self, k: u64) -> u64 {
+        k.saturating_sub(self.link_delay)
+    }
+}
+
+/// The longest `link_delay` the file may ask for, s: longer is no longer a delay but a
+/// broken link (and every follower would keep a second of messages per parent).
+pub const MAX_LINK_DELAY: f64 = 1.0;
+
 /// A validated swarm description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Swarm {
@@ -363,6 +416,10 @@ pub struct Swarm {
     pub faults: FaultPolicy,
     /// how real time is flown (`[realtime]`)
     pub realtime: RealtimePolicy,
+    /// boundary layer and control period (`[laws]`)
+    pub laws: Laws,
+    /// link delay and measurement noise (`[disturbance]`)
+    pub disturbance: Disturbance,
     /// `mu1` of eq. 4
     pub mu1: f64,
     /// `rho` of eq. 4
@@ -392,6 +449,16 @@ impl Swarm {
     /// State dimension `n` of one agent.
     pub fn state_dim(&self) -> usize {
         self.model.state_dim(self.dim)
+    }
+
+    /// Whether the followers take part in tick `k` of a real-time run: at their compute
+    /// ticks (`k mod M = 0`) and, under a link delay `d`, at the ticks whose messages a
+    /// compute tick uses (`(k + d) mod M = 0`). At the others the plant holds their
+    /// commands and wakes nobody but the leader, which is what makes a long control
+    /// period cheap. Lockstep runs every tick, the same numbers either way.
+    pub fn followers_active_at(&self, k: u64) -> bool {
+        let m = self.laws.control_ticks;
+        k.is_multiple_of(m) || (k + self.disturbance.link_delay).is_multiple_of(m)
     }
 
     /// Simulated time of tick `k`, to the decimals of `dt` (see [`tick_time`]).

@@ -23,6 +23,8 @@ pub(super) struct RawFile {
     pub(super) observer: Option<Spanned<RawObserver>>,
     pub(super) faults: Option<RawFaults>,
     pub(super) realtime: Option<RawRealtime>,
+    pub(super) laws: Option<RawLaws>,
+    pub(super) disturbance: Option<RawDisturbance>,
     #[serde(rename = "static")]
     pub(super) static_section: Option<Spanned<RawStatic>>,
     pub(super) leader: Spanned<RawLeader>,
@@ -53,6 +55,21 @@ pub(super) struct RawFaults {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawRealtime {
     pub(super) parent_wait: Option<Spanned<RawAuto>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawLaws {
+    pub(super) boundary_layer: Option<Spanned<f64>>,
+    pub(super) control_period: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawDisturbance {
+    pub(super) link_delay: Option<Spanned<i64>>,
+    pub(super) position_noise: Option<Spanned<f64>>,
+    pub(super) seed: Option<Spanned<i64>>,
 }
 
 /// `"auto"` or a number.

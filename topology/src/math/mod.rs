@@ -6,4 +6,5 @@
 
 pub mod dynamics;
 pub mod graph;
+pub mod noise;
 pub mod riccati;

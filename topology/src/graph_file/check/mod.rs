@@ -7,6 +7,7 @@
 mod edges;
 mod faults;
 mod followers;
+mod laws;
 mod leader;
 mod mu2;
 mod observer;
@@ -113,6 +114,8 @@ impl<'a> Validator<'a> {
         let top = self.top(&raw)?;
         let faults = self.faults(raw.faults.as_ref());
         let realtime = self.realtime(raw.realtime.as_ref());
+        let laws = self.laws(raw.laws.as_ref(), top.dt, &faults);
+        let disturbance = self.disturbance(raw.disturbance.as_ref(), top.dt);
         let observer = self.observer(raw.observer.as_ref());
         let (gamma, delta) = self.bounds(&raw);
         let leader = raw.leader.get_ref();
@@ -142,6 +145,8 @@ impl<'a> Validator<'a> {
             mode: top.mode,
             faults,
             realtime,
+            laws,
+            disturbance,
             mu1: observer.mu1,
             rho: observer.rho,
             seed: observer.seed,
