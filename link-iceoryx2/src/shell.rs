@@ -12,7 +12,7 @@ use wire::member::{Controller, Member, MemberOptions};
 use wire::{member_name, ProtocolError};
 
 use crate::link::{IoxMember, WaitMode};
-use crate::node::{claim_member, config, node, IoxError};
+use crate::node::{claim_member, config, node, release_swarm, IoxError};
 use crate::placement::{allowed_cpus, pin, place, CpuSpec};
 
 /// The command line of a member process (the leader, an agent).
@@ -92,6 +92,22 @@ pub fn quiet_sigpipe() {
 /// Runs member `id` of `swarm` over iceoryx2 with the controller `ctl` until the plant says
 /// stop; returns the commands it sent.
 pub fn run_member(
+    args: &MemberArgs,
+    swarm: &Swarm,
+    id: usize,
+    ctl: &mut dyn Controller,
+) -> Result<u64, ShellError> {
+    let result = fly_member(args, swarm, id, ctl);
+    // this member's node is gone by now; the last process of the swarm to leave (after a
+    // plant that died, say) frees what the swarm left in shared memory, dead nodes first
+    if let Ok(config) = config(&swarm.name) {
+        let _ = release_swarm(&config, &swarm.name);
+    }
+    result
+}
+
+/// [`run_member`] up to the member's end, its node dropped on return.
+fn fly_member(
     args: &MemberArgs,
     swarm: &Swarm,
     id: usize,

@@ -11,6 +11,7 @@ pub mod record;
 pub mod reference;
 pub mod run;
 pub mod study;
+pub mod summarize;
 
 pub use record::{describe, Summary};
 pub use reference::{run_in_process, RunError};

@@ -23,6 +23,15 @@ enum Cmd {
         /// a run directory (trajectory.csv, summary.json)
         run_dir: PathBuf,
     },
+    /// Write summary.json (marked "complete": false) and the figures of a run whose plant
+    /// died before writing its summary, from what trajectory.csv kept.
+    Summarize {
+        /// the run directory (trajectory.csv, graph.toml, run.json)
+        run_dir: PathBuf,
+        /// no figures
+        #[arg(long)]
+        no_plots: bool,
+    },
     /// Remove the shared memory that dead processes of this swarm left behind (and all of
     /// it, when none of the swarm's processes is alive).
     Clean {
@@ -110,6 +119,29 @@ fn real_main() -> anyhow::Result<()> {
                 files.len(),
                 run_dir.join("figures").display()
             );
+        }
+        Cmd::Summarize { run_dir, no_plots } => {
+            let (s, read) = plant_sim::summarize::summarize(&run_dir)?;
+            print!("{}", plant_sim::describe(&s));
+            println!(
+                "  summarised from {} whole ticks of trajectory.csv (to t = {:.3} s){}; written to {}",
+                read.ticks_read,
+                s.ticks as f64 * s.dt,
+                if read.rows_dropped > 0 {
+                    format!(", {} row(s) of a tick cut short dropped", read.rows_dropped)
+                } else {
+                    String::new()
+                },
+                run_dir.join("summary.json").display()
+            );
+            if !no_plots {
+                let files = plant_sim::plot::plot_run(&run_dir)?;
+                println!(
+                    "  figures: {} files in {}",
+                    files.len(),
+                    run_dir.join("figures").display()
+                );
+            }
         }
         Cmd::Clean { graph } => {
             let swarm = Swarm::load(&graph)?;
@@ -212,7 +244,13 @@ fn real_main() -> anyhow::Result<()> {
                 WaitMode::Blocking
             };
             let summary = connect(&swarm, wait)
-                .and_then(|link| plant_sim::run::run_plant(&swarm, link, &out, &opts))
+                .and_then(|link| plant_sim::run::run_plant(&swarm, link, &out, &opts));
+            // the link (and the plant's node) is gone: the last of the swarm to leave frees
+            // its shared memory, whoever that is (the agents do the same)
+            if let Ok(config) = link_iceoryx2::config(&swarm.name) {
+                let _ = link_iceoryx2::release_swarm(&config, &swarm.name);
+            }
+            let summary = summary
                 .inspect_err(|e| tracing::error!("{e:#}"))
                 .with_context(|| format!("{mode} run of {}", graph.display()))?;
             tracing::info!("run finished");

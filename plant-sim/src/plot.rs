@@ -110,6 +110,8 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
     }
     let tp = dir.join("trajectory.csv");
     let text = std::fs::read_to_string(&tp).map_err(|e| input_err(&tp, e))?;
+    // a plant killed mid-write leaves half a line: draw the complete ones
+    let text = text.rfind('\n').map_or("", |end| &text[..end]);
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name);
@@ -144,6 +146,17 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
                 .and_then(|c| c.parse().ok())
                 .unwrap_or(0),
         );
+    }
+    // and whole ticks only: every agent up to the last tick all of them have
+    let whole = agents.iter().map(|a| a.t.len()).min().unwrap_or(0);
+    for a in &mut agents {
+        a.t.truncate(whole);
+        a.p.truncate(whole);
+        a.x.truncate(whole);
+        a.u.truncate(whole);
+        a.gamma_hat.truncate(whole);
+        a.alpha.truncate(whole);
+        a.epoch.truncate(whole);
     }
     Ok(Run {
         name: s.name,

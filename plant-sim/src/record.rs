@@ -4,8 +4,9 @@
 
 use std::fmt::Write as _;
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use topology::math::dynamics;
 
@@ -25,6 +26,20 @@ use crate::plant::Plant;
 
 /// The plant's name as a receiver in `summary.json`'s `rejected`.
 pub const PLANT_RECEIVER: &str = "plant-sim";
+
+/// The trajectory reaches the disk at least this often, and always in whole ticks, so
+/// that a plant killed mid-run leaves a `trajectory.csv` that parses to its last write.
+pub const FLUSH_EVERY: Duration = Duration::from_secs(1);
+
+/// Rows kept before a write regardless of the clock (a fast in-process run).
+const FLUSH_BYTES: usize = 1 << 20;
+
+/// The copy of the graph file a run starts with, in its run directory, which `plant-sim
+/// summarize` reads back after a crash.
+pub const GRAPH_COPY: &str = "graph.toml";
+
+/// How the run was flown (`{"mode": ...}`), written at the start for the same reason.
+pub const RUN_INFO: &str = "run.json";
 
 /// Tolerance of "gamma converged" in `summary.json`.
 pub const GAMMA_TOL: f64 = 1e-3;
@@ -334,7 +349,11 @@ impl Settle {
 /// Writes `trajectory.csv` as the run goes and folds every tick into the summary.
 pub struct Recorder<const D: usize, const N: usize> {
     dir: PathBuf,
-    csv: BufWriter<File>,
+    /// the trajectory file (None: summarising a record that exists already)
+    csv: Option<File>,
+    /// whole ticks of rows not yet written
+    pending: Vec<u8>,
+    flushed: Instant,
     line: String,
     dt: f64,
     last_tick: u64,
@@ -365,10 +384,18 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         }
     }
 
-    /// Creates `dir` (if needed) and `dir/trajectory.csv` with its header.
-    pub fn create(dir: &Path, swarm: &Swarm) -> io::Result<Self> {
+    /// Creates `dir` (if needed) and `dir/trajectory.csv` with its header, and keeps a
+    /// copy of the graph file and the mode for `plant-sim summarize`. Fails here, before
+    /// anything flies, when the directory cannot be written.
+    pub fn create(dir: &Path, swarm: &Swarm, mode: Mode) -> io::Result<Self> {
         std::fs::create_dir_all(dir)?;
-        let mut csv = BufWriter::new(File::create(dir.join("trajectory.csv"))?);
+        std::fs::write(dir.join(GRAPH_COPY), std::fs::read(&swarm.path)?)?;
+        std::fs::write(
+            dir.join(RUN_INFO),
+            serde_json::json!({ "mode": mode }).to_string(),
+        )?;
+        let mut rec = Self::summarising(dir, swarm);
+        let mut csv = File::create(dir.join("trajectory.csv"))?;
         let axes = ["x", "y", "z"];
         let mut header = String::from("t,agent");
         for a in &axes[..D] {
@@ -384,14 +411,23 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         }
         header.push_str(",gamma_hat,alpha,epoch\n");
         csv.write_all(header.as_bytes())?;
+        rec.csv = Some(csv);
+        Ok(rec)
+    }
+
+    /// A recorder that writes no trajectory: it folds ticks read back from one into the
+    /// summary (`plant-sim summarize`).
+    pub fn summarising(dir: &Path, swarm: &Swarm) -> Self {
         let n = swarm.n();
         let mut offsets = vec![SVector::zeros(); n + 1];
         for f in &swarm.followers {
             offsets[f.id] = SVector::from_fn(|k, _| f.offset[k]);
         }
-        Ok(Self {
+        Self {
             dir: dir.to_path_buf(),
-            csv,
+            csv: None,
+            pending: Vec::with_capacity(FLUSH_BYTES + 4096),
+            flushed: Instant::now(),
             line: String::with_capacity(256),
             dt: swarm.dt,
             last_tick: swarm.ticks(),
@@ -410,7 +446,19 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             final_alpha: vec![None; n + 1],
             last_u: vec![SVector::zeros(); n + 1],
             sign_changes: vec![0; n + 1],
-        })
+        }
+    }
+
+    /// Writes the rows kept so far (whole ticks) to the trajectory file.
+    fn write_pending(&mut self) -> io::Result<()> {
+        if let Some(f) = &mut self.csv {
+            if !self.pending.is_empty() {
+                f.write_all(&self.pending)?;
+            }
+        }
+        self.pending.clear();
+        self.flushed = Instant::now();
+        Ok(())
     }
 
     /// Folds tick `k` into the summary and writes its rows when it is a recorded tick.
@@ -469,8 +517,16 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
                     None => write!(self.line, ",").ok(),
                 };
                 writeln!(self.line, ",{epoch}").ok();
-                self.csv.write_all(self.line.as_bytes())?;
+                if self.csv.is_some() {
+                    self.pending.extend_from_slice(self.line.as_bytes());
+                }
             }
+        }
+        // at a tick's end: the file never holds half a tick
+        if self.pending.len() >= FLUSH_BYTES
+            || (k.is_multiple_of(64) && self.flushed.elapsed() >= FLUSH_EVERY)
+        {
+            self.write_pending()?;
         }
         Ok(())
     }
@@ -482,7 +538,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             // an early stop: the settle times run to the last tick flown
             self.last_tick = k;
         }
-        self.csv.flush()?;
+        self.write_pending()?;
         let p = topology::analysis::riccati_p(swarm, swarm.epsilon)
             .map_err(|e| io::Error::other(e.to_string()))?;
         let followers: Vec<FollowerSummary> = (1..=swarm.n())

@@ -24,7 +24,7 @@ pub enum RunError {
     #[error("{0}")]
     Riccati(#[from] topology::math::riccati::RiccatiError),
     /// The run directory could not be written.
-    #[error("cannot write the run directory {path}: {source}")]
+    #[error("cannot write the run directory {path} (give --out a folder you can write, on a disk with room)")]
     Io {
         /// the directory
         path: String,
@@ -52,7 +52,7 @@ pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<
         .collect();
     let mut profile = Profile::<D>::new(&swarm.leader.input, swarm.leader.gamma, &swarm.leader.p);
     let parents: Vec<Vec<usize>> = (0..=n).map(|i| swarm.graph.in_neighbours(i)).collect();
-    let mut rec = Recorder::<D, N>::create(out, swarm).map_err(io)?;
+    let mut rec = Recorder::<D, N>::create(out, swarm, Mode::InProcess).map_err(io)?;
 
     let gamma = swarm.leader.gamma;
     let mut msgs = vec![

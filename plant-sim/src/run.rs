@@ -243,7 +243,15 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
 ) -> anyhow::Result<Summary> {
     let n = swarm.n();
     let realtime = opts.mode == Mode::Realtime;
-    let mut rec = Recorder::<D, N>::create(out, swarm)?;
+    let mut rec = anyhow::Context::with_context(
+        Recorder::<D, N>::create(out, swarm, opts.mode),
+        || {
+            format!(
+            "cannot write the run directory {} (give --out a folder you can write, on a disk with room)",
+            out.display()
+        )
+        },
+    )?;
     let mut side = PlantSide::new(link, swarm);
     tracing::info!(n, "plant up, waiting for the leader and {n} followers");
     let started = Instant::now();

@@ -225,9 +225,19 @@ pub fn spawn_swarm(procs: &mut Procs, graph: &Path, out: &Path) {
     spawn_swarm_with(procs, graph, out, &[]);
 }
 
-/// [`spawn_swarm`] with extra arguments for every process (e.g. `--realtime`).
+/// [`spawn_swarm`] with extra arguments for every process (e.g. `--realtime`); a
+/// `--pace X` goes to the plant only (it sets the plant's clock).
 pub fn spawn_swarm_with(procs: &mut Procs, graph: &Path, out: &Path, extra: &[&str]) {
     let swarm = topology::Swarm::load(graph).expect("valid graph");
+    let mut members: Vec<&str> = Vec::new();
+    let mut it = extra.iter();
+    while let Some(a) = it.next() {
+        if *a == "--pace" {
+            it.next();
+        } else {
+            members.push(a);
+        }
+    }
     std::fs::create_dir_all(out).unwrap();
     let log = |n: &str| out.join(format!("{n}.log"));
     procs.spawn(
@@ -249,7 +259,7 @@ pub fn spawn_swarm_with(procs: &mut Procs, graph: &Path, out: &Path, extra: &[&s
         Command::new(bin("leader"))
             .arg("--graph")
             .arg(graph)
-            .args(extra)
+            .args(&members)
             .arg("--log")
             .arg(log("leader"))
             .stderr(Stdio::piped()),
@@ -262,7 +272,7 @@ pub fn spawn_swarm_with(procs: &mut Procs, graph: &Path, out: &Path, extra: &[&s
                 .arg(graph)
                 .arg("--id")
                 .arg(f.id.to_string())
-                .args(extra)
+                .args(&members)
                 .arg("--log")
                 .arg(log(&format!("agent-{}", f.id)))
                 .stderr(Stdio::piped()),
@@ -280,6 +290,23 @@ pub fn await_log(file: &Path, needle: &str, limit: Duration) {
         assert!(
             Instant::now() < deadline,
             "{} never said {needle:?} within {limit:?}",
+            file.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits until `file` says `needle` at least `times` times, at most `limit`.
+pub fn await_log_count(file: &Path, needle: &str, times: usize, limit: Duration) {
+    let deadline = Instant::now() + limit;
+    loop {
+        let seen = std::fs::read_to_string(file).map_or(0, |t| t.matches(needle).count());
+        if seen >= times {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{} said {needle:?} {seen} times, not {times}, within {limit:?}",
             file.display()
         );
         std::thread::sleep(Duration::from_millis(20));

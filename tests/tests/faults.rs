@@ -228,3 +228,62 @@ fn lockstep_never_hangs_on_a_silent_follower_and_takes_it_back() {
     drop(procs);
     assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
 }
+
+/// The plant itself dies (kill -9) mid-run: the other processes notice within seconds and
+/// exit, the last of them freeing the swarm's shared memory; `trajectory.csv` holds whole
+/// ticks up to its last write (at least once a second), and `plant-sim summarize` turns
+/// it into a summary marked incomplete, with figures.
+#[test]
+fn a_killed_plant_leaves_a_readable_run_and_a_swarm_that_exits() {
+    let name = unique_name("fault-plant");
+    let dir = TempDir::new(&name);
+    let g = graph(&dir, &name, 600.0, "");
+    let out = dir.join("run");
+    let mut procs = Procs::new(&g);
+    spawn_swarm_with(&mut procs, &g, &out, &["--realtime"]);
+    let plant = out.join("plant-sim.log");
+    await_log(&plant, "sim time 5 s", LIMIT);
+    kill9(member_pid(&out, "plant-sim"));
+    let killed = std::time::Instant::now();
+    for (label, status) in procs.wait_all(Duration::from_secs(30)) {
+        if label != "plant-sim" {
+            assert_eq!(
+                status.code(),
+                Some(1),
+                "{label} ends with an error: {status}"
+            );
+        }
+    }
+    let took = killed.elapsed();
+    assert!(
+        took < Duration::from_secs(15),
+        "the members took {took:?} to go"
+    );
+    assert!(
+        log(&out, "agent-1").contains("the plant (plant-sim) is not running"),
+        "{}",
+        log(&out, "agent-1")
+    );
+    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+    assert!(!out.join("summary.json").exists());
+
+    let run = Command::new(bin("plant-sim"))
+        .arg("summarize")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "{run:?}");
+    assert!(stdout.contains("INCOMPLETE"), "{stdout}");
+    let s = summary(&out);
+    assert_eq!(s["complete"], false);
+    assert_eq!(s["mode"], "realtime");
+    // flushed at least once a second: of the 5 s flown, 4 or more are on disk
+    let ticks = s["ticks"].as_u64().unwrap();
+    assert!((4000..60_000).contains(&ticks), "ticks {ticks}");
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let rows = csv.lines().count() - 1;
+    assert_eq!(rows % 5, 0, "whole ticks of 5 agents: {rows} rows");
+    assert!(out.join("figures/errors.png").exists());
+    drop(procs);
+}

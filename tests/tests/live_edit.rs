@@ -64,7 +64,13 @@ fn edit_three_times(tag: &str, realtime: bool, duration: f64, at: [u32; 3]) {
     let out = dir.join("run");
     let log = out.join("plant-sim.log");
     let mut procs = Procs::new(&graph);
-    let extra: &[&str] = if realtime { &["--realtime"] } else { &[] };
+    // lockstep paced at 5x real time: unpaced, 100 simulated seconds fly in 3 s, faster
+    // than a file watcher can take three edits in turn
+    let extra: &[&str] = if realtime {
+        &["--realtime"]
+    } else {
+        &["--pace", "5"]
+    };
     spawn_swarm_with(&mut procs, &graph, &out, extra);
     let wait = Duration::from_secs(60);
 
@@ -177,4 +183,87 @@ fn three_edits_of_a_running_lockstep_swarm() {
 #[test]
 fn three_edits_of_a_running_realtime_swarm() {
     edit_three_times("live-realtime", true, 45.0, [15, 20, 25]);
+}
+
+/// Broken edits of a running swarm's graph file, made by random mutation (characters
+/// inserted, numbers replaced by NaN, -1 or 1e308, lines deleted), kept only when the
+/// file no longer validates: the swarm refuses every one at its `file:line:col`, takes no
+/// epoch, and flies on to the end.
+#[test]
+fn a_running_swarm_refuses_every_broken_edit_and_flies_on() {
+    use rand::{Rng, SeedableRng};
+    const EDITS: usize = 20;
+    let name = unique_name("live-fuzz");
+    let dir = TempDir::new(&name);
+    let graph = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(40.0));
+    let text = std::fs::read_to_string(&graph).unwrap();
+    let out = dir.join("run");
+    let log = out.join("plant-sim.log");
+    let mut procs = Procs::new(&graph);
+    spawn_swarm_with(&mut procs, &graph, &out, &["--realtime"]);
+    let wait = Duration::from_secs(60);
+    await_log(&log, "every agent joined", wait);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut broken = 0;
+    let mut tried = 0;
+    while broken < EDITS {
+        tried += 1;
+        assert!(tried < 10_000, "the mutator breaks nothing");
+        let mut m = text.clone();
+        for _ in 0..rng.gen_range(1..4) {
+            let at = rng.gen_range(0..m.len());
+            let at = (0..=at).rev().find(|&i| m.is_char_boundary(i)).unwrap_or(0);
+            match rng.gen_range(0..3) {
+                0 => {
+                    let c = ["\"", "[", "=", "]", "x", "\n", "#", ","][rng.gen_range(0..8)];
+                    m.insert_str(at, c);
+                }
+                1 => {
+                    if let Some(d) = m[at..].find(|c: char| c.is_ascii_digit()) {
+                        let start = at + d;
+                        let end = m[start..]
+                            .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+                            .map_or(m.len(), |e| start + e);
+                        let v = ["nan", "-1", "1e308", "0"][rng.gen_range(0..4)];
+                        m.replace_range(start..end, v);
+                    }
+                }
+                _ => {
+                    let start = m[..at].rfind('\n').map_or(0, |i| i + 1);
+                    let end = m[at..].find('\n').map_or(m.len(), |i| at + i + 1);
+                    m.replace_range(start..end, "");
+                }
+            }
+        }
+        if topology::Swarm::parse(&m, &graph).is_ok() {
+            continue;
+        }
+        save_by_rename(&graph, &m);
+        broken += 1;
+        await_log_count(&log, "rejected graph edit", broken, wait);
+    }
+    for (label, s) in procs.wait_all(Duration::from_secs(120)) {
+        assert!(s.success(), "{label} failed: {s}");
+    }
+    let s = summary(&out);
+    assert_eq!(s["complete"], true);
+    assert_eq!(s["ticks"], 40_000);
+    assert_eq!(s["epochs"].as_array().unwrap().len(), 0);
+    let rejected = s["rejected_edits"].as_array().unwrap();
+    assert_eq!(rejected.len(), EDITS);
+    let at = format!("{}:", graph.display());
+    for r in rejected {
+        let e = r["error"].as_str().unwrap();
+        let place = e
+            .strip_prefix(&at)
+            .unwrap_or_else(|| panic!("no file in {e}"));
+        let mut parts = place.splitn(3, ':');
+        let (l, c) = (parts.next().unwrap(), parts.next().unwrap());
+        assert!(
+            l.parse::<usize>().is_ok() && c.parse::<usize>().is_ok(),
+            "no line:col in {e}"
+        );
+    }
+    drop(procs);
+    assert!(shm_files(&name).is_empty());
 }

@@ -535,3 +535,64 @@ fn a_stray_iceoryx2_config_does_not_reach_the_swarm() {
         "a stray iceoryx2.toml changed the swarm's config"
     );
 }
+
+/// An `--out` that cannot be written, or a disk that fills up, is a clear error that names
+/// the run directory, before anything flies or when the disk is full, never a panic.
+#[test]
+fn an_unwritable_or_full_run_directory_is_a_clear_error() {
+    let name = unique_name("noroom");
+    let dir = TempDir::new(&name);
+    let graph = write_graph(&dir, &shipped("paper-static.toml"), &name, Some(5.0));
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let out = file.join("run");
+    for args in [
+        vec![
+            "in-process".as_ref(),
+            graph.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ],
+        vec![
+            "run".as_ref(),
+            graph.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--no-progress".as_ref(),
+        ],
+    ] {
+        let started = std::time::Instant::now();
+        let r = Command::new(bin("plant-sim")).args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{err}");
+        assert!(
+            err.contains(&format!("cannot write the run directory {}", out.display())),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+        // the plant fails before it waits for anyone
+        assert!(started.elapsed() < Duration::from_secs(10));
+    }
+    // a full disk: a 64 KiB tmpfs of a mount namespace of its own (root only, as in CI)
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("not root: the full-disk half of this test needs a tmpfs mount");
+        return;
+    }
+    let small = dir.join("small");
+    std::fs::create_dir_all(&small).unwrap();
+    let script = format!(
+        "mount -t tmpfs -o size=64k tmpfs '{0}' && exec '{1}' in-process '{2}' --out '{0}/run'",
+        small.display(),
+        bin("plant-sim").display(),
+        graph.display()
+    );
+    let r = Command::new("unshare")
+        .args(["-m", "--propagation", "private", "sh", "-c", &script])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert!(err.contains("cannot write the run directory"), "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -499,11 +499,26 @@ impl Swarm {
     /// Loads and validates a graph file.
     pub fn load(path: impl AsRef<Path>) -> Result<Swarm, ConfigError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let bytes = std::fs::read(path).map_err(|source| ConfigError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Swarm::parse(&text, path)
+        match std::str::from_utf8(&bytes) {
+            Ok(text) => Swarm::parse(text, path),
+            Err(e) => {
+                // TOML is UTF-8: point at the first byte that is not, as at any other error
+                let good = &bytes[..e.valid_up_to()];
+                let text = std::str::from_utf8(good).unwrap_or_default();
+                let src = Source { text, path };
+                Err(ConfigError::Invalid(vec![src.diag(
+                    text.len()..text.len(),
+                    format!(
+                        "byte 0x{:02x} is not UTF-8 text: save the file as UTF-8 (TOML allows no other encoding)",
+                        bytes[e.valid_up_to()]
+                    ),
+                )]))
+            }
+        }
     }
 
     /// Validates graph-file text; `path` names the file in messages and anchors relative
@@ -512,15 +527,9 @@ impl Swarm {
         let src = Source { text, path };
         let raw: raw::RawFile = toml::from_str(text).map_err(|e| {
             let span = e.span().unwrap_or(0..0);
-            let line = text[..span.start.min(text.len())]
-                .rsplit('\n')
-                .next()
-                .unwrap_or("")
-                .to_string()
-                + text[span.start.min(text.len())..]
-                    .split('\n')
-                    .next()
-                    .unwrap_or("");
+            let at = floor_char_boundary(text, span.start.min(text.len()));
+            let line = text[..at].rsplit('\n').next().unwrap_or("").to_string()
+                + text[at..].split('\n').next().unwrap_or("");
             ConfigError::Invalid(vec![src.diag(span, toml_hint(e.message(), &line))])
         })?;
         let mut v = check::Validator::new(src, raw.allow_violations.unwrap_or(false));
