@@ -23,6 +23,7 @@
 //! delays a receiver by its wait slice at worst, never hangs it.
 
 use std::fs::OpenOptions;
+use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
 use std::path::PathBuf;
 use std::sync::atomic::{fence, AtomicU32, AtomicU64, Ordering};
 use std::time::Duration;
@@ -78,12 +79,16 @@ impl Latch {
     pub fn create(swarm_name: &str, n: usize) -> std::io::Result<Self> {
         let path = path(swarm_name);
         let slots = n + 2;
+        // owner only, as iceoryx2 makes its own files: another user must not ring or
+        // count for the swarm
         let file = OpenOptions::new()
             .read(true)
             .write(true)
             .create(true)
             .truncate(true)
+            .mode(0o600)
             .open(&path)?;
+        file.set_permissions(std::fs::Permissions::from_mode(0o600))?;
         file.set_len((slots * SLOT) as u64)?;
         Ok(Self {
             map: Self::map(&file)?,

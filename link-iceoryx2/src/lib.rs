@@ -30,5 +30,5 @@ pub mod shell;
 pub use link::{IoxMember, IoxPlant, WaitMode};
 pub use node::{
     alive_nodes, claim_member, claim_swarm, cleanup_dead_nodes, config, config_toml, node,
-    release_swarm, IoxError, SwarmConfig, SwarmNode, PLANT_NODE,
+    release_swarm, restrict_to_owner, IoxError, SwarmConfig, SwarmNode, PLANT_NODE,
 };

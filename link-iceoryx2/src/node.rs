@@ -84,6 +84,35 @@ pub fn config_toml(swarm_name: &str) -> Result<String, IoxError> {
     toml::to_string(&c).map_err(ice("writing the iceoryx2 config"))
 }
 
+/// Narrows the swarm's files in /dev/shm to their owner. iceoryx2 0.10 makes its service
+/// and node files owner-only but creates the management segment of a prefix readable and
+/// writable by every user (0666); a swarm is one user's, so each process of it narrows
+/// what it finds on start. Returns how many files it changed.
+pub fn restrict_to_owner(swarm_name: &str) -> usize {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let prefix = format!("iox2_{swarm_name}_");
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    let mut changed = 0;
+    for e in dir.flatten() {
+        if !e.file_name().to_string_lossy().starts_with(&prefix) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        let mode = meta.permissions().mode();
+        if meta.uid() == me && mode & 0o077 != 0 {
+            let narrowed = std::fs::Permissions::from_mode(mode & 0o700);
+            if std::fs::set_permissions(e.path(), narrowed).is_ok() {
+                changed += 1;
+            }
+        }
+    }
+    changed
+}
+
 /// Creates this process's node, named e.g. `plant-sim`, `leader`, `agent-3`.
 pub fn node(config: &Config, name: &str) -> Result<SwarmNode, IoxError> {
     NodeBuilder::new()

@@ -12,7 +12,7 @@ use wire::member::{Controller, Member, MemberOptions};
 use wire::{member_name, ProtocolError};
 
 use crate::link::{IoxMember, WaitMode};
-use crate::node::{claim_member, config, node, release_swarm, IoxError};
+use crate::node::{claim_member, config, node, release_swarm, restrict_to_owner, IoxError};
 use crate::placement::{allowed_cpus, pin, place, CpuSpec};
 
 /// The command line of a member process (the leader, an agent).
@@ -123,6 +123,7 @@ fn fly_member(
         );
     }
     let node = node(&config, &name)?;
+    restrict_to_owner(&swarm.name);
     let mode = if args.spin {
         WaitMode::Spin
     } else {

@@ -283,6 +283,7 @@ fn connect(swarm: &Swarm, wait: WaitMode) -> anyhow::Result<IoxPlant> {
         );
     }
     let node = link_iceoryx2::node(&config, link_iceoryx2::PLANT_NODE)?;
+    link_iceoryx2::restrict_to_owner(&swarm.name);
     Ok(IoxPlant::open(node, config, swarm, wait)?)
 }
 

@@ -57,7 +57,8 @@ pub struct FollowerSummary {
     pub saturated: bool,
     /// sign changes per second of the components of `u_i`, summed over the axes, in
     /// the second half of the run: the chatter of the switching term `gamma_i f_i`
-    /// (`g_i`) once the formation is near, which `[laws] boundary_layer` removes
+    /// (`g_i`) once the formation is near, which `[laws] boundary_layer` removes (0 for
+    /// a run that stopped before its half-time)
     pub input_sign_changes_per_s: f64,
     /// `alpha_i` at the end (null for the static protocol)
     pub final_alpha: Option<f64>,
@@ -79,16 +80,15 @@ pub struct TickWall {
 
 impl TickWall {
     /// Quantiles of per-tick durations in nanoseconds (None for no ticks).
-    pub fn from_nanos(mut ns: Vec<u64>) -> Option<Self> {
+    pub fn from_nanos(ns: &hdrhistogram::Histogram<u64>) -> Option<Self> {
         if ns.is_empty() {
             return None;
         }
-        ns.sort_unstable();
-        let q = |f: f64| ns[((ns.len() - 1) as f64 * f).round() as usize] as f64 / 1e3;
+        let q = |f: f64| ns.value_at_quantile(f) as f64 / 1e3;
         Some(Self {
             p50: q(0.5),
             p99: q(0.99),
-            max: q(1.0),
+            max: ns.max() as f64 / 1e3,
         })
     }
 }
@@ -374,6 +374,11 @@ pub struct Recorder<const D: usize, const N: usize> {
     /// the previous tick's applied input, and the sign changes since half-time
     last_u: Vec<SVector<f64, D>>,
     sign_changes: Vec<u64>,
+    /// the ticks the sign changes were counted between (from the tick before the first
+    /// counted one to the last)
+    counted: Option<(u64, u64)>,
+    /// the previous tick folded in
+    prev_k: u64,
 }
 
 impl<const D: usize, const N: usize> Recorder<D, N> {
@@ -389,7 +394,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
     /// anything flies, when the directory cannot be written.
     pub fn create(dir: &Path, swarm: &Swarm, mode: Mode) -> io::Result<Self> {
         std::fs::create_dir_all(dir)?;
-        std::fs::write(dir.join(GRAPH_COPY), std::fs::read(&swarm.path)?)?;
+        std::fs::write(dir.join(GRAPH_COPY), &swarm.source)?;
         std::fs::write(
             dir.join(RUN_INFO),
             serde_json::json!({ "mode": mode }).to_string(),
@@ -446,6 +451,8 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             final_alpha: vec![None; n + 1],
             last_u: vec![SVector::zeros(); n + 1],
             sign_changes: vec![0; n + 1],
+            counted: None,
+            prev_k: 0,
         }
     }
 
@@ -495,6 +502,11 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             }
             self.last_u[i] = ts.applied[i];
         }
+        if 2 * k > self.last_tick {
+            let from = self.counted.map_or(self.prev_k, |c| c.0);
+            self.counted = Some((from, k));
+        }
+        self.prev_k = k;
         self.settle_01.observe(k, max_e, 0.1);
         self.settle_001.observe(k, max_e, 0.01);
         self.settle_gamma.observe(k, max_g, GAMMA_TOL);
@@ -547,10 +559,12 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
                 final_error: self.final_errors[i],
                 max_abs_input: self.max_abs_input[i],
                 saturated: self.saturated[i],
-                input_sign_changes_per_s: {
-                    // one (previous, this) pair per tick past half-time, each dt long
-                    let half = self.last_tick - self.last_tick / 2;
-                    self.sign_changes[i] as f64 / (half.max(1) as f64 * self.dt)
+                input_sign_changes_per_s: match self.counted {
+                    // from the tick before half-time to the last one folded in
+                    Some((from, to)) if to > from => {
+                        self.sign_changes[i] as f64 / ((to - from) as f64 * self.dt)
+                    }
+                    _ => 0.0,
                 },
                 final_alpha: self.final_alpha[i],
                 offset: self.offsets[i].iter().copied().collect(),

@@ -9,10 +9,12 @@
 //! newest command is held (zero-order hold) until a newer one arrives; a command that is
 //! not there by its tick's deadline is a missed tick, one that arrives after it is late.
 
+use anyhow::Context as _;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+use hdrhistogram::Histogram;
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::SVector;
 use topology::{Mode, Swarm};
@@ -128,7 +130,10 @@ fn lead(mode: Mode, dt: f64) -> u64 {
 struct Timing {
     late: Vec<u64>,
     missed: Vec<u64>,
-    ages_us: Vec<Vec<u32>>,
+    /// per agent, and over all followers: histograms (3 significant digits), so that the
+    /// book's size does not grow with the run's length (a soak of hours)
+    ages_us: Vec<Histogram<u64>>,
+    all_ages_us: Histogram<u64>,
     seen_tick: Vec<Option<u64>>,
     overruns: u64,
     /// ticks flown
@@ -138,13 +143,17 @@ struct Timing {
     due: u64,
 }
 
-fn quantiles_ms(mut v: Vec<u32>) -> (f64, f64, f64) {
-    if v.is_empty() {
+/// A histogram of microseconds to three significant digits, growing its range as needed.
+fn histogram() -> Histogram<u64> {
+    Histogram::new(3).expect("3 significant digits is a valid histogram")
+}
+
+fn quantiles_ms(h: &Histogram<u64>) -> (f64, f64, f64) {
+    if h.is_empty() {
         return (0.0, 0.0, 0.0);
     }
-    v.sort_unstable();
-    let q = |f: f64| f64::from(v[((v.len() - 1) as f64 * f).round() as usize]) / 1e3;
-    (q(0.5), q(0.99), q(1.0))
+    let q = |f: f64| h.value_at_quantile(f) as f64 / 1e3;
+    (q(0.5), q(0.99), h.max() as f64 / 1e3)
 }
 
 impl Timing {
@@ -152,7 +161,8 @@ impl Timing {
         Self {
             late: vec![0; n + 1],
             missed: vec![0; n + 1],
-            ages_us: vec![Vec::new(); n + 1],
+            ages_us: vec![histogram(); n + 1],
+            all_ages_us: histogram(),
             seen_tick: vec![None; n + 1],
             overruns: 0,
             ticks: 0,
@@ -179,7 +189,8 @@ impl Timing {
             if self.seen_tick[i] != Some(c.tick) {
                 self.seen_tick[i] = Some(c.tick);
                 if i > 0 {
-                    self.ages_us[i].push(c.age_us);
+                    self.ages_us[i].saturating_record(u64::from(c.age_us));
+                    self.all_ages_us.saturating_record(u64::from(c.age_us));
                 }
             }
         }
@@ -188,7 +199,7 @@ impl Timing {
     fn report(self, parent_wait_ms: f64) -> RealtimeReport {
         let agents: Vec<AgentTiming> = (0..self.missed.len())
             .map(|i| {
-                let (p50, p99, max) = quantiles_ms(self.ages_us[i].clone());
+                let (p50, p99, max) = quantiles_ms(&self.ages_us[i]);
                 AgentTiming {
                     id: i,
                     missed_ticks: self.missed[i],
@@ -199,7 +210,7 @@ impl Timing {
                 }
             })
             .collect();
-        let (p50, p99, max) = quantiles_ms(self.ages_us.concat());
+        let (p50, p99, max) = quantiles_ms(&self.all_ages_us);
         let missed: u64 = self.missed.iter().sum();
         RealtimeReport {
             parent_wait_ms,
@@ -243,15 +254,12 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
 ) -> anyhow::Result<Summary> {
     let n = swarm.n();
     let realtime = opts.mode == Mode::Realtime;
-    let mut rec = anyhow::Context::with_context(
-        Recorder::<D, N>::create(out, swarm, opts.mode),
-        || {
-            format!(
+    let mut rec = Recorder::<D, N>::create(out, swarm, opts.mode).with_context(|| {
+        format!(
             "cannot write the run directory {} (give --out a folder you can write, on a disk with room)",
             out.display()
         )
-        },
-    )?;
+    })?;
     let mut side = PlantSide::new(link, swarm);
     tracing::info!(n, "plant up, waiting for the leader and {n} followers");
     let started = Instant::now();
@@ -279,7 +287,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     let lead = lead(opts.mode, swarm.dt);
     let bar = Progress::new(swarm, opts.progress);
     let period = Duration::from_secs_f64(swarm.dt);
-    let mut tick_ns: Vec<u64> = Vec::with_capacity(ticks as usize + 1);
+    let mut tick_ns = histogram();
     let mut slow = Console::new(Duration::from_secs(5));
     let mut faults_told = 0;
     let mut behind = (0u64, Instant::now(), 0u64);
@@ -360,7 +368,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
         rec.tick(k, &plant.x, &ts, live.epoch())?;
         flown = Some(k);
         bar.tick(k);
-        tick_ns.push(tick_start.elapsed().as_nanos() as u64);
+        tick_ns.saturating_record(tick_start.elapsed().as_nanos() as u64);
         // what a user must hear of at once, not only in the log
         for e in &side.health.events[faults_told..] {
             eprintln!(
@@ -408,7 +416,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     let facts = RunFacts {
         wall_seconds: wall,
         rejected: BTreeMap::from([(PLANT_RECEIVER.to_string(), side.rejected)]),
-        tick_wall_us: TickWall::from_nanos(tick_ns),
+        tick_wall_us: TickWall::from_nanos(&tick_ns),
         epochs: std::mem::take(&mut live.epochs),
         rejected_edits: std::mem::take(&mut live.rejected),
         faults: std::mem::take(&mut side.health.events),

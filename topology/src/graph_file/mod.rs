@@ -392,6 +392,9 @@ pub const MAX_LINK_DELAY: f64 = 1.0;
 pub struct Swarm {
     /// the file it came from
     pub path: PathBuf,
+    /// the text it was read from: a run keeps it (`graph.toml` of the run directory),
+    /// since the file itself may be edited while the swarm flies
+    pub source: String,
     /// names the swarm's shared-memory services
     pub name: String,
     /// which protocol the followers run

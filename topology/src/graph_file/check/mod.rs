@@ -133,6 +133,7 @@ impl<'a> Validator<'a> {
         }
         Some(Swarm {
             path: self.src.path.to_path_buf(),
+            source: self.src.text.to_string(),
             name: top.name,
             protocol: top.protocol,
             model: top.model,
