@@ -11,7 +11,9 @@ use iceoryx2_bb_posix::signal::SignalHandler;
 use topology::Swarm;
 use wire::link::{LinkError, MemberLink, Peer, PeerView, PlantLink};
 use wire::member_name;
-use wire::msg::{CommandMsg, NeighbourMsg, StateMsg, FLAG_HEARTBEAT, FLAG_HELLO, FLAG_STOP};
+use wire::msg::{
+    CommandMsg, NeighbourMsg, StateMsg, FLAG_HEARTBEAT, FLAG_HELLO, FLAG_REPORT, FLAG_STOP,
+};
 
 use crate::latch::Latch;
 use crate::node::{alive_nodes, ice, retrying, IoxError, SwarmConfig, SwarmNode, PLANT_NODE};
@@ -55,7 +57,7 @@ fn send<T: crate::payload::Named + std::fmt::Debug>(
 }
 
 fn is_signal(flags: u16) -> bool {
-    flags & (FLAG_HELLO | FLAG_HEARTBEAT | FLAG_STOP) != 0
+    flags & (FLAG_HELLO | FLAG_HEARTBEAT | FLAG_STOP | FLAG_REPORT) != 0
 }
 
 fn link_err(e: IoxError) -> LinkError {

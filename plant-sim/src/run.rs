@@ -10,7 +10,6 @@
 //! not there by its tick's deadline is a missed tick, one that arrives after it is late.
 
 use anyhow::Context as _;
-use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -415,7 +414,15 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     }
     let facts = RunFacts {
         wall_seconds: wall,
-        rejected: BTreeMap::from([(PLANT_RECEIVER.to_string(), side.rejected)]),
+        rejected: std::iter::once((PLANT_RECEIVER.to_string(), side.rejected))
+            .chain(
+                side.member_rejected
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, r)| r.total() > 0)
+                    .map(|(i, r)| (wire::member_name(i), *r)),
+            )
+            .collect(),
         tick_wall_us: TickWall::from_nanos(&tick_ns),
         epochs: std::mem::take(&mut live.epochs),
         rejected_edits: std::mem::take(&mut live.rejected),

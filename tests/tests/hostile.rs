@@ -115,11 +115,15 @@ fn a_forger_cannot_publish_and_its_garbage_moves_no_vehicle() {
             "plant refused no {reason}: {plant}"
         );
     }
-    // the children of 2 refused what came on its channel, by reason
+    // the children of 2 refused what came on its channel, by reason, and told the plant
+    // (the record), as their own logs say at the end
     for i in [3, 4] {
         let l = std::fs::read_to_string(log(&format!("agent-{i}"))).unwrap();
+        let told = &s["rejected"][format!("agent-{i}")];
         for reason in ["non_finite", "wrong_sender", "future_tick"] {
             assert!(refused(&l, reason) > 0, "agent {i} refused no {reason}");
+            let n = told[reason].as_u64().unwrap_or(0);
+            assert!(n > 0 && n <= refused(&l, reason), "agent {i} told {told}");
         }
     }
     // no forged command moved a vehicle: follower 2 never had an input, and every

@@ -73,6 +73,8 @@ const HELLO_EVERY: Duration = Duration::from_millis(20);
 /// forged: a live parent is at most a tick or two ahead; a rejoining member may lag a
 /// little more.
 const FUTURE_TICKS: u64 = 1_000;
+/// How often a member tells the plant its refusal counts, when they changed.
+const REPORT_EVERY: Duration = Duration::from_secs(1);
 
 /// How a member runs.
 #[derive(Debug, Clone, Copy)]
@@ -151,6 +153,8 @@ pub struct Member<L: MemberLink> {
     newest: u64,
     /// messages refused, by reason
     pub rejected: Rejected,
+    /// the counts the plant was last told, and when
+    reported: (Rejected, Instant),
 }
 
 impl<L: MemberLink> Member<L> {
@@ -198,6 +202,7 @@ impl<L: MemberLink> Member<L> {
             now: Instant::now(),
             newest: 0,
             rejected: Rejected::default(),
+            reported: (Rejected::default(), Instant::now()),
         })
     }
 
@@ -226,6 +231,16 @@ impl<L: MemberLink> Member<L> {
     fn send(&mut self, msg: CommandMsg) -> Result<(), LinkError> {
         self.link.send_command(&msg)?;
         self.sent_to_plant = self.now;
+        Ok(())
+    }
+
+    /// Tells the plant the refusal counts at tick `tick` when they changed and the last
+    /// report is `every` old (`Duration::ZERO`: now, at the end of the run).
+    fn report(&mut self, tick: u64, every: Duration) -> Result<(), LinkError> {
+        if self.rejected != self.reported.0 && self.reported.1.elapsed() >= every {
+            self.send(self.rejected.report(self.id, tick))?;
+            self.reported = (self.rejected, Instant::now());
+        }
         Ok(())
     }
 
@@ -498,6 +513,9 @@ impl<L: MemberLink> Member<L> {
         since: Instant,
     ) -> Result<(), ProtocolError> {
         let now = self.now;
+        if started.is_some() {
+            self.report(tick, REPORT_EVERY)?;
+        }
         let quiet = now.saturating_duration_since(self.sent_to_plant);
         match started {
             None if quiet >= HELLO_EVERY => {
@@ -574,6 +592,7 @@ impl<L: MemberLink> Member<L> {
             while let Some(m) = self.next_state()? {
                 plant_heard = self.now;
                 if m.flags & FLAG_STOP != 0 {
+                    self.report(m.tick, Duration::ZERO)?;
                     return Ok(commands);
                 }
                 if m.flags & FLAG_HEARTBEAT != 0 {
@@ -689,6 +708,7 @@ impl<L: MemberLink> Member<L> {
             while let Some(m) = self.next_state()? {
                 plant_heard = self.now;
                 if m.flags & FLAG_STOP != 0 {
+                    self.report(m.tick, Duration::ZERO)?;
                     return Ok(commands);
                 }
                 if m.flags & FLAG_HEARTBEAT != 0 {

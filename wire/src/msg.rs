@@ -37,6 +37,10 @@ pub const FLAG_HELLO: u16 = 4;
 /// gone to that peer for [`crate::HEARTBEAT`]), so that a link that cannot see processes
 /// still tells a waiting peer from a gone one.
 pub const FLAG_HEARTBEAT: u16 = 8;
+/// Agent -> plant: no command but the member's refusal counts so far
+/// ([`crate::reject::Rejected::report`]), at most once a second, so that the plant's
+/// record has every receiver's refusals, not its own only.
+pub const FLAG_REPORT: u16 = 16;
 
 /// The id the plant sends with: one past the last follower.
 pub fn plant_id(n: usize) -> u32 {

@@ -11,7 +11,8 @@ use topology::{Graph, Swarm};
 use crate::faults::{Health, Input, Liveness};
 use crate::link::{LinkError, Peer, PeerView, PlantLink};
 use crate::msg::{
-    finite, CommandMsg, EpochInfo, StateMsg, FLAG_HEARTBEAT, FLAG_HELLO, FLAG_STOP, MAX_STATE,
+    finite, CommandMsg, EpochInfo, StateMsg, FLAG_HEARTBEAT, FLAG_HELLO, FLAG_REPORT, FLAG_STOP,
+    MAX_STATE,
 };
 use crate::reject::{check_envelope, Reason, Rejected};
 use crate::{member_name, ProtocolError, HEARTBEAT};
@@ -38,6 +39,8 @@ pub struct PlantSide<L: PlantLink> {
     sent: Instant,
     /// messages refused, by reason
     pub rejected: Rejected,
+    /// each member's refusals, as it last reported them (index = agent id)
+    pub member_rejected: Vec<Rejected>,
 }
 
 /// What a command message is, once its envelope is checked.
@@ -63,6 +66,7 @@ impl<L: PlantLink> PlantSide<L> {
             leader_epoch: None,
             sent: now,
             rejected: Rejected::default(),
+            member_rejected: vec![Rejected::default(); n + 1],
         }
     }
 
@@ -85,6 +89,13 @@ impl<L: PlantLink> PlantSide<L> {
         if let Some(why) = check_envelope(m.layout, m.sender, i as u32) {
             self.rejected.add(why);
             return None;
+        }
+        if m.flags & FLAG_REPORT != 0 {
+            match Rejected::from_report(&m) {
+                Some(r) => self.member_rejected[i] = r,
+                None => self.rejected.add(Reason::Malformed),
+            }
+            return Some(Arrival::Signal);
         }
         if m.flags & (FLAG_HELLO | FLAG_HEARTBEAT) != 0 {
             return Some(Arrival::Signal);
