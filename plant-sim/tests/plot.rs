@@ -88,3 +88,39 @@ fn a_run_directory_without_a_summary_is_a_clear_error() {
     assert!(err.contains("summary.json"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// What a plant killed mid-write leaves (half a line, a tick cut short) is summarised and
+/// drawn from its whole ticks; drawing it panicked on series of unequal length.
+#[test]
+fn a_trajectory_cut_mid_tick_is_summarised_and_drawn() {
+    let out = run("paper-adaptive.toml", "cut", |t| t);
+    let csv = std::fs::read(out.join("trajectory.csv")).unwrap();
+    // cut in the middle of a row of the 1001st recorded tick (5 rows a tick)
+    let mut rows = 0;
+    let at = csv
+        .iter()
+        .position(|&b| {
+            rows += usize::from(b == b'\n');
+            rows == 1 + 1000 * 5 + 2
+        })
+        .unwrap();
+    std::fs::write(out.join("trajectory.csv"), &csv[..at + 20]).unwrap();
+    std::fs::remove_file(out.join("summary.json")).unwrap();
+    let (s, read) = plant_sim::summarize::summarize(&out).unwrap();
+    assert!(!s.complete);
+    assert_eq!(read.ticks_read, 1000);
+    assert_eq!(read.last_tick, Some(9990));
+    assert_eq!(read.rows_dropped, 2, "the tick cut short");
+    check_figures(
+        &out,
+        &[
+            "trajectories",
+            "errors",
+            "gamma_hat",
+            "inputs",
+            "alpha",
+            "graph",
+        ],
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
