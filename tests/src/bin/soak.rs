@@ -224,7 +224,10 @@ fn main() -> Result<()> {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("summary.json"))?)?;
     let faults = summary["faults"].as_array().cloned().unwrap_or_default();
-    for (who, _) in &kills {
+    let mut killed_members: Vec<&String> = kills.iter().map(|(w, _)| w).collect();
+    killed_members.sort();
+    killed_members.dedup();
+    for who in killed_members {
         let agent: u64 = if who == "leader" {
             0
         } else {
