@@ -24,6 +24,9 @@ pub struct FollowerMember<const D: usize, const N: usize> {
     inbox: Vec<Neighbour<N>>,
     delayed: Vec<Neighbour<N>>,
     ids: Vec<usize>,
+    /// the measured own state of the last tick asked: publish and command of one tick
+    /// use the same draw, made once
+    seen: Option<(u64, SVector<f64, N>)>,
 }
 
 impl<const D: usize, const N: usize> FollowerMember<D, N> {
@@ -40,6 +43,7 @@ impl<const D: usize, const N: usize> FollowerMember<D, N> {
             inbox: Vec::new(),
             delayed: Vec::new(),
             ids: Vec::new(),
+            seen: None,
         }
     }
 
@@ -49,21 +53,29 @@ impl<const D: usize, const N: usize> FollowerMember<D, N> {
     }
 
     /// What the follower measures of its own state at tick `k` (position noise).
-    fn measured(&self, k: u64, x: &[f64; MAX_STATE]) -> SVector<f64, N> {
+    fn measured(&mut self, k: u64, x: &[f64; MAX_STATE]) -> SVector<f64, N> {
+        if let Some((tick, m)) = self.seen {
+            if tick == k {
+                return m;
+            }
+        }
         let d = &self.disturbance;
-        measured::<D, N>(
+        let m = measured::<D, N>(
             &state::<N>(x),
             d.position_noise,
             d.seed,
             self.follower.id,
             k,
-        )
+        );
+        self.seen = Some((k, m));
+        m
     }
 }
 
 impl<const D: usize, const N: usize> Controller for FollowerMember<D, N> {
     fn publish(&mut self, k: u64, x: &[f64; MAX_STATE]) -> NeighbourMsg {
-        let xb = self.follower.xbar(&self.measured(k, x));
+        let own = self.measured(k, x);
+        let xb = self.follower.xbar(&own);
         let mut out = [0.0; MAX_STATE];
         out[..N].copy_from_slice(xb.as_slice());
         NeighbourMsg::new(self.follower.id, k, out, self.follower.gamma_hat())

@@ -17,6 +17,8 @@ pub struct LeaderMember<const D: usize, const N: usize> {
     gamma: f64,
     dt: f64,
     disturbance: Disturbance,
+    /// the measured own state of the last tick asked, drawn once for publish and command
+    seen: Option<(u64, SVector<f64, N>)>,
     input: LeaderInput,
     /// a new input profile, built at the next command from the leader's position then
     pending: Option<LeaderInput>,
@@ -30,6 +32,7 @@ impl<const D: usize, const N: usize> LeaderMember<D, N> {
             gamma: swarm.leader.gamma,
             dt: swarm.dt,
             disturbance: swarm.disturbance,
+            seen: None,
             input: swarm.leader.input.clone(),
             pending: None,
         }
@@ -38,10 +41,17 @@ impl<const D: usize, const N: usize> LeaderMember<D, N> {
 
 impl<const D: usize, const N: usize> LeaderMember<D, N> {
     /// What the leader measures of its own state at tick `k` (position noise).
-    fn measured(&self, k: u64, x: &[f64; MAX_STATE]) -> SVector<f64, N> {
+    fn measured(&mut self, k: u64, x: &[f64; MAX_STATE]) -> SVector<f64, N> {
+        if let Some((tick, m)) = self.seen {
+            if tick == k {
+                return m;
+            }
+        }
         let d = &self.disturbance;
         let x = SVector::<f64, N>::from_fn(|r, _| x[r]);
-        measured::<D, N>(&x, d.position_noise, d.seed, 0, k)
+        let m = measured::<D, N>(&x, d.position_noise, d.seed, 0, k);
+        self.seen = Some((k, m));
+        m
     }
 }
 
