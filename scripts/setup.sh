@@ -17,3 +17,41 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 # iceoryx2 keeps its shared memory in /dev/shm and its bookkeeping in /tmp/iceoryx2.
 [ -d /dev/shm ] && [ -w /dev/shm ] || { echo "setup.sh: /dev/shm is not writable: iceoryx2 needs it" >&2; exit 1; }
+
+# Python tools in target/venv, only when asked:
+#   --viewer   the Rerun viewer (rerun-sdk ships it) for scripts/swarm.sh --view
+#   --readers  the viewer and the readers the tests check recordings with (rerun-sdk,
+#              rosbags, mcap), pinned in scripts/requirements-readers.txt
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+venv="$here/target/venv"
+want=""
+for a in "$@"; do
+  case "$a" in
+    --viewer) [ "$want" = readers ] || want=viewer ;;
+    --readers) want=readers ;;
+    *) echo "setup.sh: unknown option $a (use --viewer or --readers)" >&2; exit 2 ;;
+  esac
+done
+if [ -n "$want" ]; then
+  if ! python3 -c 'import venv, ensurepip' > /dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get > /dev/null 2>&1; then
+      apt-get update -qq && apt-get install -y -qq python3 python3-venv > /dev/null
+    else
+      echo "setup.sh: python3 with venv is missing: install python3 and python3-venv" >&2; exit 1
+    fi
+  fi
+  req="$here/scripts/requirements-readers.txt"
+  stamp="$venv/.installed-$want-$(sha256sum "$req" | cut -c1-16)"
+  if [ ! -e "$stamp" ]; then
+    [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+    echo "setup.sh: installing the $want into $venv (once; rerun-sdk is a 160 MB download)" >&2
+    if [ "$want" = readers ]; then
+      "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
+    else
+      "$venv/bin/pip" install -q --disable-pip-version-check "$(grep -m1 '^rerun-sdk==' "$req")"
+    fi
+    touch "$stamp"
+  fi
+  [ "$want" = viewer ] && echo "setup.sh: the Rerun viewer is $venv/bin/rerun (scripts/swarm.sh GRAPH --view finds it there)" >&2
+fi
+exit 0

@@ -2,7 +2,7 @@
 # Spawn a local formation swarm: one plant-sim, one leader and one agent process per
 # follower, talking over iceoryx2 as the graph file says.
 #
-#   scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] GRAPH [--out DIR] [--no-plots]
+#   scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] [--view] [--record] GRAPH [--out DIR] [--no-plots]
 #
 # --in-process runs the single-process reference instead (same laws, same order, no IPC).
 # --realtime steps against the wall clock (also `mode = "realtime"` in the graph file);
@@ -17,18 +17,26 @@
 # chain of wake-ups is several times faster, and a large one on every core; none leaves
 # placement to the scheduler; a list (0,1 or 0-3) restricts the swarm to those CPUs.
 # summary.json records where every process ran.
+# --view streams the run live to a Rerun viewer (scripts/setup.sh --viewer installs one),
+# flies lockstep at real speed (--pace 1) unless --pace or --realtime says otherwise, so
+# that there is time to watch (and to kill a follower), and keeps what was watched as
+# run.rrd and run.mcap; --record keeps run.rrd and run.mcap (a ROS 2 bag) without a view,
+# as `record = ["rrd", "mcap"]` in the graph file does. Both come from the plant's
+# telemetry through one swarm-view process, which the plant waits for before its first tick.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
+usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] [--view] [--record] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
 
-in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto pace=()
+in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto pace=() view=0 record=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --in-process) in_process=1 ;;
     --realtime) rt=(--realtime) ;;
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
     --no-plots) plots=0 ;;
+    --view) view=1 ;;
+    --record) record=1 ;;
     --cpus) [ $# -ge 2 ] || usage; cpus=$2; shift ;;
     --pace) [ $# -ge 2 ] || usage; pace=(--pace "$2"); shift ;;
     --restart)
@@ -38,7 +46,7 @@ while [ $# -gt 0 ]; do
         *) echo "swarm.sh: --restart $2: use --restart on-failure (or no, the default)" >&2; exit 2 ;;
       esac
       shift ;;
-    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
     -*) echo "swarm.sh: unknown option $1" >&2; usage ;;
     *) [ -z "$graph" ] || usage; graph=$1 ;;
   esac
@@ -63,6 +71,39 @@ bin="$here/target/release"
 name=$("$bin/topology" name "$graph")
 [ -n "$out" ] || out="$here/runs/$name-$(date +%Y%m%d-%H%M%S)"
 mkdir -p "$out"
+
+# What the observer does: the live view, and the recordings the flag or the file asks for.
+viewer=()
+if [ "$view" = 1 ]; then
+  if command -v rerun > /dev/null 2>&1; then viewer=(--live)
+  elif [ -x "$here/target/venv/bin/rerun" ]; then viewer=(--live --viewer "$here/target/venv/bin/rerun")
+  else
+    echo "swarm.sh: --view needs a Rerun viewer and none is installed: run scripts/setup.sh --viewer (it installs the viewer of rerun-sdk 0.36.3 into target/venv)" >&2
+    exit 2
+  fi
+fi
+recordings=()
+for r in $("$bin/topology" record "$graph"); do
+  recordings+=("$r")
+done
+if [ "$record" = 1 ] || [ "$view" = 1 ]; then recordings=(rrd mcap); fi
+# a lockstep run of the paper's case is over in two seconds: watched, it flies at real speed
+if [ "$view" = 1 ] && [ ${#pace[@]} -eq 0 ] && [ ${#rt[@]} -eq 0 ] && [ "$in_process" = 0 ]; then
+  pace=(--pace 1)
+  echo "swarm.sh: --view flies lockstep at real speed (--pace 1); give --pace X for another" >&2
+fi
+observe=()
+for r in ${recordings[@]+"${recordings[@]}"}; do
+  case "$r" in
+    rrd) observe+=(--rrd "$out/run.rrd") ;;
+    mcap) observe+=(--mcap "$out/run.mcap") ;;
+  esac
+done
+observe+=(${viewer[@]+"${viewer[@]}"})
+if [ "$in_process" = 1 ] && [ ${#observe[@]} -gt 0 ]; then
+  echo "swarm.sh: --view and recordings come from the plant's telemetry of a process swarm; drop --in-process (or the graph file's record = [...]) for them" >&2
+  exit 2
+fi
 
 plot() {
   [ "$plots" = 1 ] || return 0
@@ -94,7 +135,15 @@ trap 'echo "swarm.sh: interrupted, stopping the swarm" >&2; exit 130' INT TERM
 
 progress=()
 [ -t 2 ] || progress=(--no-progress)
-"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" --cpus "$cpus" "${progress[@]}" ${rt[@]+"${rt[@]}"} ${pace[@]+"${pace[@]}"} > "$out/plant-sim.out" &
+observers=()
+viewer_pid=""
+if [ ${#observe[@]} -gt 0 ]; then
+  "$bin/swarm-view" "$graph" "${observe[@]}" --cpus "$cpus" --log "$out/swarm-view.log" > "$out/swarm-view.out" 2> "$out/swarm-view.err" &
+  viewer_pid=$!
+  pids+=("$viewer_pid")
+  observers=(--observers 1)
+fi
+"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" --cpus "$cpus" "${progress[@]}" ${rt[@]+"${rt[@]}"} ${pace[@]+"${pace[@]}"} ${observers[@]+"${observers[@]}"} > "$out/plant-sim.out" &
 plant=$!
 pids+=("$plant")
 # Runs one member of the swarm; with --restart on-failure starts it again when it dies
@@ -133,13 +182,15 @@ member() {
   done
 }
 
+# the members: after the plant (and the observer), whose pids come first in pids
+first_member=${#pids[@]}
 member leader "$bin/leader" --graph "$graph" --log "$out/leader.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
 pids+=("$!")
 for id in $("$bin/topology" followers "$graph"); do
   member "agent-$id" "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
   pids+=("$!")
 done
-echo "swarm $name: plant-sim (pid $plant), leader and $(( ${#pids[@]} - 2 )) agents; run directory $out" >&2
+echo "swarm $name: plant-sim (pid $plant), leader and $(( ${#pids[@]} - first_member - 1 )) agents${viewer_pid:+, swarm-view (pid $viewer_pid)}; run directory $out" >&2
 
 status=0
 wait "$plant" || status=$?
@@ -150,8 +201,17 @@ if [ "$status" -ne 0 ]; then
   exit "$status"
 fi
 # The plant sent every agent the stop message: they exit by themselves.
-for p in "${pids[@]:1}"; do wait "$p" || status=$?; done
+for p in "${pids[@]:first_member}"; do wait "$p" || status=$?; done
 cat "$out/plant-sim.out"
+if [ -n "$viewer_pid" ]; then
+  # the observer ends with the plant's final frame, once its files are complete
+  vstatus=0; wait "$viewer_pid" || vstatus=$?
+  sed 's/^swarm-view: /  recorder: /' "$out/swarm-view.out"
+  if [ "$vstatus" -ne 0 ]; then
+    echo "swarm.sh: swarm-view failed (exit $vstatus): $(tail -3 "$out/swarm-view.err")" >&2
+    status=$vstatus
+  fi
+fi
 if [ "$status" -ne 0 ]; then
   echo "swarm.sh: an agent failed (exit $status); see $out/*.err" >&2
   exit "$status"

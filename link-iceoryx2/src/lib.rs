@@ -10,6 +10,8 @@
 //! - `out/<j>`: agent j -> its children, `xbar_j(k)` and `gamma_j(k)`.
 //! - `cmd/<i>`: agent i -> plant, `u_i(k)`: one service per agent with a single publisher,
 //!   so the channel a command came on names its sender.
+//! - `telemetry`: plant -> observers (live view, recorders), every recorded tick's
+//!   frame ([`telemetry`]); no agent opens it.
 //!
 //! Subscribers cannot block in iceoryx2 0.10, so receivers sleep on a bell of their own in
 //! the swarm's latch file (`/dev/shm/iox2_<swarm name>_latch`, [`latch`]): a member's own
@@ -26,6 +28,7 @@ mod node;
 mod payload;
 pub mod placement;
 pub mod shell;
+pub mod telemetry;
 
 pub use link::{IoxMember, IoxPlant, WaitMode};
 pub use node::{

@@ -608,6 +608,16 @@ impl IoxPlant {
     }
 }
 
+impl IoxPlant {
+    /// The telemetry publisher of this swarm, on the plant's node.
+    pub fn telemetry(
+        &self,
+        swarm: &Swarm,
+    ) -> Result<crate::telemetry::TelemetryPublisher, IoxError> {
+        crate::telemetry::TelemetryPublisher::open(&self._node, &swarm.name, swarm.n())
+    }
+}
+
 impl PlantLink for IoxPlant {
     fn send_state(&mut self, i: usize, msg: &StateMsg) -> Result<(), LinkError> {
         send(&self.state_pubs[i], msg, "sending a state")?;

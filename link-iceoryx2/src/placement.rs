@@ -128,6 +128,17 @@ pub fn place(spec: &CpuSpec, name: &str, n: usize, allowed: &[usize]) -> Placeme
     }
 }
 
+/// Where an observer of the swarm (`swarm-view`) runs: on the allowed CPUs the swarm does
+/// not use, so that writing recordings takes no time from the ticks; empty (anywhere, at
+/// a lower priority) when the swarm uses them all.
+pub fn observer_cpus(p: &Placement, allowed: &[usize]) -> Vec<usize> {
+    let used = |c: &usize| p.plant.contains(c) || p.members.iter().any(|m| m.contains(c));
+    if p.plant.is_empty() {
+        return Vec::new();
+    }
+    allowed.iter().copied().filter(|c| !used(c)).collect()
+}
+
 /// The CPUs this process may run on.
 pub fn allowed_cpus() -> Vec<usize> {
     // SAFETY: sched_getaffinity writes the set we pass; CPU_ISSET reads it.
@@ -171,6 +182,17 @@ pub fn pin(cpus: &[usize]) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_observer_keeps_off_the_swarms_cores() {
+        let small = place(&CpuSpec::Auto, "s", 4, &[0, 1]);
+        let free = observer_cpus(&small, &[0, 1]);
+        assert_eq!(free.len(), 1);
+        assert!(!small.plant.contains(&free[0]));
+        // a large swarm uses every core: the observer is left to the scheduler
+        assert!(observer_cpus(&place(&CpuSpec::Auto, "s", 64, &[0, 1]), &[0, 1]).is_empty());
+        assert!(observer_cpus(&place(&CpuSpec::None, "s", 4, &[0, 1]), &[0, 1]).is_empty());
+    }
 
     #[test]
     fn specs_parse_and_print() {

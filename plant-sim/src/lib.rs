@@ -12,6 +12,7 @@ pub mod reference;
 pub mod run;
 pub mod study;
 pub mod summarize;
+pub mod telemetry;
 
 pub use record::{describe, Summary};
 pub use reference::{run_in_process, RunError};

@@ -424,6 +424,17 @@ fn restart_needed(old: &Swarm, next: &Swarm, text: &str) -> Vec<(usize, usize, S
             ),
         );
     }
+    if next.record != old.record {
+        let names = |r: &[topology::Recording]| {
+            let v: Vec<String> = r.iter().map(|x| x.to_string()).collect();
+            format!("[{}]", v.join(", "))
+        };
+        push(
+            None,
+            "record",
+            format!("record ({} -> {})", names(&old.record), names(&next.record)),
+        );
+    }
     if next.leader.gamma != old.leader.gamma {
         push(
             Some("leader"),

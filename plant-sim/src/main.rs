@@ -68,6 +68,10 @@ enum Cmd {
         /// or a list such as 0 or 0,1 or 0-3; give every process of a swarm the same
         #[arg(long, default_value = "auto")]
         cpus: CpuSpec,
+        /// telemetry observers (recorders) to wait for before the first tick, so that
+        /// their recordings start at t = 0
+        #[arg(long, default_value_t = 0)]
+        observers: usize,
     },
     /// Run the study of docs/beyond-the-paper.md (boundary layer, control period, link
     /// delay, position noise) in process and write its tables and figures.
@@ -213,6 +217,7 @@ fn real_main() -> anyhow::Result<()> {
             no_progress,
             log,
             cpus,
+            observers,
         } => {
             init_logging(log.as_deref()).context("opening the log file")?;
             let swarm = Swarm::load(&graph)?;
@@ -237,14 +242,17 @@ fn real_main() -> anyhow::Result<()> {
                 startup_timeout: std::time::Duration::from_secs_f64(startup_timeout),
                 progress: !no_progress,
                 pace,
+                observers,
             };
             let wait = if spin {
                 WaitMode::Spin
             } else {
                 WaitMode::Blocking
             };
-            let summary = connect(&swarm, wait)
-                .and_then(|link| plant_sim::run::run_plant(&swarm, link, &out, &opts));
+            let summary = connect(&swarm, wait).and_then(|link| {
+                let mut telemetry = link.telemetry(&swarm)?;
+                plant_sim::run::run_plant_observed(&swarm, link, &mut telemetry, &out, &opts)
+            });
             // the link (and the plant's node) is gone: the last of the swarm to leave frees
             // its shared memory, whoever that is (the agents do the same)
             if let Ok(config) = link_iceoryx2::config(&swarm.name) {

@@ -216,6 +216,10 @@ pub struct Summary {
     pub realtime: Option<RealtimeReport>,
     /// where the processes ran (null in-process)
     pub placement: Option<Placement>,
+    /// the telemetry stream: frames published, frames observers could not take (null
+    /// in-process)
+    #[serde(default)]
+    pub telemetry: Option<crate::telemetry::TelemetryReport>,
 }
 
 impl Summary {
@@ -253,6 +257,8 @@ pub struct RunFacts {
     pub realtime: Option<RealtimeReport>,
     /// where the processes ran
     pub placement: Option<Placement>,
+    /// the telemetry counts
+    pub telemetry: Option<crate::telemetry::TelemetryReport>,
     /// the last tick flown when the run stopped early (None: it ran to the end)
     pub last_tick: Option<u64>,
 }
@@ -615,6 +621,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             faults: facts.faults,
             realtime: facts.realtime,
             placement: facts.placement,
+            telemetry: facts.telemetry,
         };
         let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
         std::fs::write(self.dir.join("summary.json"), json + "\n")?;

@@ -29,6 +29,8 @@ use crate::record::{
     AgentTiming, RealtimeReport, Recorder, RunFacts, Summary, TickState, TickWall, KEPT_UP_PERCENT,
     PLANT_RECEIVER,
 };
+use crate::telemetry::{EventSources, NoTelemetry, Telemetry};
+use wire::telemetry::TelemetrySink;
 
 /// Options of a run of the plant process.
 #[derive(Debug, Clone)]
@@ -45,6 +47,10 @@ pub struct RunOptions {
     /// as the swarm can). The numbers stay those of lockstep; only the wall clock
     /// stretches, so that a person, or a supervisor restarting a process, can follow.
     pub pace: Option<f64>,
+    /// telemetry observers to wait for before the first tick (within `startup_timeout`),
+    /// so that a recording (`--record`) starts at t = 0; observers attaching later are
+    /// served from their first frame on
+    pub observers: usize,
 }
 
 /// Runs the plant of `swarm` on `link` and writes the run directory `out`.
@@ -54,8 +60,19 @@ pub fn run_plant<L: PlantLink>(
     out: &Path,
     opts: &RunOptions,
 ) -> anyhow::Result<Summary> {
+    run_plant_observed(swarm, link, &mut NoTelemetry, out, opts)
+}
+
+/// [`run_plant`], publishing the telemetry frames of the record into `telemetry`.
+pub fn run_plant_observed<L: PlantLink>(
+    swarm: &Swarm,
+    link: L,
+    telemetry: &mut dyn TelemetrySink,
+    out: &Path,
+    opts: &RunOptions,
+) -> anyhow::Result<Summary> {
     topology::with_dims!(swarm.model, swarm.dim, |D, N| run::<D, N, L>(
-        swarm, link, out, opts
+        swarm, link, telemetry, out, opts
     ))
 }
 
@@ -248,6 +265,7 @@ impl Console {
 fn run<const D: usize, const N: usize, L: PlantLink>(
     swarm: &Swarm,
     link: L,
+    telemetry: &mut dyn TelemetrySink,
     out: &Path,
     opts: &RunOptions,
 ) -> anyhow::Result<Summary> {
@@ -275,7 +293,11 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
             });
         }
     })?;
-    tracing::info!("every agent joined; starting");
+    tracing::info!("every agent joined");
+    let mut tele = Telemetry::new(telemetry, swarm);
+    await_observers(&tele, opts, started)?;
+    tracing::info!("starting");
+    let mut tele_failed = false;
 
     let mut plant = Plant::<D, N>::from_swarm(swarm);
     let mut ts = TickState::<D>::new(swarm);
@@ -365,6 +387,21 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
         }
         ts.saturate(&plant);
         rec.tick(k, &plant.x, &ts, live.epoch())?;
+        let sources = EventSources {
+            faults: &side.health.events,
+            epochs: &live.epochs,
+            refused: &live.rejected,
+        };
+        let published = tele.tick(
+            k,
+            &plant.x,
+            &ts,
+            &live.current,
+            live.epoch(),
+            &side.health,
+            &sources,
+        );
+        observer_trouble(published, &mut tele_failed);
         flown = Some(k);
         bar.tick(k);
         tick_ns.saturating_record(tick_start.elapsed().as_nanos() as u64);
@@ -399,6 +436,24 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     }
     let wall = t0.elapsed().as_secs_f64();
     bar.finish();
+    if stopped.is_some() {
+        let sources = EventSources {
+            faults: &side.health.events,
+            epochs: &live.epochs,
+            refused: &live.rejected,
+        };
+        let published = tele.stopped(
+            flown.unwrap_or(0),
+            &plant.x,
+            &ts,
+            &live.current,
+            live.epoch(),
+            &side.health,
+            &sources,
+        );
+        observer_trouble(published, &mut tele_failed);
+    }
+    let telemetry_report = tele.report;
     if stopped.is_none() {
         side.stop(ticks + 1, live.infos())?;
     }
@@ -429,6 +484,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
         faults: std::mem::take(&mut side.health.events),
         realtime: realtime_report,
         placement: opts.placement.clone(),
+        telemetry: Some(telemetry_report),
         last_tick: stopped.as_ref().map(|_| flown.unwrap_or(0)),
     };
     // whatever stopped the run, what was flown is written, marked incomplete
@@ -439,6 +495,50 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
             flown.map_or("none".to_string(), |k| k.to_string())
         ))),
         None => Ok(summary),
+    }
+}
+
+/// A failing observer stream never stops a flight: it is reported once and the run
+/// goes on.
+fn observer_trouble(published: Result<(), wire::LinkError>, failed: &mut bool) {
+    if let Err(e) = published {
+        if !*failed {
+            tracing::warn!("telemetry: {e}; the run goes on without it");
+            eprintln!("plant-sim: telemetry: {e}; the run goes on without it");
+            *failed = true;
+        }
+    }
+}
+
+/// Waits for the observers a recording needs, so that its first frame is t = 0.
+fn await_observers(tele: &Telemetry, opts: &RunOptions, started: Instant) -> anyhow::Result<()> {
+    if opts.observers == 0 {
+        return Ok(());
+    }
+    let mut console = Console::new(Duration::from_secs(2));
+    loop {
+        let have = tele.observers();
+        if have >= opts.observers {
+            tracing::info!(have, "telemetry observers attached");
+            return Ok(());
+        }
+        if started.elapsed() > opts.startup_timeout {
+            anyhow::bail!(
+                "{have} of {} telemetry observer(s) attached within {:.0} s (the recorder of --record or --view did not start: see its log in the run directory)",
+                opts.observers,
+                opts.startup_timeout.as_secs_f64()
+            );
+        }
+        if started.elapsed() > Duration::from_secs(2) {
+            console.say(|| {
+                format!(
+                    "waiting for {} telemetry observer(s), {have} attached",
+                    opts.observers
+                )
+            });
+        }
+        // a poll of a shared-memory counter: the observer's attach has no event to wait on
+        std::thread::sleep(Duration::from_millis(5));
     }
 }
 

@@ -57,6 +57,16 @@ fn fly_counting(swarm: &Swarm, out: &Path) -> Vec<u64> {
 
 /// [`fly`], with the commands each member sent (index = id).
 fn fly_and_count(swarm: &Swarm, mode: Mode, out: &Path) -> (plant_sim::Summary, Vec<u64>) {
+    fly_observed(swarm, mode, out, &mut plant_sim::telemetry::NoTelemetry)
+}
+
+/// [`fly_and_count`], publishing the telemetry into `sink`.
+fn fly_observed(
+    swarm: &Swarm,
+    mode: Mode,
+    out: &Path,
+    sink: &mut dyn wire::telemetry::TelemetrySink,
+) -> (plant_sim::Summary, Vec<u64>) {
     let hub = Hub::new(swarm.n());
     let p = topology::analysis::riccati_p(swarm, swarm.epsilon).unwrap();
     let mut threads = Vec::new();
@@ -84,8 +94,9 @@ fn fly_and_count(swarm: &Swarm, mode: Mode, out: &Path) -> (plant_sim::Summary, 
         progress: false,
         placement: None,
         pace: None,
+        observers: 0,
     };
-    let summary = plant_sim::run::run_plant(swarm, hub.plant(), out, &opts).unwrap();
+    let summary = plant_sim::run::run_plant_observed(swarm, hub.plant(), sink, out, &opts).unwrap();
     let sent: Vec<u64> = threads.into_iter().map(|t| t.join().unwrap()).collect();
     assert!(sent.iter().all(|&n| n > 0));
     (summary, sent)
@@ -167,5 +178,69 @@ fn real_time_under_a_control_period_commands_once_a_period() {
         assert!(*n <= 31, "follower {id} sent {n} commands");
     }
     assert!(hub_commands[0] > 250, "the leader commands every tick");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// The telemetry frames carry what the record keeps, number for number: every recorded
+/// tick once, in order, with the same states, inputs, gamma_hat, alpha and epoch as
+/// trajectory.csv, the last one marked final.
+#[test]
+fn the_telemetry_frames_carry_the_record() {
+    use wire::telemetry::{Frame, VecSink, FRAME_ADAPTIVE, FRAME_FINAL};
+    let swarm = shipped("paper-adaptive.toml", 2.0);
+    let d = dir("telemetry");
+    let mut sink = VecSink::default();
+    let s = fly_observed(&swarm, Mode::Lockstep, &d, &mut sink).0;
+    let csv = std::fs::read_to_string(d.join("trajectory.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let n = swarm.n();
+    assert_eq!(rows.len() % (n + 1), 0);
+    assert_eq!(
+        sink.frames.len(),
+        rows.len() / (n + 1),
+        "one frame per recorded tick"
+    );
+    let report = s.telemetry.expect("a telemetry section");
+    assert_eq!(report.frames, sink.frames.len() as u64);
+    assert_eq!(report.dropped, 0);
+    for (k, bytes) in sink.frames.iter().enumerate() {
+        let f = Frame::parse(bytes).unwrap();
+        assert_eq!(f.header.seq, k as u64);
+        assert_eq!(f.header.flags & FRAME_ADAPTIVE, FRAME_ADAPTIVE);
+        assert_eq!(
+            f.header.flags & FRAME_FINAL != 0,
+            k + 1 == sink.frames.len(),
+            "only the last frame is final"
+        );
+        for (i, a) in f.agents.iter().enumerate() {
+            let row = &rows[k * (n + 1) + i];
+            // t,agent,px,py,vx,vy,ux,uy,gamma_hat,alpha,epoch
+            assert_eq!(row[0], format!("{:.3}", f.header.t));
+            assert_eq!(row[1], i.to_string());
+            let mine: Vec<String> = a.x[..4]
+                .iter()
+                .chain(&a.u[..2])
+                .chain([&a.gamma_hat])
+                .map(|v| v.to_string())
+                .collect();
+            assert_eq!(
+                &row[2..9],
+                mine.as_slice(),
+                "tick {} agent {i}",
+                f.header.tick
+            );
+            assert_eq!(row[9], a.alpha().map_or(String::new(), |v| v.to_string()));
+            assert_eq!(row[10], f.header.epoch.to_string());
+        }
+        // the follower graph of the paper's adaptive case: 0->1, 1->2, 2->3, 1->4, 2->4
+        assert_eq!(f.edges(), vec![[0, 1], [1, 2], [2, 3], [1, 4], [2, 4]]);
+        let e1 = f.agents[1].error;
+        let want = f.desired(1);
+        assert!(e1 >= (f.position(1)[0] - want[0]).abs() - 1e-12);
+    }
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -226,13 +226,13 @@ pub fn spawn_swarm(procs: &mut Procs, graph: &Path, out: &Path) {
 }
 
 /// [`spawn_swarm`] with extra arguments for every process (e.g. `--realtime`); a
-/// `--pace X` goes to the plant only (it sets the plant's clock).
+/// `--pace X` and an `--observers N` go to the plant only (its clock, its telemetry).
 pub fn spawn_swarm_with(procs: &mut Procs, graph: &Path, out: &Path, extra: &[&str]) {
     let swarm = topology::Swarm::load(graph).expect("valid graph");
     let mut members: Vec<&str> = Vec::new();
     let mut it = extra.iter();
     while let Some(a) = it.next() {
-        if *a == "--pace" {
+        if *a == "--pace" || *a == "--observers" {
             it.next();
         } else {
             members.push(a);

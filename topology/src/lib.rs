@@ -12,7 +12,7 @@ pub mod math;
 pub use graph_file::{
     dt_decimals, tick_time, ConfigError, DeadFollower, Diagnostic, Disturbance, FaultPolicy,
     FollowerSpec, Laws, LeaderInput, Mode, Model, Mu2, OddRatio, ParentWait, Protocol,
-    RealtimePolicy, SilentNeighbour, Swarm,
+    RealtimePolicy, Recording, SilentNeighbour, Swarm,
 };
 pub use math::graph::{Edge, Graph};
 

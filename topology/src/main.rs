@@ -33,6 +33,12 @@ enum Cmd {
         /// the graph file (TOML)
         file: PathBuf,
     },
+    /// Print the recordings the file asks for (`record = [...]`), one per line (for
+    /// scripts).
+    Record {
+        /// the graph file (TOML)
+        file: PathBuf,
+    },
     /// Write a random graph file that satisfies the assumptions to standard output.
     Random {
         /// number of followers
@@ -97,9 +103,11 @@ fn main() -> ExitCode {
     }
     let file = match &cli.cmd {
         Cmd::Random { .. } => unreachable!("handled above"),
-        Cmd::Check { file } | Cmd::Dot { file } | Cmd::Name { file } | Cmd::Followers { file } => {
-            file
-        }
+        Cmd::Check { file }
+        | Cmd::Dot { file }
+        | Cmd::Name { file }
+        | Cmd::Followers { file }
+        | Cmd::Record { file } => file,
     };
     let swarm = match Swarm::load(file) {
         Ok(s) => s,
@@ -123,6 +131,12 @@ fn main() -> ExitCode {
         Cmd::Followers { .. } => {
             for f in &swarm.followers {
                 println!("{}", f.id);
+            }
+            ExitCode::SUCCESS
+        }
+        Cmd::Record { .. } => {
+            for r in &swarm.record {
+                println!("{r}");
             }
             ExitCode::SUCCESS
         }

@@ -5,6 +5,7 @@
 //! - [`member`]: the protocol of the leader and of every follower, written once.
 //! - [`plant`]: the protocol of the plant, written once.
 //! - [`faults`]: the plant's record of who is alive, dead, silent or cut off.
+//! - [`telemetry`]: the frames the plant publishes for observers (live view, recorders).
 //! - [`mem`]: a link in memory (threads and channels in one process), on which the
 //!   protocol's epoch, fault and rejoin logic is tested without processes.
 //!
@@ -22,6 +23,7 @@ pub mod member;
 pub mod msg;
 pub mod plant;
 pub mod reject;
+pub mod telemetry;
 
 pub use link::{LinkError, MemberLink, Peer, PeerView, PlantLink};
 pub use msg::{CommandMsg, EpochInfo, LeaderEpoch, NeighbourMsg, StateMsg, MAX_INPUT, MAX_STATE};

@@ -89,6 +89,26 @@ impl fmt::Display for Mode {
     }
 }
 
+/// A recording every run of the file keeps in its run directory (`record = [...]`, or
+/// `scripts/swarm.sh --record` for both), made from the plant's telemetry by `swarm-view`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Recording {
+    /// `run.rrd`, the Rerun recording (`rerun run.rrd`)
+    Rrd,
+    /// `run.mcap`, a ROS 2 bag (Foxglove, Lichtblick, `ros2 bag play`)
+    Mcap,
+}
+
+impl fmt::Display for Recording {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Recording::Rrd => "rrd",
+            Recording::Mcap => "mcap",
+        })
+    }
+}
+
 /// The agents' dynamics (eq. 1, 2, 24).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -415,6 +435,8 @@ pub struct Swarm {
     pub allow_violations: bool,
     /// lockstep (the default) or real time (`mode = "realtime"`)
     pub mode: Mode,
+    /// recordings every run keeps (`record = ["rrd", "mcap"]`), none by default
+    pub record: Vec<Recording>,
     /// what happens when processes die (`[faults]`)
     pub faults: FaultPolicy,
     /// how real time is flown (`[realtime]`)

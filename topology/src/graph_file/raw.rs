@@ -20,6 +20,7 @@ pub(super) struct RawFile {
     pub(super) record_every: Option<Spanned<i64>>,
     pub(super) allow_violations: Option<bool>,
     pub(super) mode: Option<Spanned<String>>,
+    pub(super) record: Option<Vec<Spanned<String>>>,
     pub(super) observer: Option<Spanned<RawObserver>>,
     pub(super) faults: Option<RawFaults>,
     pub(super) realtime: Option<RawRealtime>,

@@ -144,6 +144,7 @@ impl<'a> Validator<'a> {
             record_every: top.record_every,
             allow_violations: self.allow,
             mode: top.mode,
+            record: top.record,
             faults,
             realtime,
             laws,

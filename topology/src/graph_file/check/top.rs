@@ -1,7 +1,7 @@
 //! The top level of the file: name, protocol, model, dim, epsilon, the clock and the mode.
 
 use super::super::raw::RawFile;
-use super::super::{Mode, Model, Protocol, MAX_NAME};
+use super::super::{Mode, Model, Protocol, Recording, MAX_NAME};
 use super::Validator;
 
 /// The validated top-level keys.
@@ -15,6 +15,7 @@ pub(in crate::graph_file) struct Top {
     pub(in crate::graph_file) duration: f64,
     pub(in crate::graph_file) record_every: u64,
     pub(in crate::graph_file) mode: Mode,
+    pub(in crate::graph_file) record: Vec<Recording>,
 }
 
 impl Top {
@@ -98,6 +99,25 @@ impl Validator<'_> {
                 Mode::Lockstep
             }
         };
+        let mut record = Vec::new();
+        for r in raw.record.iter().flatten() {
+            let kind = match r.get_ref().as_str() {
+                "rrd" => Recording::Rrd,
+                "mcap" => Recording::Mcap,
+                other => {
+                    self.err(r.span(), format!("record = [..., {other:?}, ...]: {other:?} is no recording: use \"rrd\" (run.rrd for Rerun) and/or \"mcap\" (run.mcap, a ROS 2 bag)"));
+                    continue;
+                }
+            };
+            if record.contains(&kind) {
+                self.err(
+                    r.span(),
+                    format!("record lists \"{kind}\" twice: name each recording once"),
+                );
+                continue;
+            }
+            record.push(kind);
+        }
         Some(Top {
             name,
             protocol,
@@ -108,6 +128,7 @@ impl Validator<'_> {
             duration,
             record_every,
             mode,
+            record,
         })
     }
 }
@@ -124,6 +145,25 @@ mod tests {
     fn top(text: &str) -> super::super::testing::Said<Option<Top>> {
         let full = format!("{text}[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\n[followers]\ninput_bound = 3.0\n[graph]\nedges = []\n");
         check(&full, false, |v, raw: &RawFile| v.top(raw))
+    }
+
+    #[test]
+    fn record_names_rrd_and_mcap_once_each() {
+        let t = top(&format!("{OK}record = [\"mcap\", \"rrd\"]\n"));
+        assert!(t.errors().is_empty(), "{:?}", t.errors());
+        assert_eq!(t.out.unwrap().record, vec![Recording::Mcap, Recording::Rrd]);
+        let t = top(&format!("{OK}record = [\"rrd\", \"bag\", \"rrd\"]\n"));
+        let e = t.errors();
+        assert_eq!(e.len(), 2, "{e:?}");
+        assert!(
+            e[0].starts_with("7:18: record = [..., \"bag\", ...]"),
+            "{e:?}"
+        );
+        assert!(
+            e[1].starts_with("7:25: record lists \"rrd\" twice"),
+            "{e:?}"
+        );
+        assert!(top(OK).out.unwrap().record.is_empty());
     }
 
     #[test]

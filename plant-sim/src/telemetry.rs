@@ -1,0 +1,311 @@
+//! The plant's side of the telemetry stream ([`wire::telemetry`]): on every recorded tick
+//! one frame of what the record keeps (true states, inputs, `gamma_hat`, `alpha`, the
+//! epoch in force, health and the newest events), handed to a [`TelemetrySink`] that never
+//! waits for its readers. With no observer attached, a tick costs a look at the observer
+//! count and the events' lengths: no frame is built.
+
+use std::collections::VecDeque;
+
+use bytemuck::Zeroable;
+use nalgebra::SVector;
+use topology::math::dynamics;
+use topology::{Model, Protocol, Swarm};
+use wire::faults::{FaultEvent, FaultKind, Health, Liveness};
+use wire::telemetry::{
+    AgentRecord, EventRecord, Frame, FrameHeader, TelemetrySink, EVENT_EDIT_REFUSED, EVENT_EPOCH,
+    EVENT_FAULT, FRAME_ADAPTIVE, FRAME_DOUBLE_INTEGRATOR, FRAME_FINAL, FRAME_UNDIRECTED,
+    HEALTH_ALIVE, HEALTH_DEAD, HEALTH_SILENT, LEVEL_INFO, LEVEL_WARN, MAGIC, RECENT_EVENTS,
+    TELEMETRY_LAYOUT,
+};
+use wire::EpochInfo;
+
+use crate::live::{EpochRecord, RejectedEdit};
+use crate::record::TickState;
+
+/// A sink nobody reads: runs without telemetry.
+#[derive(Debug, Default)]
+pub struct NoTelemetry;
+
+impl TelemetrySink for NoTelemetry {
+    fn publish(&mut self, _frame: &[u8]) -> Result<u64, wire::LinkError> {
+        Ok(0)
+    }
+
+    fn observers(&self) -> usize {
+        0
+    }
+}
+
+/// What the plant's telemetry counted, for `summary.json`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TelemetryReport {
+    /// frames published (to at least one observer)
+    pub frames: u64,
+    /// frames an observer did not get because its buffer was full, summed over observers
+    pub dropped: u64,
+    /// most observers attached at once
+    pub observers_max: usize,
+}
+
+/// Where the events of a run come from: the plant's fault book and the live graph's
+/// epochs and refused edits, each read from where the telemetry left it.
+pub struct EventSources<'a> {
+    /// fault events so far
+    pub faults: &'a [FaultEvent],
+    /// epochs that took effect so far
+    pub epochs: &'a [EpochRecord],
+    /// refused edits so far
+    pub refused: &'a [RejectedEdit],
+}
+
+/// Builds and publishes the frames of one run.
+pub struct Telemetry<'s> {
+    sink: &'s mut dyn TelemetrySink,
+    header: FrameHeader,
+    dt: f64,
+    record_every: u64,
+    last_tick: u64,
+    /// per-agent part of the epoch in force (offsets, parents), rebuilt at each epoch
+    infos: Vec<EpochInfo>,
+    infos_epoch: Option<u32>,
+    recent: VecDeque<EventRecord>,
+    told: (usize, usize, usize),
+    frame: Frame,
+    buf: Vec<u8>,
+    /// the counts for the summary
+    pub report: TelemetryReport,
+}
+
+fn fault_text(e: &FaultEvent) -> (u8, String) {
+    let who = wire::member_name(e.agent);
+    let level = match e.event {
+        FaultKind::Dead | FaultKind::Silent | FaultKind::CutOff => LEVEL_WARN,
+        FaultKind::Rejoined | FaultKind::Back | FaultKind::Reconnected => LEVEL_INFO,
+    };
+    (level, format!("{who} {}", e.event.as_str()))
+}
+
+fn edges_text(edges: &[[usize; 2]]) -> String {
+    let v: Vec<String> = edges.iter().map(|[a, b]| format!("{a}->{b}")).collect();
+    v.join(" ")
+}
+
+fn epoch_text(e: &EpochRecord) -> String {
+    let mut s = format!("epoch {} in force", e.epoch);
+    if !e.edges_added.is_empty() {
+        s.push_str(&format!(", edges + {}", edges_text(&e.edges_added)));
+    }
+    if !e.edges_removed.is_empty() {
+        s.push_str(&format!(", edges - {}", edges_text(&e.edges_removed)));
+    }
+    if !e.offsets_changed.is_empty() {
+        s.push_str(&format!(", offsets of {:?}", e.offsets_changed));
+    }
+    if e.leader_input_changed {
+        s.push_str(", leader input");
+    }
+    s
+}
+
+impl<'s> Telemetry<'s> {
+    /// Telemetry of a run of `swarm` into `sink`.
+    pub fn new(sink: &'s mut dyn TelemetrySink, swarm: &Swarm) -> Self {
+        let mut flags = 0;
+        if swarm.protocol == Protocol::Adaptive {
+            flags |= FRAME_ADAPTIVE;
+        }
+        if swarm.model == Model::DoubleIntegrator {
+            flags |= FRAME_DOUBLE_INTEGRATOR;
+        }
+        if swarm.graph.followers_undirected() {
+            flags |= FRAME_UNDIRECTED;
+        }
+        let n = swarm.n();
+        let header = FrameHeader {
+            magic: MAGIC,
+            layout: TELEMETRY_LAYOUT,
+            dim: swarm.dim as u16,
+            n: n as u16,
+            flags,
+            epoch: 0,
+            seq: 0,
+            tick: 0,
+            t: 0.0,
+            gamma: swarm.leader.gamma,
+            delta: swarm.delta,
+            dropped: 0,
+            events_total: 0,
+            events: 0,
+        };
+        Self {
+            sink,
+            header,
+            dt: swarm.dt,
+            record_every: swarm.record_every,
+            last_tick: swarm.ticks(),
+            infos: Vec::new(),
+            infos_epoch: None,
+            recent: VecDeque::with_capacity(RECENT_EVENTS + 1),
+            told: (0, 0, 0),
+            frame: Frame {
+                header,
+                agents: vec![AgentRecord::zeroed(); n + 1],
+                events: Vec::with_capacity(RECENT_EVENTS),
+            },
+            buf: Vec::new(),
+            report: TelemetryReport::default(),
+        }
+    }
+
+    /// Observers attached now.
+    pub fn observers(&self) -> usize {
+        self.sink.observers()
+    }
+
+    fn push_event(&mut self, kind: u16, level: u8, agent: Option<usize>, tick: u64, text: &str) {
+        let seq = self.header.events_total;
+        self.header.events_total += 1;
+        let t = topology::tick_time(tick, self.dt);
+        self.recent
+            .push_back(EventRecord::new(seq, kind, level, agent, tick, t, text));
+        if self.recent.len() > RECENT_EVENTS {
+            self.recent.pop_front();
+        }
+    }
+
+    /// Takes the events raised since the last call.
+    fn gather(&mut self, ev: &EventSources) {
+        for e in &ev.faults[self.told.0.min(ev.faults.len())..] {
+            let (level, text) = fault_text(e);
+            let tick = (e.t / self.dt).round() as u64;
+            self.push_event(EVENT_FAULT, level, Some(e.agent), tick, &text);
+        }
+        for e in &ev.epochs[self.told.1.min(ev.epochs.len())..] {
+            self.push_event(EVENT_EPOCH, LEVEL_INFO, None, e.tick, &epoch_text(e));
+        }
+        for e in &ev.refused[self.told.2.min(ev.refused.len())..] {
+            let tick = (e.t / self.dt).round() as u64;
+            let first = e.error.lines().next().unwrap_or("");
+            self.push_event(
+                EVENT_EDIT_REFUSED,
+                LEVEL_WARN,
+                None,
+                tick,
+                &format!("graph edit refused: {first}"),
+            );
+        }
+        self.told = (ev.faults.len(), ev.epochs.len(), ev.refused.len());
+    }
+
+    /// Tick `k` is over (recorded or not): publishes its frame when it is a recorded tick
+    /// and someone listens. `current` is the graph in force, `epoch` its number.
+    #[allow(clippy::too_many_arguments)]
+    pub fn tick<const D: usize, const N: usize>(
+        &mut self,
+        k: u64,
+        x: &[SVector<f64, N>],
+        ts: &TickState<D>,
+        current: &Swarm,
+        epoch: u32,
+        health: &Liveness,
+        ev: &EventSources,
+    ) -> Result<(), wire::LinkError> {
+        let recorded = k.is_multiple_of(self.record_every) || k == self.last_tick;
+        if !recorded {
+            return Ok(());
+        }
+        self.gather(ev);
+        let observers = self.sink.observers();
+        self.report.observers_max = self.report.observers_max.max(observers);
+        if observers == 0 {
+            return Ok(());
+        }
+        self.publish(k, x, ts, current, epoch, health, k == self.last_tick)
+    }
+
+    /// The frame that tells observers the run is over when it stopped before its last tick
+    /// (the frame of the last tick is marked final itself).
+    #[allow(clippy::too_many_arguments)]
+    pub fn stopped<const D: usize, const N: usize>(
+        &mut self,
+        k: u64,
+        x: &[SVector<f64, N>],
+        ts: &TickState<D>,
+        current: &Swarm,
+        epoch: u32,
+        health: &Liveness,
+        ev: &EventSources,
+    ) -> Result<(), wire::LinkError> {
+        self.gather(ev);
+        if self.sink.observers() == 0 {
+            return Ok(());
+        }
+        self.publish(k, x, ts, current, epoch, health, true)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn publish<const D: usize, const N: usize>(
+        &mut self,
+        k: u64,
+        x: &[SVector<f64, N>],
+        ts: &TickState<D>,
+        current: &Swarm,
+        epoch: u32,
+        health: &Liveness,
+        last: bool,
+    ) -> Result<(), wire::LinkError> {
+        if self.infos_epoch != Some(epoch) {
+            self.infos = (0..=current.n())
+                .map(|i| EpochInfo::for_agent(current, i, epoch, 0))
+                .collect();
+            self.infos_epoch = Some(epoch);
+        }
+        let cut: Vec<usize> = health.cut_off();
+        let x0 = x[0];
+        for (i, a) in self.frame.agents.iter_mut().enumerate() {
+            let info = &self.infos[i];
+            a.x = [0.0; wire::MAX_STATE];
+            a.x[..N].copy_from_slice(x[i].as_slice());
+            a.u = [0.0; wire::MAX_INPUT];
+            a.u[..D].copy_from_slice(ts.applied[i].as_slice());
+            a.u_cmd = [0.0; wire::MAX_INPUT];
+            a.u_cmd[..D].copy_from_slice(ts.commanded[i].as_slice());
+            a.gamma_hat = ts.gamma_hat[i];
+            a.alpha = ts.alpha[i].unwrap_or(f64::NAN);
+            a.offset = if i == 0 { [0.0; 3] } else { info.offset };
+            a.error = if i == 0 {
+                0.0
+            } else {
+                let off = SVector::<f64, D>::from_fn(|r, _| info.offset[r]);
+                (dynamics::xbar(&x[i], &off) - x0).norm()
+            };
+            a.parents = if i == 0 {
+                [0; wire::msg::ID_WORDS]
+            } else {
+                info.parents
+            };
+            a.health = match health.health(i) {
+                Health::Alive => HEALTH_ALIVE,
+                Health::Dead => HEALTH_DEAD,
+                Health::Silent => HEALTH_SILENT,
+            };
+            a.cut_off = u8::from(cut.contains(&i));
+        }
+        let h = &mut self.header;
+        h.tick = k;
+        h.t = topology::tick_time(k, self.dt);
+        h.epoch = epoch;
+        h.dropped = self.report.dropped;
+        h.events = self.recent.len() as u32;
+        h.flags = (h.flags & !FRAME_FINAL) | if last { FRAME_FINAL } else { 0 };
+        self.frame.header = *h;
+        self.frame.events.clear();
+        self.frame.events.extend(self.recent.iter().copied());
+        self.frame.write(&mut self.buf);
+        let missed = self.sink.publish(&self.buf)?;
+        self.header.seq += 1;
+        self.report.frames += 1;
+        self.report.dropped += missed;
+        Ok(())
+    }
+}

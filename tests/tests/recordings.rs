@@ -1,0 +1,172 @@
+//! The plant's telemetry and what observers make of it: `run.rrd` and `run.mcap` of a run
+//! in which a follower is killed and rejoins, checked with the field's own readers (the
+//! Python rerun-sdk, rosbags, mcap; `tests/readers/check_run.py`), and a stalled observer
+//! that the plant flies past. Every swarm has its own name; every process is reaped.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use swarm_tests::*;
+
+const LIMIT: Duration = Duration::from_secs(120);
+
+/// The readers' Python, installed by `scripts/setup.sh --readers` (scripts/test.sh).
+fn python() -> PathBuf {
+    let p = root().join("target/venv/bin/python");
+    assert!(
+        p.exists(),
+        "{} is missing: run scripts/setup.sh --readers (scripts/test.sh does)",
+        p.display()
+    );
+    p
+}
+
+fn check_run(out: &Path, expect: &[&str]) -> serde_json::Value {
+    let mut cmd = Command::new(python());
+    cmd.arg(root().join("tests/readers/check_run.py")).arg(out);
+    for e in expect {
+        cmd.args(["--expect-event", e]);
+    }
+    let run = cmd.output().unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "the readers refused the recordings:\n{}\n{stdout}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    serde_json::from_str(&stdout).expect("check_run prints JSON")
+}
+
+/// A user's story: `scripts/swarm.sh --record` of the paper's adaptive case, a follower
+/// killed with SIGKILL mid-run and restarted by the supervisor. Both recordings open in
+/// the readers, hold every recorded tick at the trajectory's positions, and tell of the
+/// death and the rejoin.
+#[test]
+fn a_recorded_run_with_a_killed_follower_opens_in_the_fields_readers() {
+    let name = unique_name("rec-kill");
+    let dir = TempDir::new(&name);
+    let g = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(30.0));
+    let out = dir.join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut procs = Procs::new(&g);
+    let err = std::fs::File::create(dir.join("swarm.err")).unwrap();
+    procs.spawn(
+        "swarm.sh",
+        Command::new(root().join("scripts/swarm.sh"))
+            // paced, so that the supervisor's restart lands mid-run
+            .args([
+                "--record",
+                "--restart",
+                "on-failure",
+                "--pace",
+                "5",
+                "--no-plots",
+            ])
+            .arg(&g)
+            .arg("--out")
+            .arg(&out)
+            .env("SWARM_NO_BUILD", "1")
+            .stdout(Stdio::piped())
+            .stderr(err),
+    );
+    let plant = out.join("plant-sim.log");
+    await_log(&plant, "telemetry observers attached", LIMIT);
+    await_log(&plant, "sim time 5 s", LIMIT);
+    kill9(member_pid(&out, "agent-2"));
+    await_log(&plant, "fault: agent-2 rejoined", LIMIT);
+    let status = procs.wait("swarm.sh", LIMIT);
+    assert!(
+        status.success(),
+        "swarm.sh: {status}: {}",
+        std::fs::read_to_string(dir.join("swarm.err")).unwrap_or_default()
+    );
+
+    let s = summary(&out);
+    assert_eq!(s["complete"], true);
+    let frames = s["telemetry"]["frames"].as_u64().unwrap();
+    assert_eq!(frames, 3001, "every 10th tick of 30 s and the last");
+    assert_eq!(s["telemetry"]["dropped"], 0);
+    let found = check_run(&out, &["agent-2 dead", "agent-2 rejoined"]);
+    assert_eq!(found["rrd_frames"], 3001);
+    assert_eq!(found["mcap_frames_compared"], 3001);
+    let view = std::fs::read_to_string(out.join("swarm-view.out")).unwrap();
+    assert!(view.contains("missed 0 frames and 0 events"), "{view}");
+    drop(procs);
+    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+}
+
+/// An observer that stops reading (SIGSTOP) costs the plant nothing: lockstep flies on (a
+/// plant that waited for it would hang here for good), the frames it could not hand over
+/// are counted in summary.json, and the observer, continued, counts the same frames
+/// missed by the gaps in their numbers and finishes its bag.
+#[test]
+fn the_plant_flies_past_a_stalled_observer() {
+    let name = unique_name("rec-stall");
+    let dir = TempDir::new(&name);
+    let g = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(60.0));
+    let out = dir.join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut procs = Procs::new(&g);
+    let view = procs.spawn(
+        "swarm-view",
+        Command::new(bin("swarm-view"))
+            .arg(&g)
+            .arg("--mcap")
+            .arg(dir.join("run.mcap"))
+            .arg("--log")
+            .arg(dir.join("swarm-view.log"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped()),
+    );
+    spawn_swarm_with(&mut procs, &g, &out, &["--observers", "1", "--pace", "10"]);
+    let plant = out.join("plant-sim.log");
+    await_log(&plant, "sim time 5 s", LIMIT);
+    signal(view, libc::SIGSTOP);
+    // nobody reads now: the observer's 256-frame buffer is full 2.6 s of simulated time
+    // later, and the run goes on
+    await_log(&plant, "sim time 20 s", LIMIT);
+    signal(view, libc::SIGCONT);
+    let status = procs.wait("plant-sim", LIMIT);
+    assert!(status.success(), "plant-sim: {status}");
+    let s = summary(&out);
+    assert_eq!(s["complete"], true);
+    let dropped = s["telemetry"]["dropped"].as_u64().unwrap();
+    assert!(
+        dropped > 1000,
+        "frames not handed to the stalled observer: {dropped}"
+    );
+    assert_eq!(s["telemetry"]["observers_max"], 1);
+    let status = procs.wait("swarm-view", LIMIT);
+    assert!(status.success(), "swarm-view: {status}");
+    let log = std::fs::read_to_string(dir.join("swarm-view.log")).unwrap();
+    let line = log
+        .lines()
+        .find(|l| l.contains("frames ("))
+        .unwrap_or_else(|| panic!("no report in {log}"));
+    let missed: u64 = line
+        .split("missed ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{line}"));
+    // the observer's count of gaps is the plant's count of frames it did not take
+    assert_eq!(missed, dropped, "{line}");
+    assert!(line.contains("the run ended"), "{line}");
+    let info = Command::new(python())
+        .args([
+            "-c",
+            "import sys; from mcap.reader import make_reader; s = make_reader(open(sys.argv[1], 'rb')).get_summary(); print(s.statistics.message_count)",
+        ])
+        .arg(dir.join("run.mcap"))
+        .output()
+        .unwrap();
+    assert!(info.status.success(), "{info:?}");
+    let messages: u64 = String::from_utf8_lossy(&info.stdout)
+        .trim()
+        .parse()
+        .unwrap();
+    assert!(messages > 0, "the bag was finished with its summary");
+    drop(procs);
+    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+}
