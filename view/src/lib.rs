@@ -2,13 +2,11 @@
 //! it live in Rerun, keeps it as `run.rrd`, and as `run.mcap`, a ROS 2 bag.
 //!
 //! - [`scene`]: a frame as Rerun entities on the timeline `t`.
-//! - [`bag`], [`ros`]: a frame as standard ROS 2 messages in MCAP.
+//! - crate `bag`: a frame as standard ROS 2 messages in MCAP.
 //! - [`observe`]: the loop, over any source of frame bytes: a reader thread drains the
 //!   transport into a queue at once, so that the plant's buffer never fills while the
 //!   writers (Rerun's encoder, zstd) take their time on a second thread.
 
-pub mod bag;
-pub mod ros;
 pub mod scene;
 
 pub mod observe;

@@ -6,12 +6,12 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
+use bag::Bag;
 use clap::Parser;
 use iceoryx2::node::NodeWaitFailure;
 use link_iceoryx2::placement::{allowed_cpus, observer_cpus, pin, place, CpuSpec};
 use link_iceoryx2::shell::{init_logging, quiet_sigpipe};
 use link_iceoryx2::telemetry::TelemetrySubscriber;
-use swarm_view::bag::Bag;
 use swarm_view::observe::{self, End, Outcome, Queue, Writers};
 use swarm_view::scene::Scene;
 use topology::Swarm;

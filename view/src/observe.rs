@@ -11,8 +11,8 @@ use std::sync::Arc;
 use thiserror::Error;
 use wire::telemetry::{Frame, FrameError, Reader, FRAME_FINAL};
 
-use crate::bag::{Bag, BagError};
 use crate::scene::Scene;
+use bag::{Bag, BagError};
 
 /// Bytes of frames that may wait for the writer before the reader drops new ones: a slow
 /// writer (a loaded machine) costs memory up to here, then frames, never the plant's time.

@@ -23,7 +23,7 @@ use wire::telemetry::{
     EventRecord, Frame, FRAME_ADAPTIVE, FRAME_UNDIRECTED, HEALTH_ALIVE, LEVEL_ERROR, LEVEL_WARN,
 };
 
-use crate::bag::color;
+use bag::color;
 
 /// Seconds of trail behind each agent.
 pub const TRAIL_SECONDS: f64 = 3.0;
