@@ -462,6 +462,11 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         }
     }
 
+    /// `|e_i|` of the tick folded in last, index = agent id (0 for the leader).
+    pub fn errors(&self) -> &[f64] {
+        &self.final_errors
+    }
+
     /// Writes the rows kept so far (whole ticks) to the trajectory file.
     fn write_pending(&mut self) -> io::Result<()> {
         if let Some(f) = &mut self.csv {

@@ -29,7 +29,7 @@ use crate::record::{
     AgentTiming, RealtimeReport, Recorder, RunFacts, Summary, TickState, TickWall, KEPT_UP_PERCENT,
     PLANT_RECEIVER,
 };
-use crate::telemetry::{EventSources, NoTelemetry, Telemetry};
+use crate::telemetry::{EventSources, NoTelemetry, Telemetry, TickView};
 use wire::telemetry::TelemetrySink;
 
 /// Options of a run of the plant process.
@@ -387,20 +387,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
         }
         ts.saturate(&plant);
         rec.tick(k, &plant.x, &ts, live.epoch())?;
-        let sources = EventSources {
-            faults: &side.health.events,
-            epochs: &live.epochs,
-            refused: &live.rejected,
-        };
-        let published = tele.tick(
-            k,
-            &plant.x,
-            &ts,
-            &live.current,
-            live.epoch(),
-            &side.health,
-            &sources,
-        );
+        let published = tele.tick(&tick_view(k, &plant, &ts, &live, &side, &rec));
         observer_trouble(published, &mut tele_failed);
         flown = Some(k);
         bar.tick(k);
@@ -437,21 +424,8 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     let wall = t0.elapsed().as_secs_f64();
     bar.finish();
     if stopped.is_some() {
-        let sources = EventSources {
-            faults: &side.health.events,
-            epochs: &live.epochs,
-            refused: &live.rejected,
-        };
-        let published = tele.stopped(
-            flown.unwrap_or(0),
-            &plant.x,
-            &ts,
-            &live.current,
-            live.epoch(),
-            &side.health,
-            &sources,
-        );
-        observer_trouble(published, &mut tele_failed);
+        let view = tick_view(flown.unwrap_or(0), &plant, &ts, &live, &side, &rec);
+        observer_trouble(tele.stopped(&view), &mut tele_failed);
     }
     let telemetry_report = tele.report;
     if stopped.is_none() {
@@ -495,6 +469,31 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
             flown.map_or("none".to_string(), |k| k.to_string())
         ))),
         None => Ok(summary),
+    }
+}
+
+/// What tick `k` leaves for the telemetry, from the plant's parts that hold it.
+fn tick_view<'a, const D: usize, const N: usize, L: PlantLink>(
+    k: u64,
+    plant: &'a Plant<D, N>,
+    ts: &'a TickState<D>,
+    live: &'a LiveGraph,
+    side: &'a PlantSide<L>,
+    rec: &'a Recorder<D, N>,
+) -> TickView<'a, D, N> {
+    TickView {
+        k,
+        x: &plant.x,
+        ts,
+        current: &live.current,
+        epoch: live.epoch(),
+        health: &side.health,
+        errors: rec.errors(),
+        events: EventSources {
+            faults: &side.health.events,
+            epochs: &live.epochs,
+            refused: &live.rejected,
+        },
     }
 }
 

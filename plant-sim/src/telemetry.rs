@@ -8,7 +8,6 @@ use std::collections::VecDeque;
 
 use bytemuck::Zeroable;
 use nalgebra::SVector;
-use topology::math::dynamics;
 use topology::{Model, Protocol, Swarm};
 use wire::faults::{FaultEvent, FaultKind, Health, Liveness};
 use wire::telemetry::{
@@ -56,6 +55,27 @@ pub struct EventSources<'a> {
     pub epochs: &'a [EpochRecord],
     /// refused edits so far
     pub refused: &'a [RejectedEdit],
+}
+
+/// What a tick leaves for the telemetry: the plant's states, the tick's commands, the graph
+/// in force, the fault book, the errors the record computed, and the events so far.
+pub struct TickView<'a, const D: usize, const N: usize> {
+    /// the tick
+    pub k: u64,
+    /// `x_i(k)`, index = agent id
+    pub x: &'a [SVector<f64, N>],
+    /// the tick's commands and internal states
+    pub ts: &'a TickState<D>,
+    /// the graph in force
+    pub current: &'a Swarm,
+    /// its epoch number
+    pub epoch: u32,
+    /// who is alive, dead, silent, cut off
+    pub health: &'a Liveness,
+    /// `|e_i(k)|` as the record has it ([`crate::record::Recorder::errors`])
+    pub errors: &'a [f64],
+    /// where the events come from
+    pub events: EventSources<'a>,
 }
 
 /// Builds and publishes the frames of one run.
@@ -197,63 +217,53 @@ impl<'s> Telemetry<'s> {
         self.told = (ev.faults.len(), ev.epochs.len(), ev.refused.len());
     }
 
-    /// Tick `k` is over (recorded or not): publishes its frame when it is a recorded tick
-    /// and someone listens. `current` is the graph in force, `epoch` its number.
-    #[allow(clippy::too_many_arguments)]
+    /// Tick `v.k` is over (recorded or not): publishes its frame when it is a recorded
+    /// tick and someone listens.
     pub fn tick<const D: usize, const N: usize>(
         &mut self,
-        k: u64,
-        x: &[SVector<f64, N>],
-        ts: &TickState<D>,
-        current: &Swarm,
-        epoch: u32,
-        health: &Liveness,
-        ev: &EventSources,
+        v: &TickView<D, N>,
     ) -> Result<(), wire::LinkError> {
-        let recorded = k.is_multiple_of(self.record_every) || k == self.last_tick;
+        let recorded = v.k.is_multiple_of(self.record_every) || v.k == self.last_tick;
         if !recorded {
             return Ok(());
         }
-        self.gather(ev);
+        self.gather(&v.events);
         let observers = self.sink.observers();
         self.report.observers_max = self.report.observers_max.max(observers);
         if observers == 0 {
             return Ok(());
         }
-        self.publish(k, x, ts, current, epoch, health, k == self.last_tick)
+        self.publish(v, v.k == self.last_tick)
     }
 
     /// The frame that tells observers the run is over when it stopped before its last tick
     /// (the frame of the last tick is marked final itself).
-    #[allow(clippy::too_many_arguments)]
     pub fn stopped<const D: usize, const N: usize>(
         &mut self,
-        k: u64,
-        x: &[SVector<f64, N>],
-        ts: &TickState<D>,
-        current: &Swarm,
-        epoch: u32,
-        health: &Liveness,
-        ev: &EventSources,
+        v: &TickView<D, N>,
     ) -> Result<(), wire::LinkError> {
-        self.gather(ev);
+        self.gather(&v.events);
         if self.sink.observers() == 0 {
             return Ok(());
         }
-        self.publish(k, x, ts, current, epoch, health, true)
+        self.publish(v, true)
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn publish<const D: usize, const N: usize>(
         &mut self,
-        k: u64,
-        x: &[SVector<f64, N>],
-        ts: &TickState<D>,
-        current: &Swarm,
-        epoch: u32,
-        health: &Liveness,
+        v: &TickView<D, N>,
         last: bool,
     ) -> Result<(), wire::LinkError> {
+        let TickView {
+            k,
+            x,
+            ts,
+            current,
+            epoch,
+            health,
+            errors,
+            ..
+        } = *v;
         if self.infos_epoch != Some(epoch) {
             self.infos = (0..=current.n())
                 .map(|i| EpochInfo::for_agent(current, i, epoch, 0))
@@ -261,7 +271,6 @@ impl<'s> Telemetry<'s> {
             self.infos_epoch = Some(epoch);
         }
         let cut: Vec<usize> = health.cut_off();
-        let x0 = x[0];
         for (i, a) in self.frame.agents.iter_mut().enumerate() {
             let info = &self.infos[i];
             a.x = [0.0; wire::MAX_STATE];
@@ -273,12 +282,7 @@ impl<'s> Telemetry<'s> {
             a.gamma_hat = ts.gamma_hat[i];
             a.alpha = ts.alpha[i].unwrap_or(f64::NAN);
             a.offset = if i == 0 { [0.0; 3] } else { info.offset };
-            a.error = if i == 0 {
-                0.0
-            } else {
-                let off = SVector::<f64, D>::from_fn(|r, _| info.offset[r]);
-                (dynamics::xbar(&x[i], &off) - x0).norm()
-            };
+            a.error = errors[i];
             a.parents = if i == 0 {
                 [0; wire::msg::ID_WORDS]
             } else {
