@@ -5,8 +5,9 @@
 #
 # Writes the JSON (default bench.json). A full run also regenerates the generated part of
 # BENCHMARKS.md (the published figures); --quick (under two minutes) leaves BENCHMARKS.md
-# alone unless --markdown names a file. Not part of the test suite (a benchmark is not a
-# test).
+# alone unless --markdown names a file. Then, as root, scripts/bench-multihost.sh: the hop
+# between hosts (one_hop.zenoh_veth) and the paper's case split over 2 and 3 hosts. Not
+# part of the test suite (a benchmark is not a test).
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$here"
@@ -32,3 +33,7 @@ export BENCH_DATE
 BENCH_DATE=$(date -u '+%Y-%m-%d %H:%M UTC')
 export BENCH_COMMAND="scripts/bench-latency.sh${args[*]:+ ${args[*]}}"
 target/release/bench --out "$out" ${md:+--markdown "$md"} ${args[@]+"${args[@]}"}
+# across hosts (network namespaces, root only): one_hop.zenoh_veth and the multihost list
+mh=(--out "$out")
+[ "$quick" = 1 ] && mh+=(--runs 1 --count 2000)
+"$here/scripts/bench-multihost.sh" "${mh[@]}" ${md:+--markdown "$md"}

@@ -22,16 +22,33 @@ fi
 #   --viewer   the Rerun viewer (rerun-sdk ships it) for scripts/swarm.sh --view
 #   --readers  the viewer and the readers the tests check recordings with (rerun-sdk,
 #              rosbags, mcap), pinned in scripts/requirements-readers.txt
+# and, with --netns, the tools of scripts/netns-hosts.sh and scripts/certs.sh (ip from
+# iproute2, unshare, openssl), from Debian's packages when they are missing.
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 venv="$here/target/venv"
-want=""
+want="" netns=0
 for a in "$@"; do
   case "$a" in
     --viewer) [ "$want" = readers ] || want=viewer ;;
     --readers) want=readers ;;
-    *) echo "setup.sh: unknown option $a (use --viewer or --readers)" >&2; exit 2 ;;
+    --netns) netns=1 ;;
+    *) echo "setup.sh: unknown option $a (use --viewer, --readers or --netns)" >&2; exit 2 ;;
   esac
 done
+if [ "$netns" = 1 ]; then
+  pkgs=()
+  command -v ip > /dev/null 2>&1 || pkgs+=(iproute2)
+  command -v unshare > /dev/null 2>&1 || pkgs+=(util-linux)
+  command -v openssl > /dev/null 2>&1 || pkgs+=(openssl)
+  if [ ${#pkgs[@]} -gt 0 ]; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get > /dev/null 2>&1; then
+      echo "setup.sh: installing ${pkgs[*]}" >&2
+      apt-get update -qq && apt-get install -y -qq "${pkgs[@]}" > /dev/null
+    else
+      echo "setup.sh: missing ${pkgs[*]}: install them (Debian: apt-get install ${pkgs[*]})" >&2; exit 1
+    fi
+  fi
+fi
 if [ -n "$want" ]; then
   if ! python3 -c 'import venv, ensurepip' > /dev/null 2>&1; then
     if [ "$(id -u)" = 0 ] && command -v apt-get > /dev/null 2>&1; then

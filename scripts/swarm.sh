@@ -2,7 +2,7 @@
 # Spawn a local formation swarm: one plant-sim, one leader and one agent process per
 # follower, talking over iceoryx2 as the graph file says.
 #
-#   scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] [--view] [--record] GRAPH [--out DIR] [--no-plots]
+#   scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] [--view] [--record] GRAPH [--host NAME] [--out DIR] [--no-plots]
 #
 # --in-process runs the single-process reference instead (same laws, same order, no IPC).
 # --realtime steps against the wall clock (also `mode = "realtime"` in the graph file);
@@ -23,17 +23,24 @@
 # run.rrd and run.mcap; --record keeps run.rrd and run.mcap (a ROS 2 bag) without a view,
 # as `record = ["rrd", "mcap"]` in the graph file does. Both come from the plant's
 # telemetry through one swarm-view process, which the plant waits for before its first tick.
+# --host NAME runs host NAME's part of a graph file with [[host]] tables (run it on every
+# host, in any order, with the same file): that host's members, the plant if it is the
+# plant's host, and its bridge (swarm-bridge), which relays the edges that cross hosts
+# over Zenoh. The plant's host writes the run directory; the others their logs.
+# --startup-timeout S: how long the plant waits for every member to join (default 30 s).
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] [--view] [--record] GRAPH [--out DIR] [--no-plots]" >&2; exit 2; }
+usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] [--view] [--record] GRAPH [--host NAME] [--startup-timeout S] [--out DIR] [--no-plots]" >&2; exit 2; }
 
-in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto pace=() view=0 record=0
+in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto pace=() view=0 record=0 host="" startup=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --in-process) in_process=1 ;;
     --realtime) rt=(--realtime) ;;
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
+    --host) [ $# -ge 2 ] || usage; host=$2; shift ;;
+    --startup-timeout) [ $# -ge 2 ] || usage; startup=(--startup-timeout "$2"); shift ;;
     --no-plots) plots=0 ;;
     --view) view=1 ;;
     --record) record=1 ;;
@@ -46,7 +53,7 @@ while [ $# -gt 0 ]; do
         *) echo "swarm.sh: --restart $2: use --restart on-failure (or no, the default)" >&2; exit 2 ;;
       esac
       shift ;;
-    -h|--help) sed -n '2,25p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
     -*) echo "swarm.sh: unknown option $1" >&2; usage ;;
     *) [ -z "$graph" ] || usage; graph=$1 ;;
   esac
@@ -69,7 +76,22 @@ bin="$here/target/release"
 # Validate first: a bad file is reported with file:line:col before anything starts.
 "$bin/topology" check "$graph" > /dev/null
 name=$("$bin/topology" name "$graph")
-[ -n "$out" ] || out="$here/runs/$name-$(date +%Y%m%d-%H%M%S)"
+# Which part of the swarm runs here: all of it, or host $host's part.
+hosts=$("$bin/topology" hosts "$graph" | cut -d' ' -f1)
+plant_here=1 members=""
+if [ -n "$host" ]; then
+  [ "$in_process" = 0 ] || { echo "swarm.sh: --in-process runs the whole swarm in one process: drop --host" >&2; exit 2; }
+  members=$("$bin/topology" members "$graph" --host "$host")
+  grep -qx plant <<< "$members" || plant_here=0
+  members=$(grep -vx plant <<< "$members" || true)
+elif [ -n "$hosts" ] && [ "$in_process" = 0 ]; then
+  echo "swarm.sh: $graph spans hosts ($(tr '\n' ' ' <<< "$hosts")): run scripts/swarm.sh $graph --host NAME on each of them" >&2
+  exit 2
+else
+  members="0
+$("$bin/topology" followers "$graph")"
+fi
+[ -n "$out" ] || out="$here/runs/$name-$(date +%Y%m%d-%H%M%S)${host:+-$host}"
 mkdir -p "$out"
 
 # What the observer does: the live view, and the recordings the flag or the file asks for.
@@ -137,15 +159,32 @@ progress=()
 [ -t 2 ] || progress=(--no-progress)
 observers=()
 viewer_pid=""
+bridge=""
+if [ -n "$host" ]; then
+  # the bridge first: on the plant's host it waits for the plant's latch, elsewhere it
+  # stands in for the plant
+  "$bin/swarm-bridge" "$graph" --host "$host" --log "$out/bridge.log" --report "$out/bridge-$host.json" ${rt[@]+"${rt[@]}"} 2> "$out/bridge.err" &
+  bridge=$!
+  pids+=("$bridge")
+fi
+if [ "$plant_here" = 0 ]; then
+  observe=()
+fi
 if [ ${#observe[@]} -gt 0 ]; then
   "$bin/swarm-view" "$graph" "${observe[@]}" --cpus "$cpus" --log "$out/swarm-view.log" > "$out/swarm-view.out" 2> "$out/swarm-view.err" &
   viewer_pid=$!
   pids+=("$viewer_pid")
   observers=(--observers 1)
 fi
-"$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" --cpus "$cpus" "${progress[@]}" ${rt[@]+"${rt[@]}"} ${pace[@]+"${pace[@]}"} ${observers[@]+"${observers[@]}"} > "$out/plant-sim.out" &
-plant=$!
-pids+=("$plant")
+if [ "$plant_here" = 1 ]; then
+  "$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" --cpus "$cpus" "${progress[@]}" ${rt[@]+"${rt[@]}"} ${pace[@]+"${pace[@]}"} ${observers[@]+"${observers[@]}"} ${startup[@]+"${startup[@]}"} > "$out/plant-sim.out" &
+  plant=$!
+  pids+=("$plant")
+else
+  # no plant here: the run lasts as long as the bridge (it ends when the plant's stop has
+  # reached every member of this host)
+  plant=$bridge
+fi
 # Runs one member of the swarm; with --restart on-failure starts it again when it dies
 # while the plant runs. SIGTERM to the supervisor is passed on to the member.
 member() {
@@ -182,17 +221,36 @@ member() {
   done
 }
 
-# the members: after the plant (and the observer), whose pids come first in pids
-first_member=${#pids[@]}
-member leader "$bin/leader" --graph "$graph" --log "$out/leader.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
-pids+=("$!")
-for id in $("$bin/topology" followers "$graph"); do
-  member "agent-$id" "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
+member_pids=()
+for id in $members; do
+  if [ "$id" = 0 ]; then
+    member leader "$bin/leader" --graph "$graph" --log "$out/leader.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
+  else
+    member "agent-$id" "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
+  fi
   pids+=("$!")
+  member_pids+=("$!")
 done
-echo "swarm $name: plant-sim (pid $plant), leader and $(( ${#pids[@]} - first_member - 1 )) agents${viewer_pid:+, swarm-view (pid $viewer_pid)}; run directory $out" >&2
+if [ -n "$host" ]; then
+  echo "swarm $name, host $host: $([ "$plant_here" = 1 ] && echo "plant-sim (pid $plant), ")members $(tr '\n' ' ' <<< "$members")and swarm-bridge (pid $bridge)${viewer_pid:+, swarm-view (pid $viewer_pid)}; run directory $out" >&2
+else
+  echo "swarm $name: plant-sim (pid $plant), leader and $(( ${#member_pids[@]} - 1 )) agents${viewer_pid:+, swarm-view (pid $viewer_pid)}; run directory $out" >&2
+fi
 
 status=0
+if [ "$plant_here" = 0 ]; then
+  # this host's members end with the plant's stop; then the bridge, once it has relayed
+  # their last messages
+  for p in ${member_pids[@]+"${member_pids[@]}"}; do wait "$p" || status=$?; done
+  bstatus=0; wait "$bridge" || bstatus=$?
+  if [ "$bstatus" -ne 0 ]; then
+    echo "swarm.sh: swarm-bridge failed (exit $bstatus): $(tail -3 "$out/bridge.err")" >&2
+    exit "$bstatus"
+  fi
+  [ "$status" -eq 0 ] || { echo "swarm.sh: a member failed (exit $status); see $out/*.err" >&2; exit "$status"; }
+  echo "swarm $name, host $host: done; logs in $out" >&2
+  exit 0
+fi
 wait "$plant" || status=$?
 if [ "$status" -ne 0 ]; then
   echo "swarm.sh: plant-sim failed (exit $status); its log: $out/plant-sim.log" >&2
@@ -201,7 +259,14 @@ if [ "$status" -ne 0 ]; then
   exit "$status"
 fi
 # The plant sent every agent the stop message: they exit by themselves.
-for p in "${pids[@]:first_member}"; do wait "$p" || status=$?; done
+for p in ${member_pids[@]+"${member_pids[@]}"}; do wait "$p" || status=$?; done
+if [ -n "$bridge" ]; then
+  bstatus=0; wait "$bridge" || bstatus=$?
+  if [ "$bstatus" -ne 0 ]; then
+    echo "swarm.sh: swarm-bridge failed (exit $bstatus): $(tail -3 "$out/bridge.err")" >&2
+    status=$bstatus
+  fi
+fi
 cat "$out/plant-sim.out"
 if [ -n "$viewer_pid" ]; then
   # the observer ends with the plant's final frame, once its files are complete

@@ -42,6 +42,36 @@ struct Slot {
     bell: AtomicU32,
     /// 1 while the receiver sleeps (a ring without a sleeper needs no system call)
     sleeping: AtomicU32,
+    /// what this host's bridge knows of the receiver's process when it runs on another
+    /// host (members, the plant), or of a host (the host slots): [`VIEW_UNKNOWN`],
+    /// [`VIEW_ALIVE`], [`VIEW_GONE`]
+    view: AtomicU32,
+    /// a host slot: the age of that host's data on arrival here, µs (p50, p99, max; 0:
+    /// none yet), as this host's bridge measures it
+    age: [AtomicU32; 3],
+}
+
+/// [`Latch::view`]: nothing known (a local peer, or no word from its host yet).
+pub const VIEW_UNKNOWN: u32 = 0;
+/// [`Latch::view`]: its process runs (its host's bridge says so).
+pub const VIEW_ALIVE: u32 = 1;
+/// [`Latch::view`]: its process is gone, or its host is lost.
+pub const VIEW_GONE: u32 = 2;
+
+/// Slots of a swarm of `n` followers: the members `0..=n`, the plant `n + 1`, the bridge
+/// `n + 2` (rung by every local send to a peer on another host), then one per host.
+fn slots(n: usize) -> usize {
+    n + 3 + topology::MAX_HOSTS
+}
+
+/// The bridge's slot in a swarm of `n` followers.
+pub fn bridge_slot(n: usize) -> usize {
+    n + 2
+}
+
+/// Host `h`'s slot (its [`Latch::view`] is the host's status) in a swarm of `n` followers.
+pub fn host_slot(n: usize, h: usize) -> usize {
+    n + 3 + h
 }
 
 const SLOT: usize = std::mem::size_of::<Slot>();
@@ -78,7 +108,7 @@ impl Latch {
     /// the file, so a member that mapped a latch left by a crashed run shares this one.
     pub fn create(swarm_name: &str, n: usize) -> std::io::Result<Self> {
         let path = path(swarm_name);
-        let slots = n + 2;
+        let slots = slots(n);
         // owner only, as iceoryx2 makes its own files: another user must not ring or
         // count for the swarm
         let file = OpenOptions::new()
@@ -101,7 +131,7 @@ impl Latch {
     /// has not started) or it is of another swarm size.
     pub fn open(swarm_name: &str, n: usize) -> Option<Self> {
         let path = path(swarm_name);
-        let slots = n + 2;
+        let slots = slots(n);
         let file = OpenOptions::new().read(true).write(true).open(&path).ok()?;
         if file.metadata().ok()?.len() != (slots * SLOT) as u64 {
             return None;
@@ -183,6 +213,30 @@ impl Latch {
         if s.sleeping.load(Ordering::SeqCst) != 0 {
             futex(&s.bell, libc::FUTEX_WAKE, u32::MAX, None);
         }
+    }
+
+    /// Sets what is known of receiver `r`'s process (or of a host): the bridge's part.
+    pub fn set_view(&self, r: usize, view: u32) {
+        self.slot(r).view.store(view, Ordering::Release);
+    }
+
+    /// Sets the age figures of host slot `r` (p50, p99, max, µs).
+    pub fn set_age(&self, r: usize, age: [u32; 3]) {
+        for (a, v) in self.slot(r).age.iter().zip(age) {
+            a.store(v, Ordering::Release);
+        }
+    }
+
+    /// The age figures of host slot `r`; None before any data came.
+    pub fn age(&self, r: usize) -> Option<[u32; 3]> {
+        let a = &self.slot(r).age;
+        let v = [0, 1, 2].map(|i| a[i].load(Ordering::Acquire));
+        (v[2] > 0).then_some(v)
+    }
+
+    /// What this host's bridge last said of receiver `r` (or of a host).
+    pub fn view(&self, r: usize) -> u32 {
+        self.slot(r).view.load(Ordering::Acquire)
     }
 
     /// The bell's value now: what a receiver remembers when it wakes, and sleeps on next.

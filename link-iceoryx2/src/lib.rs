@@ -27,6 +27,7 @@ mod link;
 mod node;
 mod payload;
 pub mod placement;
+pub mod relay;
 pub mod shell;
 pub mod telemetry;
 

@@ -19,10 +19,10 @@ use crate::latch::Latch;
 use crate::node::{alive_nodes, ice, retrying, IoxError, SwarmConfig, SwarmNode, PLANT_NODE};
 use crate::payload::Shm;
 
-type Svc = ipc::Service;
-type Pub<T> = Publisher<Svc, Shm<T>, ()>;
-type Sub<T> = Subscriber<Svc, Shm<T>, ()>;
-type Keep = Box<dyn Any>;
+pub(crate) type Svc = ipc::Service;
+pub(crate) type Pub<T> = Publisher<Svc, Shm<T>, ()>;
+pub(crate) type Sub<T> = Subscriber<Svc, Shm<T>, ()>;
+pub(crate) type Keep = Box<dyn Any>;
 type PubSub<T> = publish_subscribe::PortFactory<Svc, T, ()>;
 
 /// How long opening a service may keep failing while another process creates it.
@@ -30,10 +30,10 @@ const OPEN_LIMIT: Duration = Duration::from_secs(10);
 /// At most one read of the node list per this period.
 const NODE_LIST_EVERY: Duration = Duration::from_millis(50);
 /// Messages a subscriber keeps: a tick's message and a few more for a slow reader.
-const BUFFER: usize = 4;
+pub(crate) const BUFFER: usize = 4;
 /// Largest leader-epoch message before the first resize (a CSV profile can be larger;
 /// the publisher then allocates more).
-const EPOCH_BYTES: usize = 4096;
+pub(crate) const EPOCH_BYTES: usize = 4096;
 
 /// How a process waits for its next message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -46,7 +46,7 @@ pub enum WaitMode {
 
 /// Sends `msg` written in place into a loaned sample (iceoryx2's zero-copy path; a copy
 /// through the stack, `send_copy`, measured 10 % slower on a one-way hop).
-fn send<T: crate::payload::Named + std::fmt::Debug>(
+pub(crate) fn send<T: crate::payload::Named + std::fmt::Debug>(
     publisher: &Pub<T>,
     msg: &T,
     what: &'static str,
@@ -56,7 +56,7 @@ fn send<T: crate::payload::Named + std::fmt::Debug>(
     Ok(())
 }
 
-fn is_signal(flags: u16) -> bool {
+pub(crate) fn is_signal(flags: u16) -> bool {
     flags & (FLAG_HELLO | FLAG_HEARTBEAT | FLAG_STOP | FLAG_REPORT) != 0
 }
 
@@ -70,7 +70,7 @@ fn link_err(e: IoxError) -> LinkError {
     }
 }
 
-fn tx<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> LinkError {
+pub(crate) fn tx<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> LinkError {
     move |e| LinkError::Transport {
         what: what.to_string(),
         detail: format!("{e:?}"),
@@ -79,11 +79,11 @@ fn tx<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> LinkError {
 
 /// Opens the swarm's services, with identical settings in every process (iceoryx2 refuses
 /// to open a service with other limits than it was created with).
-struct Services<'a> {
-    node: &'a SwarmNode,
-    swarm: String,
+pub(crate) struct Services<'a> {
+    pub(crate) node: &'a SwarmNode,
+    pub(crate) swarm: String,
     /// followers
-    n: usize,
+    pub(crate) n: usize,
 }
 
 impl Services<'_> {
@@ -113,12 +113,12 @@ impl Services<'_> {
         })
     }
 
-    fn state(&self, i: usize) -> Result<PubSub<Shm<StateMsg>>, IoxError> {
+    pub(crate) fn state(&self, i: usize) -> Result<PubSub<Shm<StateMsg>>, IoxError> {
         self.pubsub(&format!("state/{i}"), 1, BUFFER)
     }
 
     /// The one service of a variable-size payload (iceoryx2 builds slices apart).
-    fn leader_epoch(&self) -> Result<PubSub<[u8]>, IoxError> {
+    pub(crate) fn leader_epoch(&self) -> Result<PubSub<[u8]>, IoxError> {
         let name = self.name("leader-epoch")?;
         retrying("service leader-epoch", OPEN_LIMIT, || {
             self.node
@@ -133,13 +133,13 @@ impl Services<'_> {
         })
     }
 
-    fn out(&self, j: usize) -> Result<PubSub<Shm<NeighbourMsg>>, IoxError> {
+    pub(crate) fn out(&self, j: usize) -> Result<PubSub<Shm<NeighbourMsg>>, IoxError> {
         // any follower may become a child of j after a live graph edit, so the service is
-        // sized for all of them
-        self.pubsub(&format!("out/{j}"), self.n.max(1), BUFFER)
+        // sized for all of them, and one more: the bridge, when children are on other hosts
+        self.pubsub(&format!("out/{j}"), self.n + 1, BUFFER)
     }
 
-    fn cmd(&self, i: usize) -> Result<PubSub<Shm<CommandMsg>>, IoxError> {
+    pub(crate) fn cmd(&self, i: usize) -> Result<PubSub<Shm<CommandMsg>>, IoxError> {
         // a command, a hello and a heartbeat may be in flight
         self.pubsub(&format!("cmd/{i}"), 1, 2 * BUFFER)
     }
@@ -216,18 +216,55 @@ impl NodeList {
     }
 }
 
+/// Which of a swarm's latch receivers (members `0..=n`, the plant `n + 1`) run on another
+/// host than `here` (a host index; None: the swarm is on one host): their messages go
+/// through this host's bridge, which a send to them rings instead of them, and what is
+/// known of their processes is the bridge's word ([`Latch::view`]), not the node list.
+pub(crate) fn remote_receivers(swarm: &Swarm, here: Option<usize>) -> Vec<bool> {
+    let n = swarm.n();
+    match (&swarm.hosts, here) {
+        (Some(d), Some(h)) => (0..=n + 1)
+            .map(|r| {
+                if r <= n {
+                    d.agents[r] != h
+                } else {
+                    d.plant != h
+                }
+            })
+            .collect(),
+        _ => vec![false; n + 2],
+    }
+}
+
+/// A remote peer as this host's bridge sees it.
+pub(crate) fn bridge_view(latch: Option<&Latch>, r: usize) -> PeerView {
+    match latch.map(|l| l.view(r)) {
+        Some(crate::latch::VIEW_ALIVE) => PeerView::Alive,
+        Some(crate::latch::VIEW_GONE) => PeerView::Gone,
+        _ => PeerView::Unknown,
+    }
+}
+
+/// The latch receiver of a peer in a swarm of `n` followers.
+fn receiver(n: usize, peer: Peer) -> usize {
+    match peer {
+        Peer::Plant => n + 1,
+        Peer::Member(j) => j,
+    }
+}
+
 /// How long a member sleeps between looks for the latch while the plant is not there.
 const NO_LATCH_NAP: Duration = Duration::from_millis(5);
 
 /// A process's termination check: iceoryx2's signal handler (which takes a lock to
 /// read), looked at after every real sleep and every 64th wait that did not sleep.
 #[derive(Default)]
-struct Termination {
+pub(crate) struct Termination {
     fast: u32,
 }
 
 impl Termination {
-    fn check(&mut self, slept: bool) -> Result<(), LinkError> {
+    pub(crate) fn check(&mut self, slept: bool) -> Result<(), LinkError> {
         self.fast = if slept { 0 } else { self.fast + 1 };
         if (slept || self.fast >= 64) && SignalHandler::termination_requested() {
             return Err(LinkError::Interrupted);
@@ -241,7 +278,7 @@ impl Termination {
 
 /// Sleeps on receiver `r`'s bell until it rings, `deadline`, or a signal (or spins once in
 /// spin mode), then checks for a termination request. Returns the bell's value.
-fn sleep_on(
+pub(crate) fn sleep_on(
     latch: &Latch,
     r: usize,
     seen: u32,
@@ -297,6 +334,8 @@ pub struct IoxMember {
     term: Termination,
     /// this member's target: its live parents
     target: usize,
+    /// receivers on other hosts ([`remote_receivers`])
+    remote: Vec<bool>,
     _keep: Vec<Keep>,
 }
 
@@ -366,6 +405,7 @@ impl IoxMember {
             seen,
             term: Termination::default(),
             target: 0,
+            remote: remote_receivers(swarm, swarm.hosts.as_ref().map(|d| d.agents[id])),
             _keep: keep,
         })
     }
@@ -421,11 +461,19 @@ impl MemberLink for IoxMember {
 
     fn publish(&mut self, msg: &NeighbourMsg) -> Result<(), LinkError> {
         send(&self.out_pub, msg, "publishing to children")?;
+        let mut bridge = false;
         for &c in &self.children {
-            if self.rings(c, msg.tick, msg.flags) {
+            if self.remote[c] {
+                bridge = true;
+            } else if self.rings(c, msg.tick, msg.flags) {
                 if let Some(l) = &self.latch {
                     l.ring(c);
                 }
+            }
+        }
+        if bridge {
+            if let Some(l) = &self.latch {
+                l.ring(crate::latch::bridge_slot(self.n));
             }
         }
         Ok(())
@@ -433,7 +481,11 @@ impl MemberLink for IoxMember {
 
     fn send_command(&mut self, msg: &CommandMsg) -> Result<(), LinkError> {
         send(&self.cmd_pub, msg, "sending a command")?;
-        if self.rings(self.n + 1, msg.tick, msg.flags) {
+        if self.remote[self.n + 1] {
+            if let Some(l) = &self.latch {
+                l.ring(crate::latch::bridge_slot(self.n));
+            }
+        } else if self.rings(self.n + 1, msg.tick, msg.flags) {
             if let Some(l) = &self.latch {
                 l.ring(self.n + 1);
             }
@@ -510,6 +562,10 @@ impl MemberLink for IoxMember {
     }
 
     fn peer(&mut self, peer: Peer) -> PeerView {
+        let r = receiver(self.n, peer);
+        if self.remote[r] {
+            return bridge_view(self.latch.as_ref(), r);
+        }
         self.nodes.view(peer)
     }
 }
@@ -532,6 +588,8 @@ pub struct IoxPlant {
     term: Termination,
     /// commands that complete a tick
     target: usize,
+    /// receivers on other hosts ([`remote_receivers`])
+    remote: Vec<bool>,
     _keep: Vec<Keep>,
 }
 
@@ -603,6 +661,7 @@ impl IoxPlant {
             seen,
             term: Termination::default(),
             target: n + 1,
+            remote: remote_receivers(swarm, swarm.hosts.as_ref().map(|d| d.plant)),
             _keep: keep,
         })
     }
@@ -622,8 +681,12 @@ impl PlantLink for IoxPlant {
     fn send_state(&mut self, i: usize, msg: &StateMsg) -> Result<(), LinkError> {
         send(&self.state_pubs[i], msg, "sending a state")?;
         // a member's own state always wakes it: it publishes first, and its children (in
-        // a cycle, its own parents) wait for that
-        self.latch.ring(i);
+        // a cycle, its own parents) wait for that; on another host, its bridge does
+        self.latch.ring(if self.remote[i] {
+            crate::latch::bridge_slot(self.n)
+        } else {
+            i
+        });
         Ok(())
     }
 
@@ -636,7 +699,11 @@ impl PlantLink for IoxPlant {
             .write_from_slice(bytes)
             .send()
             .map_err(tx("sending a leader epoch"))?;
-        self.latch.ring(0);
+        self.latch.ring(if self.remote[0] {
+            crate::latch::bridge_slot(self.n)
+        } else {
+            0
+        });
         Ok(())
     }
 
@@ -664,6 +731,17 @@ impl PlantLink for IoxPlant {
         self.latch.expect(self.n + 1, n);
     }
 
+    fn host(&mut self, h: usize) -> wire::link::HostView {
+        if h >= topology::MAX_HOSTS {
+            return wire::link::HostView::UNKNOWN;
+        }
+        let r = crate::latch::host_slot(self.n, h);
+        wire::link::HostView {
+            reach: bridge_view(Some(&self.latch), r),
+            age_us: self.latch.age(r),
+        }
+    }
+
     fn wait(&mut self, deadline: Instant) -> Result<(), LinkError> {
         self.latch.expect(self.n + 1, self.target);
         self.seen = sleep_on(
@@ -678,6 +756,10 @@ impl PlantLink for IoxPlant {
     }
 
     fn peer(&mut self, peer: Peer) -> PeerView {
+        let r = receiver(self.n, peer);
+        if self.remote[r] {
+            return bridge_view(Some(&self.latch), r);
+        }
         self.nodes.view(peer)
     }
 }

@@ -492,6 +492,31 @@ fn restart_needed(old: &Swarm, next: &Swarm, text: &str) -> Vec<(usize, usize, S
             "[disturbance] position_noise or seed".into(),
         );
     }
+    if next.hosts != old.hosts {
+        push(
+            Some("host"),
+            "name",
+            "where the processes run ([[host]], [plant] host, the members' host)".into(),
+        );
+    } else if let Some(d) = &next.hosts {
+        // the bridges relay the edges the swarm started with
+        for j in 0..=next.n().min(old.n()) {
+            let before = old.graph.children(j);
+            for c in next.graph.children(j) {
+                if !before.contains(&c) && wire::remote::crosses(d, j, c) {
+                    push(
+                        Some("graph"),
+                        "edges",
+                        format!(
+                            "a new edge {j} -> {c} between hosts {} and {} (the bridges relay the edges between hosts the swarm started with)",
+                            d.hosts[d.agents[j]].name,
+                            d.hosts[d.agents[c]].name
+                        ),
+                    );
+                }
+            }
+        }
+    }
     out
 }
 

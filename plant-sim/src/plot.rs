@@ -102,11 +102,7 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
         events.push((e.t, format!("epoch {}", e.epoch), false));
     }
     for f in &s.faults {
-        events.push((
-            f.t,
-            format!("{} {}", wire::member_name(f.agent), f.event.as_str()),
-            true,
-        ));
+        events.push((f.t, format!("{} {}", f.who(), f.event.as_str()), true));
     }
     let tp = dir.join("trajectory.csv");
     let text = std::fs::read_to_string(&tp).map_err(|e| input_err(&tp, e))?;

@@ -220,6 +220,54 @@ pub struct Summary {
     /// in-process)
     #[serde(default)]
     pub telemetry: Option<crate::telemetry::TelemetryReport>,
+    /// the hosts of a swarm that spans hosts, with the age of their data on arrival at
+    /// the plant's host (absent on one host)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hosts: Option<Vec<HostReport>>,
+}
+
+/// Percentiles of an age, ms.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AgeMs {
+    /// median
+    pub p50: f64,
+    /// 99th percentile
+    pub p99: f64,
+    /// largest
+    pub max: f64,
+}
+
+/// One host of `summary.json`'s `hosts`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HostReport {
+    /// its name in the graph file
+    pub name: String,
+    /// the agent ids that run there (0 = the leader)
+    pub members: Vec<usize>,
+    /// the age its data had on arrival at the plant's host, from its bridge's Zenoh
+    /// timestamp to the plant's host's bridge (null for the plant's own host, and when
+    /// nothing came): what crossing hosts adds to a neighbour's age
+    pub remote_age_ms: Option<AgeMs>,
+}
+
+impl HostReport {
+    /// The hosts of `d`, with the ages per host (µs, as [`wire::plant::PlantSide::host_ages`]
+    /// gives them).
+    pub fn of(d: &topology::Deployment, ages_us: &[Option<[u32; 3]>]) -> Vec<Self> {
+        d.hosts
+            .iter()
+            .enumerate()
+            .map(|(h, host)| HostReport {
+                name: host.name.clone(),
+                members: d.members_of(h),
+                remote_age_ms: ages_us.get(h).copied().flatten().map(|a| AgeMs {
+                    p50: f64::from(a[0]) / 1000.0,
+                    p99: f64::from(a[1]) / 1000.0,
+                    max: f64::from(a[2]) / 1000.0,
+                }),
+            })
+            .collect()
+    }
 }
 
 impl Summary {
@@ -259,6 +307,8 @@ pub struct RunFacts {
     pub placement: Option<Placement>,
     /// the telemetry counts
     pub telemetry: Option<crate::telemetry::TelemetryReport>,
+    /// the hosts, when the swarm spans hosts
+    pub hosts: Option<Vec<HostReport>>,
     /// the last tick flown when the run stopped early (None: it ran to the end)
     pub last_tick: Option<u64>,
 }
@@ -627,6 +677,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             realtime: facts.realtime,
             placement: facts.placement,
             telemetry: facts.telemetry,
+            hosts: facts.hosts,
         };
         let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
         std::fs::write(self.dir.join("summary.json"), json + "\n")?;
@@ -683,7 +734,7 @@ pub fn describe(s: &Summary) -> String {
             out,
             "  fault at t = {:.3} s: {} {}",
             e.t,
-            wire::member_name(e.agent),
+            e.who(),
             e.event.as_str()
         )
         .ok();

@@ -397,7 +397,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
             eprintln!(
                 "plant-sim: fault at t = {:.3} s: {} {}",
                 e.t,
-                wire::member_name(e.agent),
+                e.who(),
                 e.event.as_str()
             );
         }
@@ -459,6 +459,10 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
         realtime: realtime_report,
         placement: opts.placement.clone(),
         telemetry: Some(telemetry_report),
+        hosts: swarm
+            .hosts
+            .as_ref()
+            .map(|d| crate::record::HostReport::of(d, &side.host_ages())),
         last_tick: stopped.as_ref().map(|_| flown.unwrap_or(0)),
     };
     // whatever stopped the run, what was flown is written, marked incomplete

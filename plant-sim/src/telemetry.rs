@@ -97,10 +97,12 @@ pub struct Telemetry<'s> {
 }
 
 fn fault_text(e: &FaultEvent) -> (u8, String) {
-    let who = wire::member_name(e.agent);
+    let who = e.who();
     let level = match e.event {
-        FaultKind::Dead | FaultKind::Silent | FaultKind::CutOff => LEVEL_WARN,
-        FaultKind::Rejoined | FaultKind::Back | FaultKind::Reconnected => LEVEL_INFO,
+        FaultKind::Dead | FaultKind::Silent | FaultKind::CutOff | FaultKind::HostLost => LEVEL_WARN,
+        FaultKind::Rejoined | FaultKind::Back | FaultKind::Reconnected | FaultKind::HostBack => {
+            LEVEL_INFO
+        }
     };
     (level, format!("{who} {}", e.event.as_str()))
 }
@@ -198,7 +200,7 @@ impl<'s> Telemetry<'s> {
         for e in &ev.faults[self.told.0.min(ev.faults.len())..] {
             let (level, text) = fault_text(e);
             let tick = (e.t / self.dt).round() as u64;
-            self.push_event(EVENT_FAULT, level, Some(e.agent), tick, &text);
+            self.push_event(EVENT_FAULT, level, e.agent, tick, &text);
         }
         for e in &ev.epochs[self.told.1.min(ev.epochs.len())..] {
             self.push_event(EVENT_EPOCH, LEVEL_INFO, None, e.tick, &epoch_text(e));

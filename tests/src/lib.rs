@@ -69,11 +69,14 @@ impl Drop for TempDir {
     }
 }
 
-/// Writes `text` with its `name = ...` line replaced by `name`, and `duration` if given.
+/// Writes `text` with its (first, top-level) `name = ...` line replaced by `name`, and
+/// `duration` if given. The `name` of `[[host]]` tables stays.
 pub fn write_graph(dir: &Path, text: &str, name: &str, duration: Option<f64>) -> PathBuf {
     let mut out = String::new();
+    let mut named = false;
     for line in text.lines() {
-        if line.starts_with("name = ") {
+        if line.starts_with("name = ") && !named {
+            named = true;
             out.push_str(&format!("name = \"{name}\"\n"));
         } else if line.starts_with("duration = ") && duration.is_some() {
             out.push_str(&format!("duration = {}\n", duration.unwrap()));

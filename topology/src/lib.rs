@@ -10,9 +10,9 @@ pub mod graph_file;
 pub mod math;
 
 pub use graph_file::{
-    dt_decimals, tick_time, ConfigError, DeadFollower, Diagnostic, Disturbance, FaultPolicy,
-    FollowerSpec, Laws, LeaderInput, Mode, Model, Mu2, OddRatio, ParentWait, Protocol,
-    RealtimePolicy, Recording, SilentNeighbour, Swarm,
+    dt_decimals, tick_time, ConfigError, DeadFollower, Deployment, Diagnostic, Disturbance,
+    FaultPolicy, FollowerSpec, Host, Laws, LeaderInput, Mode, Model, Mu2, OddRatio, ParentWait,
+    Protocol, RealtimePolicy, Recording, SilentNeighbour, Swarm,
 };
 pub use math::graph::{Edge, Graph};
 
@@ -20,6 +20,10 @@ pub use math::graph::{Edge, Graph};
 /// The wire format addresses agents by bitmaps of this many bits, and the graph file
 /// refuses more followers than fit.
 pub const MAX_AGENTS: usize = 256;
+
+/// Hosts a swarm can span: each has a slot in every host's wake-up latch, where its
+/// bridge says whether the host is reachable.
+pub const MAX_HOSTS: usize = 32;
 
 /// Runs `$body` with `const D` (inputs) and `const N` (states) bound to the sizes of
 /// `$model` and `$dim`, so that the control code can use statically sized nalgebra types

@@ -33,6 +33,28 @@ enum Cmd {
         /// the graph file (TOML)
         file: PathBuf,
     },
+    /// Print the file's hosts, one per line: the name, then its endpoints, separated by
+    /// spaces (nothing: everything runs on one machine).
+    Hosts {
+        /// the graph file (TOML)
+        file: PathBuf,
+    },
+    /// Print the certificates' directory of `[tls]` (nothing without it): for
+    /// scripts/certs.sh.
+    TlsDir {
+        /// the graph file (TOML)
+        file: PathBuf,
+    },
+    /// Print the ids of the members on host NAME (0 = the leader), one per line, and
+    /// with `--plant` whether the plant runs there (`plant` or nothing): for
+    /// scripts/swarm.sh --host.
+    Members {
+        /// the graph file (TOML)
+        file: PathBuf,
+        /// a host of the file's [[host]] tables
+        #[arg(long)]
+        host: String,
+    },
     /// Print the recordings the file asks for (`record = [...]`), one per line (for
     /// scripts).
     Record {
@@ -107,6 +129,9 @@ fn main() -> ExitCode {
         | Cmd::Dot { file }
         | Cmd::Name { file }
         | Cmd::Followers { file }
+        | Cmd::Members { file, .. }
+        | Cmd::Hosts { file }
+        | Cmd::TlsDir { file }
         | Cmd::Record { file } => file,
     };
     let swarm = match Swarm::load(file) {
@@ -131,6 +156,42 @@ fn main() -> ExitCode {
         Cmd::Followers { .. } => {
             for f in &swarm.followers {
                 println!("{}", f.id);
+            }
+            ExitCode::SUCCESS
+        }
+        Cmd::Hosts { .. } => {
+            for h in swarm.hosts.iter().flat_map(|d| &d.hosts) {
+                println!("{} {}", h.name, h.endpoints.join(" "));
+            }
+            ExitCode::SUCCESS
+        }
+        Cmd::TlsDir { .. } => {
+            if let Some(dir) = swarm.hosts.as_ref().and_then(|d| d.tls_dir.as_ref()) {
+                println!("{}", dir.display());
+            }
+            ExitCode::SUCCESS
+        }
+        Cmd::Members { host, .. } => {
+            let Some(d) = &swarm.hosts else {
+                eprintln!(
+                    "{}: the file declares no [[host]]: run it without --host (everything on this machine)",
+                    swarm.path.display()
+                );
+                return ExitCode::from(2);
+            };
+            let Some(h) = d.find(&host) else {
+                eprintln!(
+                    "{}: no host {host:?}: use one of {}",
+                    swarm.path.display(),
+                    d.names()
+                );
+                return ExitCode::from(2);
+            };
+            if d.plant == h {
+                println!("plant");
+            }
+            for i in d.members_of(h) {
+                println!("{i}");
             }
             ExitCode::SUCCESS
         }

@@ -22,6 +22,11 @@ pub enum FaultKind {
     CutOff,
     /// a path from the leader is back
     Reconnected,
+    /// a host of a swarm that spans hosts is unreachable (a cut link, its bridge gone);
+    /// its members then get their own events
+    HostLost,
+    /// a lost host is reachable again
+    HostBack,
 }
 
 impl FaultKind {
@@ -34,6 +39,8 @@ impl FaultKind {
             FaultKind::Back => "back",
             FaultKind::CutOff => "cut_off",
             FaultKind::Reconnected => "reconnected",
+            FaultKind::HostLost => "host_lost",
+            FaultKind::HostBack => "host_back",
         }
     }
 }
@@ -43,10 +50,24 @@ impl FaultKind {
 pub struct FaultEvent {
     /// simulated time, s
     pub t: f64,
-    /// agent id (0 = leader)
-    pub agent: usize,
+    /// agent id (0 = leader); null for an event of a host
+    pub agent: Option<usize>,
     /// what happened
     pub event: FaultKind,
+    /// the host, for `host_lost` and `host_back` (absent otherwise)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
+}
+
+impl FaultEvent {
+    /// Who it happened to, for logs and plots: `agent-3`, `leader`, `host air1`.
+    pub fn who(&self) -> String {
+        match (&self.host, self.agent) {
+            (Some(h), _) => format!("host {h}"),
+            (None, Some(a)) => crate::member_name(a),
+            (None, None) => "?".to_string(),
+        }
+    }
 }
 
 /// The health of one agent as the plant sees it.
@@ -130,7 +151,34 @@ impl Liveness {
             crate::member_name(agent),
             event.as_str()
         );
-        self.events.push(FaultEvent { t, agent, event });
+        self.events.push(FaultEvent {
+            t,
+            agent: Some(agent),
+            event,
+            host: None,
+        });
+    }
+
+    /// Host `host` was lost (`lost`) or is back at tick `k`.
+    pub fn host_event(&mut self, k: u64, host: &str, lost: bool) {
+        let t = topology::tick_time(k, self.dt);
+        let event = if lost {
+            FaultKind::HostLost
+        } else {
+            FaultKind::HostBack
+        };
+        tracing::warn!(
+            host,
+            tick = k,
+            "fault: host {host} {} at t = {t:.3} s",
+            event.as_str()
+        );
+        self.events.push(FaultEvent {
+            t,
+            agent: None,
+            event,
+            host: Some(host.to_string()),
+        });
     }
 
     /// Agent `i` was found dead (`dead`) or silent at tick `k`. No-op when it is
@@ -231,7 +279,7 @@ mod tests {
     fn events(l: &Liveness) -> Vec<(usize, &'static str)> {
         l.events
             .iter()
-            .map(|e| (e.agent, e.event.as_str()))
+            .map(|e| (e.agent.unwrap_or(usize::MAX), e.event.as_str()))
             .collect()
     }
 

@@ -23,6 +23,7 @@ pub mod member;
 pub mod msg;
 pub mod plant;
 pub mod reject;
+pub mod remote;
 pub mod telemetry;
 
 pub use link::{LinkError, MemberLink, Peer, PeerView, PlantLink};

@@ -38,6 +38,25 @@ pub enum PeerView {
     Unknown,
 }
 
+/// What a link knows of a host of a swarm that spans hosts: its bridge's word, as this
+/// host's bridge passes it on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HostView {
+    /// reachable (`Alive`), lost (`Gone`, a cut link or a dead bridge), or not known yet
+    pub reach: PeerView,
+    /// the age of that host's data on arrival here (sender's clock to receiver's), µs:
+    /// p50, p99 and max so far; None before any arrived
+    pub age_us: Option<[u32; 3]>,
+}
+
+impl HostView {
+    /// Nothing known (a link without hosts).
+    pub const UNKNOWN: HostView = HostView {
+        reach: PeerView::Unknown,
+        age_us: None,
+    };
+}
+
 /// Why a link failed.
 #[derive(Debug, Error)]
 pub enum LinkError {
@@ -106,6 +125,11 @@ pub trait PlantLink {
     /// A hint: this many commands complete a tick in lockstep (see
     /// [`MemberLink::expect_parents`]).
     fn expect_commands(&mut self, _n: usize) {}
+    /// What the link knows of host `h` of the graph file's `[[host]]` tables (links on
+    /// one host know nothing: [`HostView::UNKNOWN`]).
+    fn host(&mut self, _h: usize) -> HostView {
+        HostView::UNKNOWN
+    }
     /// Blocks until something may have arrived, or `deadline`.
     fn wait(&mut self, deadline: Instant) -> Result<(), LinkError>;
     /// What the link knows of `peer`'s process.

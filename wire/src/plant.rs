@@ -41,6 +41,11 @@ pub struct PlantSide<L: PlantLink> {
     pub rejected: Rejected,
     /// each member's refusals, as it last reported them (index = agent id)
     pub member_rejected: Vec<Rejected>,
+    /// where the members run, when the swarm spans hosts (a start-up timeout names the
+    /// hosts that are missing)
+    hosts: Option<topology::Deployment>,
+    /// per host: lost now (host_lost recorded, host_back not yet)
+    host_lost: Vec<bool>,
 }
 
 /// What a command message is, once its envelope is checked.
@@ -63,6 +68,8 @@ impl<L: PlantLink> PlantSide<L> {
             last_heard: vec![now; n + 1],
             last_check: now,
             command_timeout: Duration::from_secs_f64(swarm.faults.command_timeout),
+            hosts: swarm.hosts.clone(),
+            host_lost: vec![false; swarm.hosts.as_ref().map_or(0, |d| d.hosts.len())],
             leader_epoch: None,
             sent: now,
             rejected: Rejected::default(),
@@ -107,6 +114,45 @@ impl<L: PlantLink> PlantSide<L> {
         Some(Arrival::Command(m))
     }
 
+    /// Records hosts lost and back since the last look (the link's word, from the
+    /// bridge), before the members' own events that follow from it.
+    fn check_hosts(&mut self, k: u64) {
+        let Some(d) = &self.hosts else { return };
+        for h in 0..d.hosts.len() {
+            if h == d.plant {
+                continue;
+            }
+            let reach = self.link.host(h).reach;
+            let lost = match reach {
+                PeerView::Gone => true,
+                PeerView::Alive => false,
+                PeerView::Unknown => continue,
+            };
+            if lost != self.host_lost[h] {
+                self.host_lost[h] = lost;
+                self.health.host_event(k, &d.hosts[h].name, lost);
+            }
+        }
+    }
+
+    /// Per host of a swarm that spans hosts, the age of its data on arrival at the
+    /// plant's host (p50, p99, max, µs; None for the plant's own host and before any
+    /// data), as the bridge measured it.
+    pub fn host_ages(&mut self) -> Vec<Option<[u32; 3]>> {
+        let Some(d) = self.hosts.clone() else {
+            return Vec::new();
+        };
+        (0..d.hosts.len())
+            .map(|h| {
+                if h == d.plant {
+                    None
+                } else {
+                    self.link.host(h).age_us
+                }
+            })
+            .collect()
+    }
+
     /// Waits until every agent said hello (its channels are up), or `timeout`; calls
     /// `progress(joined, total)` whenever another one joins.
     pub fn await_members(
@@ -136,16 +182,46 @@ impl<L: PlantLink> PlantSide<L> {
                 return Ok(());
             }
             if start.elapsed() > timeout {
-                let missing: Vec<String> = seen
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, s)| !**s)
-                    .map(|(i, _)| member_name(i))
-                    .collect();
+                let missing: Vec<usize> = (0..seen.len()).filter(|&i| !seen[i]).collect();
+                let names = |ids: &[usize]| {
+                    ids.iter()
+                        .map(|&i| member_name(i))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
+                let what = match &self.hosts {
+                    None => names(&missing),
+                    Some(d) => {
+                        let by_host: Vec<String> = (0..d.hosts.len())
+                            .filter_map(|h| {
+                                let here: Vec<usize> = missing
+                                    .iter()
+                                    .copied()
+                                    .filter(|&i| d.agents[i] == h)
+                                    .collect();
+                                (!here.is_empty())
+                                    .then(|| format!("host {} ({})", d.hosts[h].name, names(&here)))
+                            })
+                            .collect();
+                        let unreached: Vec<&str> = (0..d.hosts.len())
+                            .filter(|&h| h != d.plant && self.link.host(h).reach != PeerView::Alive)
+                            .map(|h| d.hosts[h].name.as_str())
+                            .collect();
+                        let why = if unreached.is_empty() {
+                            String::new()
+                        } else {
+                            // the bridges relay nothing until every host has said hello
+                            format!(
+                                "; not connected to the plant's host: {} (is scripts/swarm.sh GRAPH --host NAME running there? Its bridge log says whether its certificate or graph file was refused; until every host is in, no host's members can join)",
+                                unreached.join(", ")
+                            )
+                        };
+                        format!("{}{why}", by_host.join("; "))
+                    }
+                };
                 return Err(ProtocolError::PeerLost(format!(
-                    "after {:.1} s these never joined: {}; start them with the same graph file",
+                    "after {:.1} s these never joined: {what}; start them with the same graph file",
                     timeout.as_secs_f64(),
-                    missing.join(", ")
                 )));
             }
             self.link.wait(Instant::now() + WAIT_SLICE * 5)?;
@@ -285,6 +361,7 @@ impl<L: PlantLink> PlantSide<L> {
                 let missing: Vec<usize> = (0..=self.n)
                     .filter(|&i| expect[i] && out[i].is_none())
                     .collect();
+                self.check_hosts(k);
                 for &i in &missing {
                     if self.link.peer(Peer::Member(i)) == PeerView::Gone {
                         self.health.lose(i, k, true);
@@ -350,6 +427,7 @@ impl<L: PlantLink> PlantSide<L> {
         if after - self.last_check < CHECK_EVERY {
             return Ok(());
         }
+        self.check_hosts(k);
         let quiet: Vec<usize> = (0..=self.n)
             .filter(|&i| self.health.health(i) != Health::Dead)
             .filter(|&i| after - self.last_heard[i] > QUIET)

@@ -162,7 +162,13 @@ fn events(p: &PlantSide<wire::mem::MemPlant>) -> Vec<(u64, usize, FaultKind)> {
     p.health
         .events
         .iter()
-        .map(|e| ((e.t / 0.001).round() as u64, e.agent, e.event))
+        .map(|e| {
+            (
+                (e.t / 0.001).round() as u64,
+                e.agent.unwrap_or(usize::MAX),
+                e.event,
+            )
+        })
         .collect()
 }
 

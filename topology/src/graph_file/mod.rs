@@ -109,6 +109,50 @@ impl fmt::Display for Recording {
     }
 }
 
+/// One machine of a swarm that spans hosts (`[[host]]`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Host {
+    /// `[a-z0-9-]+`, unique: it names the host in key expressions, logs and summary.json
+    pub name: String,
+    /// the Zenoh endpoints (`tcp/<address>:<port>`, `tls/...`) its bridge listens on
+    pub endpoints: Vec<String>,
+}
+
+/// Where every process of a swarm runs, when it spans hosts. Every host reads the same
+/// file, so every bridge knows which edges cross hosts without asking anyone.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Deployment {
+    /// the hosts in the file's order
+    pub hosts: Vec<Host>,
+    /// index into `hosts` of the plant's host
+    pub plant: usize,
+    /// index into `hosts` of each agent's host, by id (0 = the leader)
+    pub agents: Vec<usize>,
+    /// the certificates' directory (`[tls] dir`, relative to the graph file), when the
+    /// bridges authenticate each other
+    pub tls_dir: Option<PathBuf>,
+}
+
+impl Deployment {
+    /// The agent ids on host `h`, increasing.
+    pub fn members_of(&self, h: usize) -> Vec<usize> {
+        (0..self.agents.len())
+            .filter(|&i| self.agents[i] == h)
+            .collect()
+    }
+
+    /// The index of the host called `name`.
+    pub fn find(&self, name: &str) -> Option<usize> {
+        self.hosts.iter().position(|h| h.name == name)
+    }
+
+    /// The names of the hosts, comma-separated, for messages.
+    pub fn names(&self) -> String {
+        let v: Vec<&str> = self.hosts.iter().map(|h| h.name.as_str()).collect();
+        v.join(", ")
+    }
+}
+
 /// The agents' dynamics (eq. 1, 2, 24).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -463,6 +507,8 @@ pub struct Swarm {
     pub graph: Graph,
     /// problems that were allowed (`allow_violations`) or are advice, not errors
     pub warnings: Vec<Diagnostic>,
+    /// where each process runs when the swarm spans hosts (`[[host]]`); `None`: one host
+    pub hosts: Option<Deployment>,
 }
 
 impl Swarm {

@@ -33,6 +33,32 @@ pub(super) struct RawFile {
     #[serde(default)]
     pub(super) follower: Vec<RawFollower>,
     pub(super) graph: Spanned<RawGraph>,
+    #[serde(default)]
+    pub(super) host: Vec<Spanned<RawHost>>,
+    pub(super) plant: Option<Spanned<RawPlant>>,
+    pub(super) tls: Option<Spanned<RawTls>>,
+}
+
+/// `[[host]]`: a machine of a swarm that spans hosts.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawHost {
+    pub(super) name: Spanned<String>,
+    pub(super) endpoints: Spanned<Vec<Spanned<String>>>,
+}
+
+/// `[plant]`: where the plant simulator runs.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawPlant {
+    pub(super) host: Option<Spanned<String>>,
+}
+
+/// `[tls]`: the certificates of the bridges (scripts/certs.sh).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawTls {
+    pub(super) dir: Spanned<String>,
 }
 
 #[derive(Deserialize)]
@@ -101,6 +127,7 @@ pub(super) struct RawLeader {
     pub(super) p: Spanned<Vec<f64>>,
     pub(super) v: Option<Spanned<Vec<f64>>>,
     pub(super) input: Option<Spanned<RawInput>>,
+    pub(super) host: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -141,6 +168,7 @@ pub(super) struct RawFollower {
     pub(super) offset: Option<Spanned<Vec<f64>>>,
     pub(super) gamma0: Option<Spanned<f64>>,
     pub(super) alpha0: Option<Spanned<f64>>,
+    pub(super) host: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]

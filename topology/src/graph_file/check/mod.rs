@@ -7,6 +7,7 @@
 mod edges;
 mod faults;
 mod followers;
+mod hosts;
 mod laws;
 mod leader;
 mod mu2;
@@ -128,6 +129,11 @@ impl<'a> Validator<'a> {
         let n = raw.follower.len();
         let graph = self.edges(&raw.graph, n, top.protocol, &id_spans, followers.len() == n);
         let mu2 = self.mu2(raw.static_section.as_ref(), top.protocol, &graph);
+        let hosts = if followers.len() == n {
+            self.hosts(&raw)
+        } else {
+            None
+        };
         if !self.errors.is_empty() || followers.len() != n {
             return None;
         }
@@ -158,6 +164,7 @@ impl<'a> Validator<'a> {
             followers,
             graph,
             warnings: Vec::new(),
+            hosts,
         })
     }
 }

@@ -1,0 +1,606 @@
+//! `swarm-bridge GRAPH --host NAME`: one per host of a swarm that spans hosts. It relays
+//! over Zenoh exactly the channels whose edges cross hosts (`wire::remote::routes`), says
+//! hello with its build and graph file's hash, and tells this host's processes which
+//! remote processes run (Zenoh liveliness for the host, a status every 50 ms for its
+//! members). The shared-memory side is `link_iceoryx2::relay`; this file only wires it to
+//! a Zenoh session.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::mpsc;
+use std::time::{Duration, Instant, SystemTime};
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use link_iceoryx2::latch::{VIEW_ALIVE, VIEW_GONE, VIEW_UNKNOWN};
+use link_iceoryx2::relay::{IoxRelay, Waker};
+use link_iceoryx2::shell::init_logging;
+use topology::{Deployment, Swarm};
+use wire::link::LinkError;
+use wire::remote::{self, Hello, Route, STATUS_EVERY};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+#[derive(Parser)]
+#[command(
+    version,
+    about = "Relays a swarm's cross-host channels over Zenoh (one per host)"
+)]
+struct Cli {
+    /// the graph file: the same file on every host
+    graph: PathBuf,
+    /// this host's name, one of the file's [[host]] tables
+    #[arg(long)]
+    host: String,
+    /// log to this file instead of stderr
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// write the bridge's figures (messages relayed and refused, age of remote data) here
+    /// at exit, as JSON
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// the swarm flies in real time (as plant-sim --realtime): messages to a host whose
+    /// link is congested are dropped rather than waited for (the protocol takes the
+    /// newest), so a cut link never stalls the others; lockstep (the default) loses none
+    #[arg(long)]
+    realtime: bool,
+    /// on the plant's host, how long to wait for the plant to start, s
+    #[arg(long, default_value_t = 60.0)]
+    plant_wait: f64,
+}
+
+/// What Zenoh's callbacks hand the bridge's one thread.
+enum Event {
+    /// a message on import `idx`, with the age its sender's timestamp gives, µs
+    Data(usize, Vec<u8>, Option<u64>),
+    /// a bridge's hello
+    Hello(String, Vec<u8>),
+    /// a bridge's status
+    Status(String, Vec<u8>),
+    /// a bridge's liveliness token came (true) or went (false)
+    Liveliness(String, bool),
+}
+
+/// The host name in `formation/<swarm>/bridge/<host>[/...]`.
+fn host_in(key: &str, swarm: &str) -> Option<String> {
+    let rest = key.strip_prefix(&format!("formation/{swarm}/bridge/"))?;
+    Some(rest.split('/').next()?.to_string())
+}
+
+/// This host's Zenoh configuration: a peer that listens on its own endpoints and
+/// connects to every other host's, with no scouting (the graph file says who is where),
+/// a short lease (a cut link is noticed within about 2 s; shorter, and a host starved of
+/// CPU for a moment is taken for lost), and TLS with mutual authentication when the file
+/// has `[tls]`.
+fn zenoh_config(hosts: &Deployment, h: usize) -> Result<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    let json = |v: &serde_json::Value| v.to_string();
+    let set = |c: &mut zenoh::Config, key: &str, v: serde_json::Value| {
+        c.insert_json5(key, &json(&v))
+            .map_err(|e| anyhow::anyhow!("zenoh config {key}: {e}"))
+    };
+    set(&mut c, "mode", "peer".into())?;
+    set(
+        &mut c,
+        "listen/endpoints",
+        serde_json::json!(hosts.hosts[h].endpoints),
+    )?;
+    let others: Vec<&String> = hosts
+        .hosts
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != h)
+        .flat_map(|(_, o)| o.endpoints.iter())
+        .collect();
+    set(&mut c, "connect/endpoints", serde_json::json!(others))?;
+    // keep trying: hosts start in any order, and a cut link must come back by itself
+    set(&mut c, "connect/timeout_ms", serde_json::json!(-1))?;
+    set(&mut c, "connect/exit_on_failure", false.into())?;
+    set(&mut c, "listen/exit_on_failure", true.into())?;
+    set(
+        &mut c,
+        "connect/retry",
+        serde_json::json!({"period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2}),
+    )?;
+    set(&mut c, "scouting/multicast/enabled", false.into())?;
+    set(&mut c, "scouting/gossip/enabled", false.into())?;
+    set(
+        &mut c,
+        "timestamping/enabled",
+        serde_json::json!({"peer": true, "router": true, "client": true}),
+    )?;
+    set(
+        &mut c,
+        "transport/link/tx/lease",
+        serde_json::json!(LEASE_MS),
+    )?;
+    set(&mut c, "transport/link/tx/keep_alive", serde_json::json!(4))?;
+    // a link whose queue stays full for a lease (a cut cable) is closed, so that a
+    // lockstep put to it does not hold up the other hosts for Zenoh's default 5 s; a
+    // real-time put waits at most 100 µs before it drops
+    set(
+        &mut c,
+        "transport/link/tx/queue/congestion_control",
+        serde_json::json!({"block": {"wait_before_close": LEASE_MS * 1000}, "drop": {"wait_before_drop": 100, "max_wait_before_drop_fragments": 50000}}),
+    )?;
+    if let Some(dir) = &hosts.tls_dir {
+        let name = &hosts.hosts[h].name;
+        let file = |f: String| -> Result<String> {
+            let p = dir.join(&f);
+            if !p.is_file() {
+                bail!(
+                    "{} is missing: make the certificates with scripts/certs.sh GRAPH (it writes {}/ca.pem, <host>.pem and <host>.key) and copy ca.pem, {name}.pem and {name}.key to this host",
+                    p.display(),
+                    dir.display()
+                );
+            }
+            Ok(p.display().to_string())
+        };
+        let (ca, cert, key) = (
+            file("ca.pem".into())?,
+            file(format!("{name}.pem"))?,
+            file(format!("{name}.key"))?,
+        );
+        set(
+            &mut c,
+            "transport/link/tls",
+            serde_json::json!({
+                "root_ca_certificate": ca,
+                "listen_private_key": key,
+                "listen_certificate": cert,
+                "connect_private_key": key,
+                "connect_certificate": cert,
+                "enable_mtls": true,
+                "verify_name_on_connect": true,
+            }),
+        )?;
+        set(
+            &mut c,
+            "transport/link/protocols",
+            serde_json::json!(["tls"]),
+        )?;
+    } else {
+        set(
+            &mut c,
+            "transport/link/protocols",
+            serde_json::json!(["tcp"]),
+        )?;
+    }
+    Ok(c)
+}
+
+/// Zenoh's lease of a link, ms: a host whose bridge is silent this long is lost.
+const LEASE_MS: u64 = 2000;
+
+/// A pass of the bridge's loop that takes longer is logged: it holds up the swarm.
+const SLOW: Duration = Duration::from_millis(100);
+
+/// Age of a sample from its Zenoh timestamp (the sender's clock), µs.
+fn age_us(sample: &zenoh::sample::Sample) -> Option<u64> {
+    let ts = sample.timestamp()?;
+    let sent = ts.get_time().to_system_time();
+    SystemTime::now()
+        .duration_since(sent)
+        .ok()
+        .map(|d| d.as_micros() as u64)
+}
+
+/// Percentiles of a histogram, ms.
+fn percentiles(h: &hdrhistogram::Histogram<u64>) -> serde_json::Value {
+    if h.is_empty() {
+        return serde_json::Value::Null;
+    }
+    let ms = |us: u64| us as f64 / 1000.0;
+    serde_json::json!({
+        "p50": ms(h.value_at_quantile(0.5)),
+        "p99": ms(h.value_at_quantile(0.99)),
+        "max": ms(h.max()),
+    })
+}
+
+/// What the bridge counts.
+struct Figures {
+    sent: HashMap<String, u64>,
+    received: HashMap<String, u64>,
+    refused: HashMap<String, u64>,
+    /// by source host: age of its data on arrival here, µs
+    age: Vec<hdrhistogram::Histogram<u64>>,
+    lost: Vec<u64>,
+}
+
+fn main() -> Result<()> {
+    // No quiet_sigpipe() here, unlike the other binaries: Zenoh writes to sockets whose
+    // peer may have gone (a host that ended or was cut), and the default SIGPIPE would
+    // kill the bridge silently instead of letting Zenoh see EPIPE.
+    let cli = Cli::parse();
+    init_logging(cli.log.as_deref()).context("opening the log file")?;
+    let swarm = Swarm::load(&cli.graph).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let Some(hosts) = swarm.hosts.clone() else {
+        bail!(
+            "{} declares no [[host]]: a swarm on one host needs no bridge",
+            cli.graph.display()
+        );
+    };
+    let Some(h) = hosts.find(&cli.host) else {
+        bail!(
+            "--host {:?} is not a host of {}: use one of {}",
+            cli.host,
+            cli.graph.display(),
+            hosts.names()
+        );
+    };
+    run(&cli, &swarm, &hosts, h)
+}
+
+fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
+    let n = swarm.n();
+    let name = &swarm.name;
+    let routes = remote::routes(swarm, hosts, h);
+    let plant_here = hosts.plant == h;
+    let config = link_iceoryx2::config(name)?;
+    let node = link_iceoryx2::node(&config, "bridge")?;
+    let mut relay = IoxRelay::open(
+        node,
+        config.clone(),
+        swarm,
+        &routes,
+        plant_here,
+        Duration::from_secs_f64(cli.plant_wait),
+    )?;
+    let waker: Waker = relay.waker();
+    let session = zenoh::open(zenoh_config(hosts, h)?)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("opening the Zenoh session of host {}: {e}", cli.host))?;
+    let (tx, rx) = mpsc::channel::<Event>();
+    let key = |rest: &str| remote::key(name, rest);
+
+    let realtime = cli.realtime || swarm.mode == topology::Mode::Realtime;
+    let congestion = if realtime {
+        CongestionControl::Drop
+    } else {
+        CongestionControl::Block
+    };
+    let mut publishers = Vec::new();
+    for r in relay.exports() {
+        let p = session
+            .declare_publisher(key(&r.service()))
+            .congestion_control(congestion)
+            .express(true)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("publisher {}: {e}", r.service()))?;
+        publishers.push(p);
+    }
+    let mut subscribers = Vec::new();
+    let imports: Vec<Route> = relay.imports().cloned().collect();
+    for (idx, r) in imports.iter().enumerate() {
+        let (tx, w) = (tx.clone(), waker.clone());
+        let s = session
+            .declare_subscriber(key(&r.service()))
+            .callback(move |sample| {
+                let bytes = sample.payload().to_bytes().into_owned();
+                let _ = tx.send(Event::Data(idx, bytes, age_us(&sample)));
+                w.wake();
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscriber {}: {e}", r.service()))?;
+        subscribers.push(s);
+    }
+    let sw = name.clone();
+    let (t, w) = (tx.clone(), waker.clone());
+    let _hellos = session
+        .declare_subscriber(key("bridge/*/hello"))
+        .callback(move |s| {
+            if let Some(host) = host_in(s.key_expr().as_str(), &sw) {
+                let _ = t.send(Event::Hello(host, s.payload().to_bytes().into_owned()));
+                w.wake();
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("hello subscriber: {e}"))?;
+    let sw = name.clone();
+    let (t, w) = (tx.clone(), waker.clone());
+    let _statuses = session
+        .declare_subscriber(key("bridge/*/status"))
+        .callback(move |s| {
+            if let Some(host) = host_in(s.key_expr().as_str(), &sw) {
+                let _ = t.send(Event::Status(host, s.payload().to_bytes().into_owned()));
+                w.wake();
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("status subscriber: {e}"))?;
+    let sw = name.clone();
+    let (t, w) = (tx.clone(), waker.clone());
+    let _liveliness = session
+        .liveliness()
+        .declare_subscriber(key("bridge/*"))
+        .history(true)
+        .callback(move |s| {
+            if let Some(host) = host_in(s.key_expr().as_str(), &sw) {
+                let _ = t.send(Event::Liveliness(host, s.kind() == SampleKind::Put));
+                w.wake();
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("liveliness subscriber: {e}"))?;
+    let _token = session
+        .liveliness()
+        .declare_token(remote::liveliness_key(name, &cli.host))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("liveliness token: {e}"))?;
+    let hello_pub = session
+        .declare_publisher(remote::hello_key(name, &cli.host))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("hello publisher: {e}"))?;
+    let status_pub = session
+        .declare_publisher(remote::status_key(name, &cli.host))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("status publisher: {e}"))?;
+    drop(tx);
+
+    let ours = Hello::ours(swarm, &cli.host);
+    let hello_bytes = ours.to_bytes();
+    // per host: its hello was accepted, it is connected (liveliness)
+    let mut accepted = vec![false; hosts.hosts.len()];
+    let mut connected = vec![false; hosts.hosts.len()];
+    let mut refused_hello: Vec<Option<String>> = vec![None; hosts.hosts.len()];
+    // per remote process (members 0..=n, the plant n + 1): seen running in a status
+    let mut seen_alive = vec![false; n + 2];
+    accepted[h] = true;
+    connected[h] = true;
+    let sources: Vec<usize> = imports
+        .iter()
+        .map(|r| remote::source_host(hosts, r))
+        .collect();
+    let mut figures = Figures {
+        sent: HashMap::new(),
+        received: HashMap::new(),
+        refused: HashMap::new(),
+        age: (0..hosts.hosts.len())
+            .map(|_| hdrhistogram::Histogram::new(3).expect("3 significant figures"))
+            .collect(),
+        lost: vec![0; hosts.hosts.len()],
+    };
+    let export_names: Vec<String> = relay.exports().map(Route::service).collect();
+    let mut over_since: Option<Instant> = None;
+    tracing::info!(
+        "bridge of host {} (swarm {name}): exports {:?}, imports {:?}",
+        cli.host,
+        export_names,
+        imports.iter().map(Route::service).collect::<Vec<_>>()
+    );
+    let mut next_status = Instant::now();
+    let mut had_members = false;
+    let mut had_plant = false;
+    let mut ready = false;
+    loop {
+        match relay.wait(next_status) {
+            Ok(()) => {}
+            Err(LinkError::Interrupted) => {
+                tracing::info!("termination requested");
+                break;
+            }
+            Err(e) => return Err(e.into()),
+        }
+        let woke = Instant::now();
+        let mut failed: Option<anyhow::Error> = None;
+        // Nothing is relayed until every host has said hello: a hello is sent after its
+        // bridge declared its subscribers, on the same link, so then every route between
+        // hosts is up. What members send before (their hellos, repeated every 100 ms
+        // until the plant answers) would be dropped by Zenoh on a route not yet there;
+        // here it is dropped knowingly, and the plant's start-up barrier, which counts
+        // only the hellos that got through, starts tick 0 with every route in place.
+        ready = ready || accepted.iter().all(|a| *a);
+        relay.drain(|idx, bytes| {
+            if !ready {
+                return;
+            }
+            *figures.sent.entry(export_names[idx].clone()).or_default() += 1;
+            if let Err(e) = publishers[idx].put(bytes.to_vec()).wait() {
+                failed.get_or_insert(anyhow::anyhow!("publishing {}: {e}", export_names[idx]));
+            }
+        })?;
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        while let Ok(ev) = rx.try_recv() {
+            match ev {
+                Event::Data(idx, bytes, age) => {
+                    let from = sources[idx];
+                    let service = imports[idx].service();
+                    if !accepted[from] {
+                        *figures.refused.entry(service).or_default() += 1;
+                        continue;
+                    }
+                    if !ready {
+                        continue;
+                    }
+                    match relay.import(idx, &bytes)? {
+                        Ok(_) => {
+                            *figures.received.entry(service).or_default() += 1;
+                            if let Some(a) = age {
+                                let _ = figures.age[from].record(a.max(1));
+                            }
+                        }
+                        Err(why) => {
+                            tracing::warn!("refused from host {}: {why}", hosts.hosts[from].name);
+                            *figures.refused.entry(service).or_default() += 1;
+                        }
+                    }
+                }
+                Event::Hello(host, bytes) => {
+                    let Some(x) = hosts.find(&host) else {
+                        tracing::warn!(
+                            "hello from host {host:?}, which {} does not declare",
+                            cli.graph.display()
+                        );
+                        continue;
+                    };
+                    if x == h {
+                        continue;
+                    }
+                    let verdict = Hello::parse(&bytes, &remote::hello_key(name, &host))
+                        .and_then(|theirs| ours.accept(&theirs, hosts));
+                    match verdict {
+                        Ok(()) => {
+                            if !accepted[x] {
+                                tracing::info!(
+                                    "host {host} said hello: same build, same graph file"
+                                );
+                            }
+                            accepted[x] = true;
+                            refused_hello[x] = None;
+                        }
+                        Err(e) => {
+                            if refused_hello[x].as_deref() != Some(&e.to_string()) {
+                                tracing::error!("refusing host {host}: {e}");
+                                eprintln!("swarm-bridge: refusing host {host}: {e}");
+                            }
+                            refused_hello[x] = Some(e.to_string());
+                            accepted[x] = false;
+                        }
+                    }
+                }
+                Event::Status(host, bytes) => {
+                    let Some(x) = hosts.find(&host) else { continue };
+                    if x == h || !accepted[x] || !connected[x] {
+                        continue;
+                    }
+                    let Some((alive, plant)) = remote::status_from_bytes(&bytes) else {
+                        continue;
+                    };
+                    // a process not seen yet is not known to be gone: a status sent before
+                    // it started must not make its neighbours drop it at the first tick
+                    let mut say = |r: usize, runs: bool| {
+                        if runs {
+                            seen_alive[r] = true;
+                            relay.set_peer_view(r, VIEW_ALIVE);
+                        } else if seen_alive[r] {
+                            relay.set_peer_view(r, VIEW_GONE);
+                        }
+                    };
+                    for r in 0..=n {
+                        if hosts.agents[r] == x {
+                            say(r, alive.contains(&r));
+                        }
+                    }
+                    if hosts.plant == x {
+                        say(n + 1, plant);
+                    }
+                    relay.set_host_view(x, VIEW_ALIVE);
+                }
+                Event::Liveliness(host, up) => {
+                    let Some(x) = hosts.find(&host) else { continue };
+                    if x == h {
+                        continue;
+                    }
+                    if up && !connected[x] {
+                        tracing::info!("host {host} is connected");
+                    }
+                    if !up && connected[x] {
+                        tracing::warn!("host {host} is lost (its Zenoh session is gone)");
+                        figures.lost[x] += 1;
+                        for r in 0..=n {
+                            if hosts.agents[r] == x {
+                                relay.set_peer_view(r, VIEW_GONE);
+                            }
+                        }
+                        // the plant's host lost is not the plant dead: members wait for the
+                        // link (and give up only past their plant timeout)
+                        if hosts.plant == x {
+                            relay.set_peer_view(n + 1, VIEW_UNKNOWN);
+                        }
+                        relay.set_host_view(x, VIEW_GONE);
+                        // it must say hello again when it comes back
+                        accepted[x] = false;
+                    }
+                    connected[x] = up;
+                }
+            }
+        }
+        let now = Instant::now();
+        if now - woke > SLOW {
+            tracing::warn!(
+                "relaying took {:.1} ms (drain and imports)",
+                (now - woke).as_secs_f64() * 1e3
+            );
+        }
+        if now >= next_status {
+            let local = relay.local_view()?;
+            if now.elapsed() > SLOW {
+                tracing::warn!(
+                    "reading the node list took {:.1} ms",
+                    now.elapsed().as_secs_f64() * 1e3
+                );
+            }
+            had_members |= !local.members.is_empty();
+            had_plant |= local.plant;
+            let _ = hello_pub.put(hello_bytes.clone()).wait();
+            let _ = status_pub
+                .put(remote::status_to_bytes(&local.members, local.plant))
+                .wait();
+            next_status = now + STATUS_EVERY;
+            for (x, hist) in figures.age.iter().enumerate() {
+                if x != h && !hist.is_empty() {
+                    let us = |v: u64| v.min(u64::from(u32::MAX)) as u32;
+                    relay.set_host_age(
+                        x,
+                        [
+                            us(hist.value_at_quantile(0.5)),
+                            us(hist.value_at_quantile(0.99)),
+                            us(hist.max()),
+                        ],
+                    );
+                }
+            }
+            // the run is over for this bridge when this host's processes have left (their
+            // last messages drained above): the plant, on its host, once it sent every
+            // stop (or failed); elsewhere every member, whether the stop came or they gave
+            // up on a plant that never came
+            let done = if plant_here {
+                had_plant && !local.plant
+            } else {
+                had_members && local.members.is_empty()
+            };
+            if done {
+                let since = *over_since.get_or_insert(now);
+                // a grace period for the other hosts' last messages
+                if now.duration_since(since) >= Duration::from_millis(500) {
+                    tracing::info!("the run is over: this host's processes are gone");
+                    break;
+                }
+            }
+        }
+    }
+    let hosts_json: Vec<serde_json::Value> = hosts
+        .hosts
+        .iter()
+        .enumerate()
+        .filter(|(x, _)| *x != h)
+        .map(|(x, o)| {
+            serde_json::json!({
+                "name": o.name,
+                "members": hosts.members_of(x),
+                "remote_age_ms": percentiles(&figures.age[x]),
+                "lost": figures.lost[x],
+                "refused_hello": refused_hello[x],
+            })
+        })
+        .collect();
+    let report = serde_json::json!({
+        "host": cli.host,
+        "sent": figures.sent,
+        "received": figures.received,
+        "refused": figures.refused,
+        "from": hosts_json,
+    });
+    tracing::info!("bridge figures: {report}");
+    if let Some(path) = &cli.report {
+        std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    drop(subscribers);
+    let _ = session.close().wait();
+    Ok(())
+}

@@ -1,0 +1,384 @@
+//! The swarm across hosts: every host a network namespace with its own addresses, its own
+//! `/dev/shm` and its own iceoryx2 records (scripts/netns-hosts.sh, as root), joined by
+//! veth pairs and a Linux bridge, so that the Zenoh bridges are the only path between
+//! hosts. The paper's adaptive case split over three hosts flies the single-host
+//! trajectory byte for byte; a cut link is reported, survived and repaired; a host with a
+//! certificate of another authority is refused. The namespaces are removed even when a
+//! test fails. The tests of this file run one at a time: a real-time swarm must not share
+//! the two cores with another.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::Mutex;
+use std::time::Duration;
+
+use swarm_tests::*;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// The three-host variant of the paper's adaptive case, renamed.
+fn three_hosts(dir: &Path, name: &str, duration: Option<f64>) -> PathBuf {
+    write_graph(dir, &shipped("paper-adaptive-3hosts.toml"), name, duration)
+}
+
+/// Removes the namespaces of a netns-hosts.sh run (named after its pid) if it could not:
+/// a SIGKILLed script runs no trap.
+struct Namespaces(u32);
+
+impl Drop for Namespaces {
+    fn drop(&mut self) {
+        let prefix = format!("fs{}-", self.0);
+        let list = Command::new("ip").args(["netns", "list"]).output();
+        if let Ok(list) = list {
+            for line in String::from_utf8_lossy(&list.stdout).lines() {
+                let ns = line.split_whitespace().next().unwrap_or("");
+                if ns.starts_with(&prefix) {
+                    let _ = Command::new("ip").args(["netns", "del", ns]).status();
+                }
+            }
+        }
+    }
+}
+
+/// Runs `scripts/netns-hosts.sh graph --out out [args]` to its end (at most `limit`).
+fn netns_hosts(graph: &Path, out: &Path, args: &[&str], limit: Duration) -> Output {
+    netns_hosts_with(graph, out, args, limit, |_, _| {})
+}
+
+/// [`netns_hosts`], calling `meanwhile(procs, pid)` once the script runs (its pid names
+/// its namespaces, `fs<pid>-<host>`).
+fn netns_hosts_with(
+    graph: &Path,
+    out: &Path,
+    args: &[&str],
+    limit: Duration,
+    meanwhile: impl FnOnce(&mut Procs, u32),
+) -> Output {
+    assert!(
+        unsafe { libc::geteuid() } == 0,
+        "the multi-host tests build network namespaces and need root (CI runs as root)"
+    );
+    let mut procs = Procs::new(graph);
+    let stdout = out.join("netns.out");
+    let stderr = out.join("netns.err");
+    std::fs::create_dir_all(out).unwrap();
+    let pid = procs.spawn(
+        "netns-hosts",
+        Command::new(root().join("scripts/netns-hosts.sh"))
+            .arg(graph)
+            .arg("--out")
+            .arg(out)
+            .args(args)
+            .env("SWARM_NO_BUILD", "1")
+            .stdout(std::fs::File::create(&stdout).unwrap())
+            .stderr(std::fs::File::create(&stderr).unwrap())
+            .stdin(Stdio::null()),
+    );
+    let _ns = Namespaces(pid);
+    meanwhile(&mut procs, pid);
+    let status = procs.wait("netns-hosts", limit);
+    Output {
+        status,
+        stdout: std::fs::read(&stdout).unwrap_or_default(),
+        stderr: std::fs::read(&stderr).unwrap_or_default(),
+    }
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn report(out: &Path, host: &str) -> serde_json::Value {
+    let p = out.join(host).join(format!("bridge-{host}.json"));
+    serde_json::from_str(
+        &std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+    )
+    .expect("bridge report is JSON")
+}
+
+fn count(v: &serde_json::Value, side: &str, service: &str) -> u64 {
+    v[side][service].as_u64().unwrap_or(0)
+}
+
+#[test]
+fn three_hosts_fly_the_single_host_trajectory_byte_for_byte() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let name = unique_name("mh3");
+    let dir = TempDir::new(&name);
+    let graph = three_hosts(&dir, &name, None);
+    let out = dir.join("hosts");
+    let client_out = dir.join("client.jsonl");
+    let client_err = dir.join("client.err");
+    let mut client_status = None;
+    let run = netns_hosts_with(&graph, &out, &[], Duration::from_secs(600), |procs, pid| {
+        // an outside client, Zenoh's own Python API, in the ground host's namespace
+        let ns = format!("fs{pid}-ground");
+        await_netns(&ns, Duration::from_secs(60));
+        procs.spawn(
+            "client",
+            Command::new("ip")
+                .args(["netns", "exec", &ns])
+                .arg(root().join("target/venv/bin/python"))
+                .arg(root().join("tests/readers/zenoh_neighbours.py"))
+                .args([
+                    "--connect",
+                    "tcp/10.31.0.1:7447",
+                    "--swarm",
+                    &name,
+                    "--parent",
+                    "1",
+                ])
+                .args(["--count", "300", "--timeout", "120"])
+                .stdout(std::fs::File::create(&client_out).unwrap())
+                .stderr(std::fs::File::create(&client_err).unwrap()),
+        );
+        client_status = Some(procs.wait("client", Duration::from_secs(180)));
+    });
+    assert!(
+        run.status.success(),
+        "the three-host run failed:\n{}\n{}",
+        text(&run.stdout),
+        text(&run.stderr)
+    );
+    let client_status = client_status.unwrap();
+    assert!(
+        client_status.success(),
+        "the outside Zenoh client failed: {}",
+        std::fs::read_to_string(&client_err).unwrap_or_default()
+    );
+
+    // the same swarm on one host
+    let single_name = unique_name("mh1");
+    let single = write_graph(&dir, &shipped("paper-adaptive.toml"), &single_name, None);
+    let single_out = dir.join("single");
+    {
+        let mut procs = Procs::new(&single);
+        spawn_swarm(&mut procs, &single, &single_out);
+        for (label, s) in procs.wait_all(Duration::from_secs(300)) {
+            assert!(s.success(), "{label} of the single-host run: {s}");
+        }
+    }
+    let a = std::fs::read(single_out.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(out.join("ground/trajectory.csv")).unwrap();
+    assert!(a.len() > 100_000, "a trajectory of {} bytes", a.len());
+    assert!(
+        a == b,
+        "the three-host trajectory differs from the single-host one"
+    );
+    drop(b);
+
+    let s = summary(&out.join("ground"));
+    assert_eq!(s["complete"], true);
+    assert_eq!(s["faults"].as_array().unwrap().len(), 0, "{}", s["faults"]);
+    let hosts = s["hosts"].as_array().expect("summary.json has hosts");
+    let names: Vec<&str> = hosts.iter().map(|h| h["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["ground", "air1", "air2"]);
+    assert_eq!(hosts[2]["members"], serde_json::json!([3, 4]));
+    assert!(hosts[0]["remote_age_ms"].is_null());
+    for h in &hosts[1..] {
+        let age = &h["remote_age_ms"];
+        let (p50, max) = (age["p50"].as_f64().unwrap(), age["max"].as_f64().unwrap());
+        assert!(p50 > 0.0 && p50 <= max, "{h}");
+    }
+
+    // every message between hosts went through the bridges, and every one arrived: what
+    // one host's bridge sent is what the other's received
+    let ticks = s["ticks"].as_u64().unwrap();
+    let (g, a1, a2) = (
+        report(&out, "ground"),
+        report(&out, "air1"),
+        report(&out, "air2"),
+    );
+    for (i, host) in [(2, &a1), (3, &a2), (4, &a2)] {
+        let st = format!("state/{i}");
+        let cmd = format!("cmd/{i}");
+        assert!(count(&g, "sent", &st) > ticks, "{g}");
+        assert_eq!(count(&g, "sent", &st), count(host, "received", &st), "{st}");
+        // a member's hellos before the link is up, and its heartbeats after the plant's
+        // host has gone, find nobody: every command of every tick did arrive
+        let (sent, got) = (count(host, "sent", &cmd), count(&g, "received", &cmd));
+        assert!(
+            got > ticks && got <= sent,
+            "{cmd}: {sent} sent, {got} received"
+        );
+    }
+    // out/1 goes to air1 (child 2) and air2 (child 4); out/2 from air1 to air2
+    assert_eq!(count(&g, "sent", "out/1"), count(&a1, "received", "out/1"));
+    assert_eq!(count(&g, "sent", "out/1"), count(&a2, "received", "out/1"));
+    assert_eq!(count(&a1, "sent", "out/2"), count(&a2, "received", "out/2"));
+    // edges that stay on a host never cross: 0 -> 1 is ground's own
+    assert_eq!(count(&g, "sent", "out/0"), 0);
+    assert!(g["refused"].as_object().unwrap().is_empty(), "{g}");
+
+    // what the outside client decoded from the README's layout is follower 1's state, as
+    // trajectory.csv has it (its offset is 0, so xbar_1 = x_1)
+    let csv = String::from_utf8(a).unwrap();
+    let rows: std::collections::HashMap<String, Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').nth(1) == Some("1"))
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].to_string(),
+                f[2..6].iter().map(|x| x.parse().unwrap()).collect(),
+            )
+        })
+        .collect();
+    let msgs: Vec<serde_json::Value> = std::fs::read_to_string(&client_out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(msgs.len(), 300);
+    let mut matched = 0;
+    for (m, next) in msgs.iter().zip(msgs.iter().skip(1)) {
+        assert_eq!(
+            (m["sender"].as_u64(), m["layout"].as_u64()),
+            (Some(1), Some(1)),
+            "{m}"
+        );
+        assert_eq!(
+            next["tick"].as_u64().unwrap(),
+            m["tick"].as_u64().unwrap() + 1,
+            "{m} {next}"
+        );
+    }
+    for m in &msgs {
+        let k = m["tick"].as_u64().unwrap();
+        if let Some(x) = rows.get(&format!("{:.3}", k as f64 * 0.001)) {
+            let xbar: Vec<f64> = m["xbar"].as_array().unwrap()[..4]
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(&xbar, x, "tick {k}");
+            matched += 1;
+        }
+    }
+    assert!(
+        matched >= 25,
+        "only {matched} of the client's messages fell on recorded ticks"
+    );
+}
+
+/// Waits until network namespace `ns` exists.
+fn await_netns(ns: &str, limit: Duration) {
+    let deadline = std::time::Instant::now() + limit;
+    loop {
+        let list = Command::new("ip").args(["netns", "list"]).output().unwrap();
+        if String::from_utf8_lossy(&list.stdout)
+            .lines()
+            .any(|l| l.split_whitespace().next() == Some(ns))
+        {
+            return;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no namespace {ns} within {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_cut_link_is_reported_survived_and_repaired() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let name = unique_name("mhcut");
+    let dir = TempDir::new(&name);
+    let graph = three_hosts(&dir, &name, Some(20.0));
+    let out = dir.join("hosts");
+    // air2's cable is pulled 6 s into the run, for 5 s (longer than the bridges' 2 s lease)
+    let run = netns_hosts(
+        &graph,
+        &out,
+        &["--cut", "air2:6:5", "--", "--realtime"],
+        Duration::from_secs(300),
+    );
+    assert!(
+        run.status.success(),
+        "the run with a cut link failed:\n{}\n{}",
+        text(&run.stdout),
+        text(&run.stderr)
+    );
+    let s = summary(&out.join("ground"));
+    assert_eq!(s["complete"], true);
+    let faults = s["faults"].as_array().unwrap();
+    let at = |event: &str, who: &dyn Fn(&serde_json::Value) -> bool| {
+        faults
+            .iter()
+            .find(|f| f["event"] == event && who(f))
+            .and_then(|f| f["t"].as_f64())
+    };
+    let air2 = |f: &serde_json::Value| f["host"] == "air2" && f["agent"].is_null();
+    let lost = at("host_lost", &air2).unwrap_or_else(|| panic!("no host_lost of air2: {faults:?}"));
+    let back = at("host_back", &air2).unwrap_or_else(|| panic!("no host_back of air2: {faults:?}"));
+    assert!(lost < back, "{faults:?}");
+    for agent in [3, 4] {
+        let me = |f: &serde_json::Value| f["agent"] == agent;
+        let dead = at("dead", &me).unwrap_or_else(|| panic!("agent {agent} not dead: {faults:?}"));
+        let rejoined = at("rejoined", &me)
+            .unwrap_or_else(|| panic!("agent {agent} never rejoined: {faults:?}"));
+        assert!(
+            lost <= dead && dead < back && back <= rejoined,
+            "{faults:?}"
+        );
+    }
+    // only air2 was cut: nobody on the other hosts died
+    assert!(
+        !faults
+            .iter()
+            .any(|f| f["event"] == "dead" && [1, 2].contains(&f["agent"].as_i64().unwrap_or(-1))),
+        "{faults:?}"
+    );
+    let hosts = s["hosts"].as_array().unwrap();
+    assert!(hosts[1]["remote_age_ms"]["p50"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn a_host_with_a_certificate_of_another_authority_is_refused() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let name = unique_name("mhtls");
+    let dir = TempDir::new(&name);
+    let text_of = shipped("paper-adaptive-3hosts.toml")
+        .replace("\"tcp/", "\"tls/")
+        .replace("[plant]", "[tls]\ndir = \"certs\"\n\n[plant]");
+    let graph = write_graph(&dir, &text_of, &name, Some(3.0));
+    let certs = |args: &[&str]| {
+        let out = Command::new(root().join("scripts/certs.sh"))
+            .arg(&graph)
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "certs.sh: {}", text(&out.stderr));
+    };
+    certs(&[]);
+    // air2 gets a pair of its own name from an authority of its own
+    let rogue = dir.join("rogue");
+    certs(&["--dir", rogue.to_str().unwrap()]);
+    for f in ["air2.pem", "air2.key"] {
+        std::fs::copy(rogue.join(f), dir.join("certs").join(f)).unwrap();
+    }
+    let out = dir.join("hosts");
+    let run = netns_hosts(
+        &graph,
+        &out,
+        &["--", "--startup-timeout", "6"],
+        Duration::from_secs(300),
+    );
+    assert!(!run.status.success(), "a swarm with a rogue host flew");
+    let plant = std::fs::read_to_string(out.join("ground/plant-sim.out")).unwrap_or_default()
+        + &std::fs::read_to_string(out.join("ground/swarm.err")).unwrap_or_default();
+    assert!(
+        plant.contains("host air2 (agent-3, agent-4)")
+            && plant.contains("not connected to the plant's host: air2 ("),
+        "the plant should name the host that is missing:\n{plant}"
+    );
+    let ground = std::fs::read_to_string(out.join("ground/bridge.log")).unwrap();
+    assert!(ground.contains("host air1 said hello"), "{ground}");
+    assert!(!ground.contains("host air2 is connected"), "{ground}");
+    // nothing of the swarm reached air2's agents: they never had a state
+    let g = report(&out, "ground");
+    let a2 = report(&out, "air2");
+    assert_eq!(count(&a2, "received", "state/3"), 0, "{a2}");
+    assert_eq!(count(&g, "received", "cmd/3"), 0, "{g}");
+}
