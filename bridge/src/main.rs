@@ -204,6 +204,8 @@ struct Figures {
     sent: HashMap<String, u64>,
     received: HashMap<String, u64>,
     refused: HashMap<String, u64>,
+    /// messages that came before their host's hello was accepted, dropped
+    early: HashMap<String, u64>,
     /// by source host: age of its data on arrival here, µs
     age: Vec<hdrhistogram::Histogram<u64>>,
     lost: Vec<u64>,
@@ -357,6 +359,7 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         sent: HashMap::new(),
         received: HashMap::new(),
         refused: HashMap::new(),
+        early: HashMap::new(),
         age: (0..hosts.hosts.len())
             .map(|_| hdrhistogram::Histogram::new(3).expect("3 significant figures"))
             .collect(),
@@ -409,11 +412,10 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
                 Event::Data(idx, bytes, age) => {
                     let from = sources[idx];
                     let service = imports[idx].service();
-                    if !accepted[from] {
-                        *figures.refused.entry(service).or_default() += 1;
-                        continue;
-                    }
-                    if !ready {
+                    if !accepted[from] || !ready {
+                        // before the hellos (start-up, a host back after a loss): not
+                        // refused, only early
+                        *figures.early.entry(service).or_default() += 1;
                         continue;
                     }
                     match relay.import(idx, &bytes)? {
@@ -593,6 +595,7 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         "sent": figures.sent,
         "received": figures.received,
         "refused": figures.refused,
+        "early": figures.early,
         "from": hosts_json,
     });
     tracing::info!("bridge figures: {report}");
