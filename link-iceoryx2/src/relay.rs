@@ -118,6 +118,21 @@ fn sender_is(service: &str, want: u32, got: u32) -> Result<(), Refused> {
     }
 }
 
+/// Every waiting message of a fixed-size channel, as its wire bytes.
+fn drain_fixed<T: crate::payload::Named + std::fmt::Debug>(
+    sub: &Sub<T>,
+    what: &str,
+    mut out: impl FnMut(&[u8]),
+) -> Result<(), LinkError> {
+    while let Some(s) = sub.receive().map_err(|e| LinkError::Transport {
+        what: format!("bridge receiving {what}"),
+        detail: format!("{e:?}"),
+    })? {
+        out(bytemuck::bytes_of(&s.payload().0));
+    }
+    Ok(())
+}
+
 /// A handle that wakes the bridge from another thread (a Zenoh callback).
 #[derive(Clone)]
 pub struct Waker {
@@ -325,21 +340,9 @@ impl IoxRelay {
     pub fn drain(&mut self, mut out: impl FnMut(usize, &[u8])) -> Result<(), LinkError> {
         for (idx, (_, e)) in self.exports.iter().enumerate() {
             match e {
-                Export::State(sub) => {
-                    while let Some(s) = sub.receive().map_err(tx("bridge receiving a state"))? {
-                        out(idx, bytemuck::bytes_of(&s.payload().0));
-                    }
-                }
-                Export::Cmd(sub) => {
-                    while let Some(s) = sub.receive().map_err(tx("bridge receiving a command"))? {
-                        out(idx, bytemuck::bytes_of(&s.payload().0));
-                    }
-                }
-                Export::Out(sub) => {
-                    while let Some(s) = sub.receive().map_err(tx("bridge receiving a neighbour"))? {
-                        out(idx, bytemuck::bytes_of(&s.payload().0));
-                    }
-                }
+                Export::State(sub) => drain_fixed(sub, "a state", |b| out(idx, b))?,
+                Export::Cmd(sub) => drain_fixed(sub, "a command", |b| out(idx, b))?,
+                Export::Out(sub) => drain_fixed(sub, "a neighbour", |b| out(idx, b))?,
                 Export::Epoch(sub) => {
                     while let Some(s) = sub
                         .receive()

@@ -70,7 +70,7 @@ pub struct EpochInfo {
 }
 
 /// A bitmap of agent ids.
-fn bits(ids: &[usize]) -> [u64; ID_WORDS] {
+pub(crate) fn bits(ids: &[usize]) -> [u64; ID_WORDS] {
     let mut b = [0u64; ID_WORDS];
     for &i in ids {
         b[i / 64] |= 1 << (i % 64);
@@ -79,7 +79,7 @@ fn bits(ids: &[usize]) -> [u64; ID_WORDS] {
 }
 
 /// The ids of a bitmap, increasing.
-fn ids(b: &[u64; ID_WORDS]) -> Vec<usize> {
+pub(crate) fn ids(b: &[u64; ID_WORDS]) -> Vec<usize> {
     (0..MAX_AGENTS)
         .filter(|&i| b[i / 64] >> (i % 64) & 1 == 1)
         .collect()

@@ -189,10 +189,7 @@ pub const STATUS_MAGIC: [u8; 4] = *b"FBST";
 
 /// Encodes a host status: which of its members run, and whether the plant does.
 pub fn status_to_bytes(alive: &[usize], plant: bool) -> Vec<u8> {
-    let mut words = [0u64; crate::msg::ID_WORDS];
-    for &i in alive {
-        words[i / 64] |= 1 << (i % 64);
-    }
+    let words = crate::msg::bits(alive);
     let mut b = Vec::with_capacity(8 + 8 * words.len());
     b.extend_from_slice(&STATUS_MAGIC);
     b.extend_from_slice(&BRIDGE_LAYOUT.to_le_bytes());
@@ -213,18 +210,16 @@ pub fn status_from_bytes(b: &[u8]) -> Option<(Vec<usize>, bool)> {
     {
         return None;
     }
-    let mut ids = Vec::new();
-    for w in 0..words {
-        let mut x = [0u8; 8];
-        x.copy_from_slice(&b[8 + 8 * w..16 + 8 * w]);
-        let x = u64::from_le_bytes(x);
-        for bit in 0..64 {
-            if x >> bit & 1 == 1 {
-                ids.push(w * 64 + bit);
-            }
-        }
+    let mut bitmap = [0u64; crate::msg::ID_WORDS];
+    for (w, x) in bitmap.iter_mut().enumerate() {
+        let mut le = [0u8; 8];
+        le.copy_from_slice(&b[8 + 8 * w..16 + 8 * w]);
+        *x = u64::from_le_bytes(le);
     }
-    Some((ids, u16::from_le_bytes([b[6], b[7]]) & 1 == 1))
+    Some((
+        crate::msg::ids(&bitmap),
+        u16::from_le_bytes([b[6], b[7]]) & 1 == 1,
+    ))
 }
 
 /// One relayed channel: a service of the swarm and the way it goes through this host's
