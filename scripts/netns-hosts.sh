@@ -8,25 +8,32 @@
 # the only path. Each host runs
 # scripts/swarm.sh GRAPH --host NAME, as a real machine would. Needs root.
 #
-#   scripts/netns-hosts.sh GRAPH [--out DIR] [--cut HOST:AT:FOR] [-- SWARM.SH OPTIONS]
+#   scripts/netns-hosts.sh GRAPH [--out DIR] [--cut HOST:AT:FOR] [--graph-of HOST=FILE] [-- SWARM.SH OPTIONS]
 #
 # --out DIR: each host's directory is DIR/<host> (the plant's host holds the run);
 #   default runs/<name>-<date>-netns.
 # --cut HOST:AT:FOR: AT seconds after the start, takes HOST's link down (ip link set
 #   down on the bridge's side of its veth) for FOR seconds, then brings it back: a cut
 #   link, for a real-time run.
+# --graph-of HOST=FILE: host HOST runs FILE instead of GRAPH (a host whose copy of the
+#   file differs, as a mistake in a deployment would make it; the other bridges refuse it).
 # Everything it made (namespaces, links, processes) is removed at exit, also on failure.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-usage() { echo "usage: scripts/netns-hosts.sh GRAPH [--out DIR] [--cut HOST:AT:FOR] [-- SWARM.SH OPTIONS]" >&2; exit 2; }
+usage() { echo "usage: scripts/netns-hosts.sh GRAPH [--out DIR] [--cut HOST:AT:FOR] [--graph-of HOST=FILE] [-- SWARM.SH OPTIONS]" >&2; exit 2; }
 graph="" out="" cut="" opts=()
+declare -A graph_of=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
     --cut) [ $# -ge 2 ] || usage; cut=$2; shift ;;
+    --graph-of)
+      [ $# -ge 2 ] && [[ $2 == *=* ]] || usage
+      f=${2#*=}; [ -f "$f" ] || { echo "netns-hosts.sh: --graph-of $2: no such file $f" >&2; exit 2; }
+      graph_of[${2%%=*}]=$(cd "$(dirname "$f")" && pwd)/$(basename "$f"); shift ;;
     --) shift; opts=("$@"); break ;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
     -*) echo "netns-hosts.sh: unknown option $1" >&2; usage ;;
     *) [ -z "$graph" ] || usage; graph=$1 ;;
   esac
@@ -46,6 +53,9 @@ bin="$here/target/release"
 name=$("$bin/topology" name "$graph")
 mapfile -t hosts < <("$bin/topology" hosts "$graph")
 [ "${#hosts[@]}" -gt 0 ] || { echo "netns-hosts.sh: $graph declares no [[host]]: use scripts/swarm.sh" >&2; exit 2; }
+for h in "${!graph_of[@]}"; do
+  grep -q "^$h " < <(printf '%s\n' "${hosts[@]}") || { echo "netns-hosts.sh: --graph-of $h=...: $graph has no host $h (it has ${hosts[*]%% *})" >&2; exit 2; }
+done
 [ -n "$out" ] || out="$here/runs/$name-$(date +%Y%m%d-%H%M%S)-netns"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
@@ -95,7 +105,7 @@ for line in "${hosts[@]}"; do
   mkdir -p "$out/$h"
   SWARM_NO_BUILD=1 ip netns exec "$tag-$h" unshare --mount --propagation private \
     sh -c 'mount -t tmpfs -o mode=1777 tmpfs /dev/shm && mount -t tmpfs -o mode=1777 tmpfs /tmp/iceoryx2 && exec "$@"' sh \
-    "$here/scripts/swarm.sh" "$graph" --host "$h" --out "$out/$h" --no-plots ${opts[@]+"${opts[@]}"} \
+    "$here/scripts/swarm.sh" "${graph_of[$h]:-$graph}" --host "$h" --out "$out/$h" --no-plots ${opts[@]+"${opts[@]}"} \
     > "$out/$h/swarm.out" 2> "$out/$h/swarm.err" &
   pids+=("$!")
   i=$((i + 1))

@@ -27,20 +27,23 @@
 # host, in any order, with the same file): that host's members, the plant if it is the
 # plant's host, and its bridge (swarm-bridge), which relays the edges that cross hosts
 # over Zenoh. The plant's host writes the run directory; the others their logs.
-# --startup-timeout S: how long the plant waits for every member to join (default 30 s).
+# --startup-timeout S: how long the plant waits for every member to join (default 30 s);
+#   the members wait twice as long for the plant's first state (default 60 s), so that
+#   they may start first, on their host or on another.
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] [--view] [--record] GRAPH [--host NAME] [--startup-timeout S] [--out DIR] [--no-plots]" >&2; exit 2; }
 
-in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto pace=() view=0 record=0 host="" startup=()
+in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto pace=() view=0 record=0 host="" startup=() member_startup=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --in-process) in_process=1 ;;
     --realtime) rt=(--realtime) ;;
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
     --host) [ $# -ge 2 ] || usage; host=$2; shift ;;
-    --startup-timeout) [ $# -ge 2 ] || usage; startup=(--startup-timeout "$2"); shift ;;
+    --startup-timeout) [ $# -ge 2 ] || usage; startup=(--startup-timeout "$2")
+      member_startup=(--startup-timeout "$(awk -v s="$2" 'BEGIN { print 2 * s }')"); shift ;;
     --no-plots) plots=0 ;;
     --view) view=1 ;;
     --record) record=1 ;;
@@ -224,9 +227,9 @@ member() {
 member_pids=()
 for id in $members; do
   if [ "$id" = 0 ]; then
-    member leader "$bin/leader" --graph "$graph" --log "$out/leader.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
+    member leader "$bin/leader" --graph "$graph" --log "$out/leader.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} ${member_startup[@]+"${member_startup[@]}"} &
   else
-    member "agent-$id" "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} &
+    member "agent-$id" "$bin/agent" --graph "$graph" --id "$id" --log "$out/agent-$id.log" --cpus "$cpus" ${rt[@]+"${rt[@]}"} ${member_startup[@]+"${member_startup[@]}"} &
   fi
   pids+=("$!")
   member_pids+=("$!")

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use agent::member::FollowerMember;
 use clap::Parser;
-use link_iceoryx2::shell::{member_main, quiet_sigpipe, MemberArgs};
+use link_iceoryx2::shell::{abort_on_panic, member_main, quiet_sigpipe, MemberArgs};
 use wire::member::Controller;
 
 #[derive(Parser)]
@@ -20,6 +20,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    abort_on_panic();
     quiet_sigpipe();
     let cli = Cli::parse();
     let id = cli.id;

@@ -14,7 +14,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use link_iceoryx2::latch::{VIEW_ALIVE, VIEW_GONE, VIEW_UNKNOWN};
 use link_iceoryx2::relay::{IoxRelay, Waker};
-use link_iceoryx2::shell::init_logging;
+use link_iceoryx2::shell::{abort_on_panic, init_logging};
 use topology::{Deployment, Swarm};
 use wire::link::LinkError;
 use wire::remote::{self, Hello, Route, STATUS_EVERY};
@@ -212,6 +212,7 @@ struct Figures {
 }
 
 fn main() -> Result<()> {
+    abort_on_panic();
     // No quiet_sigpipe() here, unlike the other binaries: Zenoh writes to sockets whose
     // peer may have gone (a host that ended or was cut), and the default SIGPIPE would
     // kill the bridge silently instead of letting Zenoh see EPIPE.
@@ -241,7 +242,7 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
     let routes = remote::routes(swarm, hosts, h);
     let plant_here = hosts.plant == h;
     let config = link_iceoryx2::config(name)?;
-    let node = link_iceoryx2::node(&config, "bridge")?;
+    let node = link_iceoryx2::node(&config, link_iceoryx2::BRIDGE_NODE)?;
     let mut relay = IoxRelay::open(
         node,
         config.clone(),

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use leader::member::LeaderMember;
-use link_iceoryx2::shell::{member_main, quiet_sigpipe, MemberArgs};
+use link_iceoryx2::shell::{abort_on_panic, member_main, quiet_sigpipe, MemberArgs};
 use wire::member::Controller;
 
 #[derive(Parser)]
@@ -16,6 +16,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    abort_on_panic();
     quiet_sigpipe();
     let cli = Cli::parse();
     member_main(

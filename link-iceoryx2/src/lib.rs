@@ -34,5 +34,5 @@ pub mod telemetry;
 pub use link::{IoxMember, IoxPlant, WaitMode};
 pub use node::{
     alive_nodes, claim_member, claim_swarm, cleanup_dead_nodes, config, config_toml, node,
-    release_swarm, restrict_to_owner, IoxError, SwarmConfig, SwarmNode, PLANT_NODE,
+    release_swarm, restrict_to_owner, IoxError, SwarmConfig, SwarmNode, BRIDGE_NODE, PLANT_NODE,
 };

@@ -16,7 +16,9 @@ use wire::msg::{
 };
 
 use crate::latch::Latch;
-use crate::node::{alive_nodes, ice, retrying, IoxError, SwarmConfig, SwarmNode, PLANT_NODE};
+use crate::node::{
+    alive_nodes, ice, retrying, IoxError, SwarmConfig, SwarmNode, BRIDGE_NODE, PLANT_NODE,
+};
 use crate::payload::Shm;
 
 pub(crate) type Svc = ipc::Service;
@@ -154,6 +156,8 @@ struct NodeList {
     config: SwarmConfig,
     read_at: Option<Instant>,
     pids: Vec<(String, i32)>,
+    /// when this host's bridge was last looked for, and whether it was gone
+    bridge_checked: Option<(Instant, bool)>,
 }
 
 /// True while process `pid` runs (a zombie, killed but not yet reaped, does not).
@@ -173,7 +177,21 @@ impl NodeList {
             config,
             read_at: None,
             pids: Vec::new(),
+            bridge_checked: None,
         }
+    }
+
+    /// True while this host's bridge does not run (a swarm that spans hosts). Looked up
+    /// at most every [`BRIDGE_CHECK_EVERY`]: a real-time plant asks on every tick.
+    fn bridge_gone(&mut self) -> bool {
+        if let Some((at, gone)) = self.bridge_checked {
+            if at.elapsed() < BRIDGE_CHECK_EVERY {
+                return gone;
+            }
+        }
+        let gone = self.view_named(BRIDGE_NODE) == PeerView::Gone;
+        self.bridge_checked = Some((Instant::now(), gone));
+        gone
     }
 
     fn read(&mut self) -> bool {
@@ -198,6 +216,11 @@ impl NodeList {
             Peer::Plant => PLANT_NODE.to_string(),
             Peer::Member(j) => member_name(j),
         };
+        self.view_named(&name)
+    }
+
+    /// The process of node `name`, by its pid while that runs, else by the node list.
+    fn view_named(&mut self, name: &str) -> PeerView {
         let known = |pids: &[(String, i32)]| pids.iter().find(|(n, _)| *n == name).map(|p| p.1);
         if let Some(pid) = known(&self.pids) {
             if pid_runs(pid) {
@@ -236,7 +259,26 @@ pub(crate) fn remote_receivers(swarm: &Swarm, here: Option<usize>) -> Vec<bool> 
     }
 }
 
-/// A remote peer as this host's bridge sees it.
+/// How often a process looks whether its host's bridge still runs: a bridge's loss is
+/// a host's (seconds of lease), so this is no hurry.
+const BRIDGE_CHECK_EVERY: Duration = Duration::from_millis(20);
+
+/// A remote peer (latch receiver `r`) as this host's bridge last said. What a bridge
+/// said holds only while it runs: once it has gone (killed, crashed) nobody remote can be
+/// reached, so members are gone and the plant unknown, as when the plant's host is lost
+/// (a member waits for it up to its plant timeout). Before any bridge said anything the
+/// view is unknown anyway, so a bridge that starts after this process is no loss.
+fn remote_view(said: PeerView, peer: Peer, bridge_gone: impl FnOnce() -> bool) -> PeerView {
+    if said != PeerView::Unknown && bridge_gone() {
+        return match peer {
+            Peer::Plant => PeerView::Unknown,
+            Peer::Member(_) => PeerView::Gone,
+        };
+    }
+    said
+}
+
+/// A remote peer as this host's bridge last said.
 pub(crate) fn bridge_view(latch: Option<&Latch>, r: usize) -> PeerView {
     match latch.map(|l| l.view(r)) {
         Some(crate::latch::VIEW_ALIVE) => PeerView::Alive,
@@ -564,7 +606,8 @@ impl MemberLink for IoxMember {
     fn peer(&mut self, peer: Peer) -> PeerView {
         let r = receiver(self.n, peer);
         if self.remote[r] {
-            return bridge_view(self.latch.as_ref(), r);
+            let said = bridge_view(self.latch.as_ref(), r);
+            return remote_view(said, peer, || self.nodes.bridge_gone());
         }
         self.nodes.view(peer)
     }
@@ -736,8 +779,11 @@ impl PlantLink for IoxPlant {
             return wire::link::HostView::UNKNOWN;
         }
         let r = crate::latch::host_slot(self.n, h);
+        // what this host's bridge said of a host holds while it runs, as of a member
+        let said = bridge_view(Some(&self.latch), r);
+        let reach = remote_view(said, Peer::Member(0), || self.nodes.bridge_gone());
         wire::link::HostView {
-            reach: bridge_view(Some(&self.latch), r),
+            reach,
             age_us: self.latch.age(r),
         }
     }
@@ -758,8 +804,37 @@ impl PlantLink for IoxPlant {
     fn peer(&mut self, peer: Peer) -> PeerView {
         let r = receiver(self.n, peer);
         if self.remote[r] {
-            return bridge_view(Some(&self.latch), r);
+            let said = bridge_view(Some(&self.latch), r);
+            return remote_view(said, peer, || self.nodes.bridge_gone());
         }
         self.nodes.view(peer)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn what_a_dead_bridge_said_is_stale() {
+        use PeerView::*;
+        let (plant, member) = (Peer::Plant, Peer::Member(3));
+        // while the bridge runs, its word holds
+        for said in [Alive, Gone, Unknown] {
+            assert_eq!(remote_view(said, member, || false), said);
+            assert_eq!(remote_view(said, plant, || false), said);
+        }
+        // once it has gone: nobody remote is reachable; the plant is waited for
+        assert_eq!(remote_view(Alive, member, || true), Gone);
+        assert_eq!(remote_view(Alive, plant, || true), Unknown);
+        assert_eq!(remote_view(Gone, plant, || true), Unknown);
+        // a bridge that never said anything (not started yet) is not looked for
+        let looked = std::cell::Cell::new(false);
+        let gone = || {
+            looked.set(true);
+            true
+        };
+        assert_eq!(remote_view(Unknown, member, gone), Unknown);
+        assert!(!looked.get());
     }
 }

@@ -18,6 +18,11 @@ const EXPIRED_CONNECTIONS: usize = 4;
 /// The plant's node name.
 pub const PLANT_NODE: &str = "plant-sim";
 
+/// The node name of a host's bridge (swarm-bridge): the members and the plant of a swarm
+/// that spans hosts watch it, since what it says of remote processes holds only while it
+/// runs.
+pub const BRIDGE_NODE: &str = "bridge";
+
 /// Why a process could not join or talk to its swarm over iceoryx2.
 #[derive(Debug, Error)]
 pub enum IoxError {

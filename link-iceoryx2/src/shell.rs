@@ -89,6 +89,20 @@ pub fn quiet_sigpipe() {
     }
 }
 
+/// Ends the whole process on a panic in any thread, after the usual message: a swarm
+/// process that lost a thread must die at once, so that its peers see its node gone
+/// (dead-node detection) instead of talking to a process half-way through a tick. This is
+/// `panic = "abort"` for the process binaries, set here rather than in the release
+/// profile so that the test harness, which needs unwinding, shares the release build of
+/// every dependency instead of building them all a second time. Call first in `main`.
+pub fn abort_on_panic() {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        report(info);
+        std::process::abort();
+    }));
+}
+
 /// Runs member `id` of `swarm` over iceoryx2 with the controller `ctl` until the plant says
 /// stop; returns the commands it sent.
 pub fn run_member(

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use link_iceoryx2::placement::{allowed_cpus, pin, place, CpuSpec};
-use link_iceoryx2::shell::{init_logging, quiet_sigpipe};
+use link_iceoryx2::shell::{abort_on_panic, init_logging, quiet_sigpipe};
 use link_iceoryx2::{IoxPlant, WaitMode};
 use topology::{Mode, Swarm};
 
@@ -103,6 +103,7 @@ enum Cmd {
 }
 
 fn main() -> std::process::ExitCode {
+    abort_on_panic();
     quiet_sigpipe();
     match real_main() {
         Ok(()) => std::process::ExitCode::SUCCESS,

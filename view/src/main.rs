@@ -10,7 +10,7 @@ use bag::Bag;
 use clap::Parser;
 use iceoryx2::node::NodeWaitFailure;
 use link_iceoryx2::placement::{allowed_cpus, observer_cpus, pin, place, CpuSpec};
-use link_iceoryx2::shell::{init_logging, quiet_sigpipe};
+use link_iceoryx2::shell::{abort_on_panic, init_logging, quiet_sigpipe};
 use link_iceoryx2::telemetry::TelemetrySubscriber;
 use swarm_view::observe::{self, End, Outcome, Queue, Writers};
 use swarm_view::scene::Scene;
@@ -55,6 +55,7 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
+    abort_on_panic();
     quiet_sigpipe();
     match real_main() {
         Ok(()) => std::process::ExitCode::SUCCESS,

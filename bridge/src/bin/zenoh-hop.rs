@@ -8,6 +8,16 @@
 //!   zenoh-hop ping --connect tcp/10.32.0.2:7447 [--udp 10.32.0.2:7448] --count N
 //!
 //! `ping` prints one JSON object: `{"zenoh": {p50_ns, ...}, "udp": {...}}`.
+//!
+//! `iox-ping`/`iox-pong` are the same ping-pong over plain iceoryx2 services
+//! (`bench/ping`, `bench/pong`, 72-byte payloads, the default iceoryx2 config), for a
+//! tunnel between the two namespaces that nobody here wrote: iceoryx2's own
+//! `iox2 link tunnel zenoh` (scripts/bench-iox2-tunnel.sh). Both ends busy-poll their
+//! subscriber, and after every send they notify the event service `bench/wake`, which the
+//! tunnel is told to wake on (`--listener bench/wake`): the tunnel's best case.
+//!
+//!   zenoh-hop iox-pong
+//!   zenoh-hop iox-ping --count N
 
 use std::net::UdpSocket;
 use std::sync::mpsc;
@@ -48,6 +58,95 @@ enum Cmd {
         #[arg(long, default_value_t = 20_000)]
         count: u64,
     },
+    /// Echo every iceoryx2 ping (bench/ping to bench/pong) until killed.
+    IoxPong,
+    /// Measure over iceoryx2 services that something else carries between hosts.
+    IoxPing {
+        /// round trips measured (after as many for warm-up)
+        #[arg(long, default_value_t = 20_000)]
+        count: u64,
+        /// how long to wait for the first pong (the tunnel's discovery), s
+        #[arg(long, default_value_t = 60)]
+        wait: u64,
+    },
+}
+
+/// The ping-pong's ends over iceoryx2: a publisher on one service, a subscriber on the
+/// other, a notifier that wakes the tunnel.
+struct IoxEnd {
+    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+    publ: iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, [u8; MSG], ()>,
+    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, [u8; MSG], ()>,
+    wake: iceoryx2::port::notifier::Notifier<iceoryx2::service::ipc::Service>,
+}
+
+impl IoxEnd {
+    fn open(send: &str, receive: &str) -> Result<Self> {
+        use iceoryx2::prelude::*;
+        let e = |what: &str| {
+            let what = what.to_string();
+            move |err: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2 {what}: {err:?}")
+        };
+        let node = NodeBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(|x| e("node")(&x))?;
+        let pubsub = |name: &str| {
+            let n = ServiceName::new(name).map_err(|x| e("service name")(&x))?;
+            node.service_builder(&n)
+                .publish_subscribe::<[u8; MSG]>()
+                .open_or_create()
+                .map_err(|x| e(name)(&x))
+        };
+        let publ = pubsub(send)?
+            .publisher_builder()
+            .create()
+            .map_err(|x| e("publisher")(&x))?;
+        let sub = pubsub(receive)?
+            .subscriber_builder()
+            .create()
+            .map_err(|x| e("subscriber")(&x))?;
+        let wake = node
+            .service_builder(&ServiceName::new("bench/wake").map_err(|x| e("service name")(&x))?)
+            .event()
+            .open_or_create()
+            .map_err(|x| e("bench/wake")(&x))?
+            .notifier_builder()
+            .create()
+            .map_err(|x| e("notifier")(&x))?;
+        Ok(Self {
+            _node: node,
+            publ,
+            sub,
+            wake,
+        })
+    }
+
+    fn send(&self, msg: [u8; MSG]) -> Result<()> {
+        self.publ
+            .send_copy(msg)
+            .map_err(|x| anyhow::anyhow!("iceoryx2 send: {x:?}"))?;
+        self.wake
+            .notify()
+            .map_err(|x| anyhow::anyhow!("iceoryx2 notify: {x:?}"))?;
+        Ok(())
+    }
+
+    /// Busy-polls for the next message, at most until `deadline`.
+    fn receive(&self, deadline: Instant) -> Result<Option<[u8; MSG]>> {
+        loop {
+            if let Some(s) = self
+                .sub
+                .receive()
+                .map_err(|x| anyhow::anyhow!("iceoryx2 receive: {x:?}"))?
+            {
+                return Ok(Some(*s.payload()));
+            }
+            if Instant::now() >= deadline {
+                return Ok(None);
+            }
+            std::hint::spin_loop();
+        }
+    }
 }
 
 const MSG: usize = 72;
@@ -178,6 +277,51 @@ fn main() -> Result<()> {
                 out["udp"] = summary(&h);
             }
             println!("{out}");
+            Ok(())
+        }
+        Cmd::IoxPong => {
+            let end = IoxEnd::open("bench/pong", "bench/ping")?;
+            eprintln!("zenoh-hop: iceoryx2 pong on bench/ping");
+            loop {
+                let far = Instant::now() + Duration::from_secs(3600);
+                if let Some(m) = end.receive(far)? {
+                    end.send(m)?;
+                }
+            }
+        }
+        Cmd::IoxPing { count, wait } => {
+            let end = IoxEnd::open("bench/ping", "bench/pong")?;
+            // until the pong answers: the tunnel discovers services by itself
+            let up = Instant::now() + Duration::from_secs(wait);
+            loop {
+                end.send([0u8; MSG])?;
+                if end
+                    .receive(Instant::now() + Duration::from_millis(100))?
+                    .is_some()
+                {
+                    break;
+                }
+                anyhow::ensure!(Instant::now() < up, "no iceoryx2 pong within {wait} s");
+            }
+            // late answers to the warm-up pings
+            while end
+                .receive(Instant::now() + Duration::from_millis(200))?
+                .is_some()
+            {}
+            let mut h = hdrhistogram::Histogram::<u64>::new(3)?;
+            for i in 0..2 * count {
+                let msg = [(i % 251) as u8; MSG];
+                let t0 = Instant::now();
+                end.send(msg)?;
+                let back = end
+                    .receive(t0 + Duration::from_secs(5))?
+                    .context("a pong lost")?;
+                anyhow::ensure!(back == msg, "a pong of another ping came back");
+                if i >= count {
+                    h.record((t0.elapsed().as_nanos() as u64 / 2).max(1))?;
+                }
+            }
+            println!("{}", serde_json::json!({ "iceoryx2": summary(&h) }));
             Ok(())
         }
     }
