@@ -43,10 +43,17 @@ work=$(mktemp -d)
 tag="ft$$"
 pids=()
 cleanup() {
+  # every process in the two namespaces is this script's (the tunnels and the busy-polling
+  # pong run below wrappers whose pids alone would leave them running)
+  for ns in "$tag-a" "$tag-b"; do
+    for p in $(ip netns pids "$ns" 2>/dev/null); do kill -TERM "$p" 2>/dev/null || true; done
+  done
   for p in ${pids[@]+"${pids[@]}"}; do kill -TERM "$p" 2>/dev/null || true; done
   for p in ${pids[@]+"${pids[@]}"}; do wait "$p" 2>/dev/null || true; done
-  ip netns del "$tag-a" 2>/dev/null || true
-  ip netns del "$tag-b" 2>/dev/null || true
+  for ns in "$tag-a" "$tag-b"; do
+    for p in $(ip netns pids "$ns" 2>/dev/null); do kill -KILL "$p" 2>/dev/null || true; done
+    ip netns del "$ns" 2>/dev/null || true
+  done
   rm -rf "$work"
 }
 trap cleanup EXIT

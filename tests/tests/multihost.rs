@@ -346,10 +346,9 @@ fn a_cut_link_is_reported_survived_and_repaired() {
         // the members' commands may come back a status period before the host's status
         assert!(lost <= dead && dead < rejoined, "{faults:?}");
     }
-    // only air2 was cut: ground's agent 1 never dies. Known defect (README, "A lost
-    // host"): once in a while ground and air1 lose each other too, from the moment air2's
-    // session is dropped until its cable is back; then air1 must come back with it and
-    // its agent rejoin
+    // only air2 was cut: ground's agent 1 never dies. Seen once on a CPU-starved machine
+    // (README, "A lost host"): ground and air1 lost each other too until air2's cable was
+    // back; then air1 must come back and its agent rejoin
     assert!(
         !faults
             .iter()
