@@ -286,23 +286,32 @@ fn three_hosts_fly_the_single_host_trajectory_byte_for_byte() {
     );
 }
 
-/// Waits until network namespace `ns` exists.
-fn await_netns(ns: &str, limit: Duration) {
+/// Polls `check` every 20 ms until it gives a value, at most `limit` (then fails, saying
+/// what was awaited and, from `check`'s last look, what there was instead).
+fn await_until<T>(what: &str, limit: Duration, mut check: impl FnMut() -> Result<T, String>) -> T {
     let deadline = std::time::Instant::now() + limit;
     loop {
-        let list = Command::new("ip").args(["netns", "list"]).output().unwrap();
-        if String::from_utf8_lossy(&list.stdout)
-            .lines()
-            .any(|l| l.split_whitespace().next() == Some(ns))
-        {
-            return;
+        match check() {
+            Ok(v) => return v,
+            Err(seen) => assert!(
+                std::time::Instant::now() < deadline,
+                "no {what} within {limit:?}{seen}"
+            ),
         }
-        assert!(
-            std::time::Instant::now() < deadline,
-            "no namespace {ns} within {limit:?}"
-        );
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// Waits until network namespace `ns` exists.
+fn await_netns(ns: &str, limit: Duration) {
+    await_until(&format!("namespace {ns}"), limit, || {
+        let list = Command::new("ip").args(["netns", "list"]).output().unwrap();
+        String::from_utf8_lossy(&list.stdout)
+            .lines()
+            .any(|l| l.split_whitespace().next() == Some(ns))
+            .then_some(())
+            .ok_or_else(String::new)
+    })
 }
 
 #[test]
@@ -501,19 +510,14 @@ fn lockstep_over_tls_flies_the_single_host_trajectory() {
 
 /// Waits until `path` contains `what`, at most `limit`; returns the file's text.
 fn await_text(path: &Path, what: &str, limit: Duration) -> String {
-    let deadline = std::time::Instant::now() + limit;
-    loop {
+    await_until(&format!("{what:?} in {}", path.display()), limit, || {
         let t = std::fs::read_to_string(path).unwrap_or_default();
         if t.contains(what) {
-            return t;
+            Ok(t)
+        } else {
+            Err(format!(":\n{t}"))
         }
-        assert!(
-            std::time::Instant::now() < deadline,
-            "no {what:?} in {} within {limit:?}:\n{t}",
-            path.display()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    })
 }
 
 #[test]
