@@ -68,8 +68,18 @@ fn host_in(key: &str, swarm: &str) -> Option<String> {
     Some(rest.split('/').next()?.to_string())
 }
 
+/// The endpoints host `h` connects to: those of the hosts declared before it in the graph
+/// file (the others connect to it), so that each pair of hosts has one link.
+fn dialled(hosts: &Deployment, h: usize) -> Vec<&String> {
+    hosts.hosts[..h]
+        .iter()
+        .flat_map(|o| o.endpoints.iter())
+        .collect()
+}
+
 /// This host's Zenoh configuration: a peer that listens on its own endpoints and
-/// connects to every other host's, with no scouting (the graph file says who is where),
+/// connects to those of the hosts declared before it, with no scouting (the graph file
+/// says who is where),
 /// a short lease (a cut link is noticed within about 2 s; shorter, and a host starved of
 /// CPU for a moment is taken for lost), and TLS with mutual authentication when the file
 /// has `[tls]`.
@@ -86,14 +96,16 @@ fn zenoh_config(hosts: &Deployment, h: usize) -> Result<zenoh::Config> {
         "listen/endpoints",
         serde_json::json!(hosts.hosts[h].endpoints),
     )?;
-    let others: Vec<&String> = hosts
-        .hosts
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| *i != h)
-        .flat_map(|(_, o)| o.endpoints.iter())
-        .collect();
-    set(&mut c, "connect/endpoints", serde_json::json!(others))?;
+    // One side opens each pair's connection: the host declared later. When both dialled
+    // each other, every pair had two TCP links in one Zenoh transport, and after a cut
+    // link came back the old and the new links were torn down and opened in a race that
+    // sometimes left a host receiving a peer's data but never its declarations (liveliness,
+    // hello) again (seen in 2 of 3 cut-link runs on 2026-12-17).
+    set(
+        &mut c,
+        "connect/endpoints",
+        serde_json::json!(dialled(hosts, h)),
+    )?;
     // keep trying: hosts start in any order, and a cut link must come back by itself
     set(&mut c, "connect/timeout_ms", serde_json::json!(-1))?;
     set(&mut c, "connect/exit_on_failure", false.into())?;
@@ -350,6 +362,8 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
     let mut refused_hello: Vec<Option<String>> = vec![None; hosts.hosts.len()];
     // per remote process (members 0..=n, the plant n + 1): seen running in a status
     let mut seen_alive = vec![false; n + 2];
+    // per remote process: its host's last status said it, once seen running, no longer runs
+    let mut said_gone = vec![false; n + 2];
     accepted[h] = true;
     connected[h] = true;
     let sources: Vec<usize> = imports
@@ -396,12 +410,24 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         // here it is dropped knowingly, and the plant's start-up barrier, which counts
         // only the hellos that got through, starts tick 0 with every route in place.
         ready = ready || accepted.iter().all(|a| *a);
-        relay.drain(|idx, bytes| {
+        relay.drain(|idx, bytes, signal| {
             if !ready {
                 return;
             }
             *figures.sent.entry(export_names[idx].clone()).or_default() += 1;
-            if let Err(e) = publishers[idx].put(bytes.to_vec()).wait() {
+            let put = if signal && realtime {
+                // a real-time publisher drops to a congested link, but a stop (or another
+                // signal) is sent once: dropped, a remote member would wait for it until
+                // its plant timeout. It waits, as in lockstep (at most a lease).
+                session
+                    .put(key(&export_names[idx]), bytes.to_vec())
+                    .congestion_control(CongestionControl::Block)
+                    .express(true)
+                    .wait()
+            } else {
+                publishers[idx].put(bytes.to_vec()).wait()
+            };
+            if let Err(e) = put {
                 failed.get_or_insert(anyhow::anyhow!("publishing {}: {e}", export_names[idx]));
             }
         })?;
@@ -482,6 +508,7 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
                         } else if seen_alive[r] {
                             relay.set_peer_view(r, VIEW_GONE);
                         }
+                        said_gone[r] = seen_alive[r] && !runs;
                     };
                     for r in 0..=n {
                         if hosts.agents[r] == x {
@@ -510,8 +537,11 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
                             }
                         }
                         // the plant's host lost is not the plant dead: members wait for the
-                        // link (and give up only past their plant timeout)
-                        if hosts.plant == x {
+                        // link (and give up only past their plant timeout). But a plant
+                        // that its host said had ended stays gone: at the end of a run the
+                        // plant's bridge leaves half a second after the plant, and a member
+                        // whose stop was lost must not wait 10 s for a plant that is over.
+                        if hosts.plant == x && !said_gone[n + 1] {
                             relay.set_peer_view(n + 1, VIEW_UNKNOWN);
                         }
                         relay.set_host_view(x, VIEW_GONE);

@@ -118,17 +118,20 @@ fn sender_is(service: &str, want: u32, got: u32) -> Result<(), Refused> {
     }
 }
 
-/// Every waiting message of a fixed-size channel, as its wire bytes.
+/// Every waiting message of a fixed-size channel, as its wire bytes and whether it is a
+/// signal (its `flags`).
 fn drain_fixed<T: crate::payload::Named + std::fmt::Debug>(
     sub: &Sub<T>,
     what: &str,
-    mut out: impl FnMut(&[u8]),
+    flags: impl Fn(&T) -> u16,
+    mut out: impl FnMut(&[u8], bool),
 ) -> Result<(), LinkError> {
     while let Some(s) = sub.receive().map_err(|e| LinkError::Transport {
         what: format!("bridge receiving {what}"),
         detail: format!("{e:?}"),
     })? {
-        out(bytemuck::bytes_of(&s.payload().0));
+        let msg = &s.payload().0;
+        out(bytemuck::bytes_of(msg), is_signal(flags(msg)));
     }
     Ok(())
 }
@@ -335,20 +338,24 @@ impl IoxRelay {
         Ok(())
     }
 
-    /// Every message waiting to leave the host, as `(export index, bytes)`, oldest first
-    /// per channel.
-    pub fn drain(&mut self, mut out: impl FnMut(usize, &[u8])) -> Result<(), LinkError> {
+    /// Every message waiting to leave the host, as `(export index, bytes, signal)`, oldest
+    /// first per channel. `signal` marks the messages sent once that a run cannot do
+    /// without (hellos, heartbeats, stops, reports, leader epochs): a real-time bridge may
+    /// drop a state or a neighbour message to a congested link (the next one replaces it)
+    /// but must deliver these.
+    pub fn drain(&mut self, mut out: impl FnMut(usize, &[u8], bool)) -> Result<(), LinkError> {
         for (idx, (_, e)) in self.exports.iter().enumerate() {
+            let mut out = |b: &[u8], signal: bool| out(idx, b, signal);
             match e {
-                Export::State(sub) => drain_fixed(sub, "a state", |b| out(idx, b))?,
-                Export::Cmd(sub) => drain_fixed(sub, "a command", |b| out(idx, b))?,
-                Export::Out(sub) => drain_fixed(sub, "a neighbour", |b| out(idx, b))?,
+                Export::State(sub) => drain_fixed(sub, "a state", |m| m.flags, out)?,
+                Export::Cmd(sub) => drain_fixed(sub, "a command", |m| m.flags, out)?,
+                Export::Out(sub) => drain_fixed(sub, "a neighbour", |m| m.flags, out)?,
                 Export::Epoch(sub) => {
                     while let Some(s) = sub
                         .receive()
                         .map_err(tx("bridge receiving a leader epoch"))?
                     {
-                        out(idx, s.payload());
+                        out(s.payload(), true);
                     }
                 }
             }

@@ -315,7 +315,6 @@ fn await_netns(ns: &str, limit: Duration) {
 }
 
 #[test]
-#[ignore = "flaky, #13 open: after the cut air2's bridge may never hear ground again (2 of 3 runs on 2026-12-17); run with --ignored"]
 fn a_cut_link_is_reported_survived_and_repaired() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let name = unique_name("mhcut");
@@ -356,33 +355,20 @@ fn a_cut_link_is_reported_survived_and_repaired() {
         // the members' commands may come back a status period before the host's status
         assert!(lost <= dead && dead < rejoined, "{faults:?}");
     }
-    // only air2 was cut: ground's agent 1 never dies. Seen twice (README, "A lost
-    // host"): ground and air1 lost each other too, one lease after air2; then air1 must
-    // come back and its agent rejoin
+    // only air2 was cut: ground and air1 never lose each other, and their agents never
+    // die (when every pair of bridges dialled each other, they did, one lease after air2)
     assert!(
         !faults
             .iter()
-            .any(|f| f["event"] == "dead" && f["agent"].as_i64() == Some(1)),
+            .any(|f| f["event"] == "host_lost" && f["host"] != "air2"),
         "{faults:?}"
     );
-    let air1 = |f: &serde_json::Value| f["host"] == "air1" && f["agent"].is_null();
-    if let Some(lost1) = at("host_lost", &air1) {
-        let back1 = at("host_back", &air1)
-            .unwrap_or_else(|| panic!("air1 lost and never back: {faults:?}"));
-        assert!(lost1 > lost && lost1 < back1, "{faults:?}");
-        let me = |f: &serde_json::Value| f["agent"] == 2;
-        assert!(
-            at("rejoined", &me).is_some(),
-            "agent 2 never rejoined: {faults:?}"
-        );
-    } else {
-        assert!(
-            !faults
-                .iter()
-                .any(|f| f["event"] == "dead" && f["agent"].as_i64() == Some(2)),
-            "{faults:?}"
-        );
-    }
+    assert!(
+        !faults
+            .iter()
+            .any(|f| f["event"] == "dead" && matches!(f["agent"].as_i64(), Some(1 | 2))),
+        "{faults:?}"
+    );
     let hosts = s["hosts"].as_array().unwrap();
     assert!(hosts[1]["remote_age_ms"]["p50"].as_f64().unwrap() > 0.0);
 }
