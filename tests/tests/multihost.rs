@@ -356,7 +356,8 @@ fn a_cut_link_is_reported_survived_and_repaired() {
         assert!(lost <= dead && dead < rejoined, "{faults:?}");
     }
     // only air2 was cut: ground and air1 never lose each other, and their agents never
-    // die (when every pair of bridges dialled each other, they did, one lease after air2)
+    // die (they did, one lease after air2, while both sides of a pair dialled and Zenoh's
+    // TCP link lingered on close: README, "A lost host")
     assert!(
         !faults
             .iter()
