@@ -1,5 +1,5 @@
 //! The link delay of `[disturbance] link_delay`: a follower at tick k uses each parent's
-//! message of tick `max(k - d, 0)` (SPEC.md "Beyond the paper"). Pure bookkeeping over the
+//! message of tick `max(k - d, 0)` (docs/spec.md "Beyond the paper"). Pure bookkeeping over the
 //! messages the protocol hands the follower, so that the in-process reference and every
 //! link delay the same way.
 

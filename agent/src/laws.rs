@@ -2,16 +2,16 @@
 //!
 //! `D` is the number of inputs (the spatial dimension), `N` the state dimension (`2 D` for a
 //! double integrator, `D` for a single integrator). Nothing here does IO or keeps state;
-//! [`crate::Follower`] strings these together in the order of SPEC.md "Discrete time".
+//! [`crate::Follower`] strings these together in the order of docs/spec.md "Discrete time".
 //! The dynamics every process shares (saturation, the formation frame `xbar`, the
 //! zero-order-hold step) are `topology::math::dynamics`, where the plant takes them too.
 
 use nalgebra::{SMatrix, SVector};
 use topology::OddRatio;
 
-/// Below this norm `B^T P zeta_i` counts as zero in `f_i` / `g_i` (SPEC.md): `B^T P` has
-/// fewer rows than columns, so "zeta_i != 0" alone would switch on the full `gamma_i f_i`
-/// term on rounding noise of an exact consensus.
+/// Below this norm `B^T P zeta_i` counts as zero in `f_i` / `g_i` (docs/spec.md "The static
+/// protocol (undirected followers)"): `B^T P` has fewer rows than columns, so "zeta_i != 0"
+/// alone would switch on the full `gamma_i f_i` term on rounding noise of an exact consensus.
 pub const F_ZERO_THRESHOLD: f64 = 1e-12;
 
 /// The real odd-ratio power `pow_rho(s) = sign(s) |s|^rho` of eq. 4. With rho a ratio of
@@ -67,7 +67,7 @@ pub fn unit_or_zero<const D: usize>(w: &SVector<f64, D>) -> SVector<f64, D> {
 
 /// The switching vector `f_i` of eq. 6 (`g_i` of eq. 17) as flown: the paper's
 /// [`unit_or_zero`] when `delta = 0`, else `w / max(|w|, delta)` (`[laws] boundary_layer`,
-/// SPEC.md "Beyond the paper"): continuous, and the linear `w / delta` inside the layer,
+/// docs/spec.md "Beyond the paper"): continuous, and the linear `w / delta` inside the layer,
 /// which trades a steady error of the order of delta for no chatter when sampled.
 pub fn switching<const D: usize>(w: &SVector<f64, D>, delta: f64) -> SVector<f64, D> {
     if delta > 0.0 {

@@ -51,7 +51,7 @@ pub struct Follower<const D: usize, const N: usize> {
     rho: OddRatio,
     gamma_hat: f64,
     alpha: f64,
-    // rates of tick k, applied by `advance` (step 4 of SPEC.md "Discrete time")
+    // rates of tick k, applied by `advance` (step 4 of docs/spec.md "Discrete time")
     gamma_rate: f64,
     alpha_rate: f64,
     /// boundary layer and control period (`[laws]`)
@@ -164,7 +164,7 @@ impl<const D: usize, const N: usize> Follower<D, N> {
 
     /// Whether tick `k` is one at which this follower computes a new command: the first
     /// tick of a control period it has not computed in yet. From tick 0 in lockstep that
-    /// is `k mod M = 0` (SPEC.md "Beyond the paper"); a real-time member that missed that
+    /// is `k mod M = 0` (docs/spec.md "Beyond the paper"); a real-time member that missed that
     /// tick computes at the next one it gets.
     pub fn computes_at(&self, k: u64) -> bool {
         self.valid_until.is_none_or(|v| k >= v)

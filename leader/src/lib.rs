@@ -1,5 +1,5 @@
 //! The leader's input `u_0(t)`: the profiles of the graph file, evaluated at `t_k` and
-//! saturated at gamma (SPEC.md "Discrete time"), and the leader on the wire protocol
+//! saturated at gamma (docs/spec.md "Discrete time"), and the leader on the wire protocol
 //! ([`member::LeaderMember`]). The leader is autonomous: its input depends only on time
 //! and its own state, never on the followers.
 
@@ -59,7 +59,8 @@ fn vec_of<const D: usize>(v: &[f64]) -> SVector<f64, D> {
 }
 
 /// Scales `u` into the Euclidean ball of radius `r`: the proofs need `|u_0|_2 <= gamma`,
-/// which elementwise saturation alone does not give (SPEC.md).
+/// which elementwise saturation alone does not give (docs/spec.md "A gap in the paper's
+/// proofs").
 fn into_ball<const D: usize>(u: SVector<f64, D>, r: f64) -> SVector<f64, D> {
     let n = u.norm();
     if n > r {

@@ -1,5 +1,5 @@
 //! The single-process reference run: the same laws, plant and order of evaluation as the
-//! swarm of processes (SPEC.md "Discrete time"), with no IPC. Every other mode is checked
+//! swarm of processes (docs/spec.md "Discrete time"), with no IPC. Every other mode is checked
 //! and benchmarked against it.
 
 use std::path::Path;
@@ -68,7 +68,7 @@ pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<
     let mut delayed: Vec<Neighbour<N>> = Vec::with_capacity(n + 1);
     let dist = swarm.disturbance;
     let mut lines: Vec<DelayLine<N>> = (0..=n).map(|_| DelayLine::new(dist.link_delay)).collect();
-    // what each agent measures of its own state this tick (SPEC.md "Beyond the paper")
+    // what each agent measures of its own state this tick (docs/spec.md "Beyond the paper")
     let mut seen = plant.x.clone();
     let ticks = swarm.ticks();
     let start = Instant::now();

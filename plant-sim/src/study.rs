@@ -1,6 +1,6 @@
 //! The study of docs/beyond-the-paper.md: the paper's two simulation cases flown in
 //! process under the settings beyond the paper's ideal law (`[laws]`, `[disturbance]`,
-//! SPEC.md "Beyond the paper"), one sweep per question, with the tables and figures the
+//! docs/spec.md "Beyond the paper"), one sweep per question, with the tables and figures the
 //! document shows. `scripts/study.sh` runs it; every number in the document comes from here.
 
 use std::fmt::Write as _;

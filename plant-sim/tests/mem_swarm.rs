@@ -12,7 +12,7 @@ use topology::{Mode, Swarm};
 use wire::mem::Hub;
 use wire::member::{Controller, Member, MemberOptions};
 
-/// Every setting beyond the paper on at once (SPEC.md "Beyond the paper").
+/// Every setting beyond the paper on at once (docs/spec.md "Beyond the paper").
 const BEYOND: &str = "\n[laws]\nboundary_layer = 0.05\ncontrol_period = 0.005\n[disturbance]\nlink_delay = 7\nposition_noise = 0.01\nseed = 3\n";
 
 fn shipped(name: &str, duration: f64) -> Swarm {

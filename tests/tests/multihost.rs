@@ -235,8 +235,9 @@ fn three_hosts_fly_the_single_host_trajectory_byte_for_byte() {
     assert_eq!(count(&g, "sent", "out/0"), 0);
     assert!(g["refused"].as_object().unwrap().is_empty(), "{g}");
 
-    // what the outside client decoded from the README's layout is follower 1's state, as
-    // trajectory.csv has it (its offset is 0, so xbar_1 = x_1)
+    // what the outside client decoded from the layout of docs/multi-host.md "The wire
+    // contract" is follower 1's state, as trajectory.csv has it (its offset is 0, so
+    // xbar_1 = x_1)
     let csv = String::from_utf8(a).unwrap();
     let rows: std::collections::HashMap<String, Vec<f64>> = csv
         .lines()
@@ -357,7 +358,7 @@ fn a_cut_link_is_reported_survived_and_repaired() {
     }
     // only air2 was cut: ground and air1 never lose each other, and their agents never
     // die (they did, one lease after air2, while both sides of a pair dialled and Zenoh's
-    // TCP link lingered on close: README, "A lost host")
+    // TCP link lingered on close: docs/multi-host.md "A lost host")
     assert!(
         !faults
             .iter()

@@ -16,7 +16,7 @@ fn script(args: &[&std::ffi::OsStr]) -> Command {
 
 #[test]
 fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
-    // the last case with every setting beyond the paper on (SPEC.md "Beyond the paper")
+    // the last case with every setting beyond the paper on (docs/spec.md "Beyond the paper")
     let beyond = "\n[laws]\nboundary_layer = 0.001\ncontrol_period = 0.005\n[disturbance]\nlink_delay = 7\nposition_noise = 0.002\nseed = 11\n";
     for (g, extra) in [
         ("paper-static.toml", ""),

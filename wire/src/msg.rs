@@ -1,7 +1,7 @@
 //! The messages of the swarm, as they travel on every link: fixed-size `#[repr(C)]`
 //! payloads of plain numbers (no pointer, no padding), so that shared memory carries them
 //! zero-copy and a bridge between hosts sends their bytes as they are. The byte layout is
-//! a public contract (README "The wire contract"): little-endian, fields in the order
+//! a public contract (docs/multi-host.md "The wire contract"): little-endian, fields in the order
 //! below, and every payload carries [`LAYOUT`] so that a receiver built from another
 //! version of this file refuses it instead of misreading it.
 //!

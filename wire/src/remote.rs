@@ -4,7 +4,7 @@
 //!
 //! Every payload is the very bytes the host's shared memory carries ([`crate::msg`],
 //! little-endian `#[repr(C)]`, each with its `layout` field), so an outside Zenoh client
-//! reads a running swarm from README "Across hosts" alone.
+//! reads a running swarm from docs/multi-host.md "The wire contract" alone.
 
 use topology::{Deployment, Swarm};
 

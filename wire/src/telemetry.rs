@@ -8,11 +8,11 @@
 //! force (the edges of the graph epoch) and the newest [`RECENT_EVENTS`] events, which an
 //! observer de-duplicates by their `seq`.
 //!
-//! The byte layout is a public contract (README "Telemetry"): little-endian, a
-//! [`FrameHeader`], then `n + 1` [`AgentRecord`]s (index = agent id, 0 = the leader), then
-//! `events` [`EventRecord`]s, oldest first, with no padding anywhere. The header starts
-//! with [`MAGIC`] and [`TELEMETRY_LAYOUT`], so that a reader of another build refuses a
-//! frame by name instead of misreading it.
+//! The byte layout is a public contract (docs/recording.md "The telemetry stream"):
+//! little-endian, a [`FrameHeader`], then `n + 1` [`AgentRecord`]s (index = agent id,
+//! 0 = the leader), then `events` [`EventRecord`]s, oldest first, with no padding
+//! anywhere. The header starts with [`MAGIC`] and [`TELEMETRY_LAYOUT`], so that a reader
+//! of another build refuses a frame by name instead of misreading it.
 
 use bytemuck::{Pod, Zeroable};
 use thiserror::Error;
@@ -436,7 +436,7 @@ mod tests {
 
     #[test]
     fn sizes_are_the_documented_ones() {
-        // README "Telemetry": 72 + 184 (n + 1) + 128 events bytes
+        // docs/recording.md "The telemetry stream": 72 + 184 (n + 1) + 128 events bytes
         assert_eq!((HEADER, AGENT, EVENT), (72, 184, 128));
         assert_eq!(frame_len(4, 1), 72 + 5 * 184 + 128);
     }

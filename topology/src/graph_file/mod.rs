@@ -398,7 +398,7 @@ impl RealtimePolicy {
     }
 }
 
-/// The `[laws]` section: where the flown law departs from the paper's ideal one (SPEC.md
+/// The `[laws]` section: where the flown law departs from the paper's ideal one (docs/spec.md
 /// "Beyond the paper"). The defaults are the paper's law at the plant's period.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Laws {
@@ -422,7 +422,7 @@ impl Laws {
         }
     }
 
-    /// Whether a follower computes at tick `k` (SPEC.md: `k mod M = 0`).
+    /// Whether a follower computes at tick `k` (docs/spec.md "Beyond the paper": `k mod M = 0`).
     pub fn computes_at(&self, k: u64) -> bool {
         k.is_multiple_of(self.control_ticks)
     }
@@ -677,12 +677,12 @@ fn toml_hint(msg: &str, line: &str) -> String {
             "followers" => "write [[follower]] (one table per follower); [followers] with one pair of brackets holds what they share (input_bound)".to_string(),
             "follower" if table.starts_with("[[") => "an earlier [follower] (one pair of brackets) clashes with it: write [[follower]] for every follower".to_string(),
             "follower" => "write [[follower]], with two pairs of brackets: one table per follower".to_string(),
-            _ => format!("{table} repeats a table of that name given above: merge them, or write [{name}] or [[{name}]] as the file reference in README.md has it"),
+            _ => format!("{table} repeats a table of that name given above: merge them, or write [{name}] or [[{name}]] as the file reference docs/graph-file.md has it"),
         };
         format!("{msg} {table}: {fix}")
     } else if msg.starts_with("unknown field") {
         format!(
-            "{msg}; remove it or correct its spelling (the graph file reference is in README.md)"
+            "{msg}; remove it or correct its spelling (the graph file reference is docs/graph-file.md)"
         )
     } else if msg.starts_with("missing field") {
         format!("{msg}; add it (see graphs/paper-static.toml for a complete example)")

@@ -58,8 +58,8 @@ pub fn xbar<const D: usize, const N: usize>(
 }
 
 /// A state `tau` seconds on with zero input: what a follower assumes of a leader it lost
-/// (SPEC.md is silent on faults; README "When processes crash"). For the double integrator
-/// (`N = 2 D`) the position moves on at the last velocity, `p + tau v`; a single
+/// (the paper is silent on faults; docs/faults.md "When processes crash"). For the double
+/// integrator (`N = 2 D`) the position moves on at the last velocity, `p + tau v`; a single
 /// integrator stays put. The plant integrates a dead leader with exactly this input, so
 /// the prediction is exact and the formation holds about the real leader.
 pub fn coast<const D: usize, const N: usize>(x: &SVector<f64, N>, tau: f64) -> SVector<f64, N> {

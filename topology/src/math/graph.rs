@@ -1,4 +1,5 @@
-//! Graph algebra of the communication graph (section 2 of the paper, SPEC.md "Graph").
+//! Graph algebra of the communication graph (section 2 of the paper, docs/spec.md
+//! "The communication graph").
 //!
 //! Agents are `0..=N`, agent 0 the leader. `a_ij = 1` when follower `i` receives agent
 //! `j` (edge `j -> i`). Everything here is a plain function of the edge list so that the

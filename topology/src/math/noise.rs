@@ -1,7 +1,7 @@
-//! Measurement noise on an agent's own position (`[disturbance] position_noise`, SPEC.md
-//! "Beyond the paper"). The draw is a pure function of (seed, agent, tick): every mode
-//! evaluates it at its own moment, in its own process, and still gets the same numbers,
-//! so that in-process and lockstep stay byte-identical with noise on.
+//! Measurement noise on an agent's own position (`[disturbance] position_noise`,
+//! docs/spec.md "Beyond the paper"). The draw is a pure function of (seed, agent, tick):
+//! every mode evaluates it at its own moment, in its own process, and still gets the same
+//! numbers, so that in-process and lockstep stay byte-identical with noise on.
 
 use nalgebra::SVector;
 use rand::RngCore;

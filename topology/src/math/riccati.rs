@@ -258,8 +258,8 @@ pub fn single_integrator(d: usize) -> (DMatrix<f64>, DMatrix<f64>) {
     (DMatrix::zeros(d, d), DMatrix::identity(d, d))
 }
 
-/// Closed form of `P(eps)` for one axis of a double integrator (SPEC.md), as
-/// `(p11, p12, p22)`: the independent check of the general solver.
+/// Closed form of `P(eps)` for one axis of a double integrator (docs/spec.md "The low-gain
+/// Riccati equation"), as `(p11, p12, p22)`: the independent check of the general solver.
 pub fn double_integrator_closed_form(eps: f64) -> (f64, f64, f64) {
     let p12 = eps.sqrt();
     let p22 = (eps + 2.0 * eps.sqrt()).sqrt();

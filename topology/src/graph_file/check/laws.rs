@@ -1,5 +1,5 @@
-//! `[laws]` and `[disturbance]`: the settings beyond the paper's ideal law (SPEC.md
-//! "Beyond the paper: optional settings"). Every default is the paper's law, so a file
+//! `[laws]` and `[disturbance]`: the settings beyond the paper's ideal law (docs/spec.md
+//! "Beyond the paper"). Every default is the paper's law, so a file
 //! without these tables flies exactly as before.
 
 use super::super::raw::{RawDisturbance, RawLaws};

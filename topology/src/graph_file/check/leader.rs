@@ -1,5 +1,6 @@
 //! `[leader]` and `[followers]`: the input bounds (Assumption 2), the leader's initial state
-//! and its input profile (checked against the Euclidean gamma ball of the proofs, SPEC.md).
+//! and its input profile (checked against the Euclidean gamma ball of the proofs,
+//! docs/spec.md "A gap in the paper's proofs").
 
 use std::ops::Range;
 use std::path::Path;
@@ -101,7 +102,7 @@ impl Validator<'_> {
     ) -> LeaderInput {
         let span = raw.span();
         let ball_warning = format!(
-            "can leave the Euclidean ball of radius gamma = {gamma}; the proofs need |sat(u_0)|_2 <= gamma (SPEC.md, 'A gap in the paper's proofs') and the formation may lag"
+            "can leave the Euclidean ball of radius gamma = {gamma}; the proofs need |sat(u_0)|_2 <= gamma (docs/spec.md \"A gap in the paper's proofs\") and the formation may lag"
         );
         match raw.get_ref() {
             RawInput::Zero {} => LeaderInput::Zero,
