@@ -1,6 +1,7 @@
 //! The repository stands on its own: every relative Markdown link and image resolves to a
 //! tracked file (and its `#anchor` to a heading of it), every citation of a section in the
-//! convention `path.md "Heading"` names a tracked file and one of its headings, and
+//! convention `docs/spec.md "Discrete time"` (the page's path from the root, then the
+//! heading in double quotes) names a tracked page and one of its headings, and
 //! nothing points outside the repository at the math contract's old home. A clone has
 //! only what git tracks, so that is what the links must land on.
 //!
@@ -286,7 +287,7 @@ fn md_links(md: &str) -> Vec<(usize, String)> {
     out
 }
 
-/// A citation `path.md "Heading"` (or `path.md, "Heading"`) in some text.
+/// A citation such as `docs/spec.md "Discrete time"` (or with a comma after the path).
 #[derive(Debug, Clone, PartialEq)]
 struct Citation {
     line: usize,
@@ -760,8 +761,8 @@ fn stray_mentions_of_the_old_contract_are_found() {
 #[test]
 fn paths_resolve_inside_the_root_only() {
     assert_eq!(
-        normalize("docs", "spec.md").as_deref(),
-        Some("docs/spec.md")
+        normalize("docs", "faults.md").as_deref(),
+        Some("docs/faults.md")
     );
     assert_eq!(
         normalize("docs", "../README.md").as_deref(),
