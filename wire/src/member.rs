@@ -677,12 +677,13 @@ impl<L: MemberLink> Member<L> {
     /// slow member as missed ticks at the plant. A parent that died, or is silent past
     /// `neighbour_timeout`, is dropped or held by the policy until it is heard again.
     ///
-    /// Why wait at all: SPEC.md's tick has every follower compute from its parents'
-    /// messages of the same tick. Acting on the state alone would use the previous tick's
-    /// data nearly always (every member is woken at once), a delay of a whole period
-    /// that the lockstep run does not have. The wait costs a second wake-up per member
-    /// per tick, which fast periods on small machines cannot afford (README, "Real
-    /// time"); `parent_wait = "auto"` waits only at periods of 2 ms and longer.
+    /// Why wait at all: the discrete tick (`docs/spec.md "Discrete time"`) has every
+    /// follower compute from its parents' messages of the same tick. Acting on the state
+    /// alone would use the previous tick's data nearly always (every member is woken at
+    /// once), a delay of a whole period that the lockstep run does not have. The wait
+    /// costs a second wake-up per member per tick, which fast periods on small machines
+    /// cannot afford (`docs/architecture.md "Real time"`); `parent_wait = "auto"` waits
+    /// only at periods of 2 ms and longer.
     pub fn run_realtime(
         &mut self,
         ctl: &mut (impl Controller + ?Sized),
