@@ -7,6 +7,11 @@
 //! for everyone), parents that die or go silent (dropped or held by the `[faults]`
 //! policy, taken back when heard again), a plant that dies, rejoining a running swarm,
 //! and heartbeats while waiting.
+//!
+//! Both modes run one event loop (`Run`), whose steps are methods: join, take an own
+//! state, change epoch, publish, gather the parents and command, check liveness, stop.
+//! What differs between them, which own states are taken and when a command is due, is
+//! a `Schedule` (`Lockstep`, `Realtime`).
 
 use std::time::{Duration, Instant};
 
@@ -43,6 +48,49 @@ pub struct Tick<'a> {
 /// What a member computes: the control law behind the protocol (the leader's input
 /// profile, a follower's controller). Pure with respect to the link: the protocol decides
 /// when it runs and with which messages.
+///
+/// # Example
+///
+/// A follower law of one's own, a linear consensus on the first coordinate,
+/// `u_i = -k sum_j (x_i - x_j)` over the parents `j`, and the two calls the protocol makes
+/// of it at tick 7, by hand. On a link, a [`Member`] makes them; examples/custom_law.rs
+/// flies a whole swarm of such followers.
+///
+/// ```
+/// use wire::member::{Controller, Tick};
+/// use wire::msg::{CommandMsg, NeighbourMsg, MAX_INPUT, MAX_STATE};
+///
+/// struct Linear {
+///     id: usize,
+///     k: f64,
+/// }
+///
+/// impl Controller for Linear {
+///     fn publish(&mut self, k: u64, x: &[f64; MAX_STATE]) -> NeighbourMsg {
+///         // no formation offset and no observer of gamma here: x_i as it is, gamma 1
+///         NeighbourMsg::new(self.id, k, *x, 1.0)
+///     }
+///
+///     fn command(&mut self, tick: &Tick<'_>) -> CommandMsg {
+///         let mut u = [0.0; MAX_INPUT];
+///         for parent in tick.parents {
+///             u[0] -= self.k * (tick.x[0] - parent.xbar[0]);
+///         }
+///         CommandMsg::new(self.id, tick.k, u, 1.0, None)
+///     }
+/// }
+///
+/// let mut law = Linear { id: 2, k: 0.5 };
+/// let x = [3.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+/// // step 1: the message to the children
+/// let mine = law.publish(7, &x);
+/// assert_eq!((mine.sender, mine.tick, mine.xbar), (2, 7, x));
+/// // step 2: the command, from the parents' messages of the same tick
+/// let parent = NeighbourMsg::new(1, 7, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0);
+/// let tick = Tick { k: 7, x: &x, parents: &[parent], held: &[], gap: 1 };
+/// let command = law.command(&tick);
+/// assert_eq!((command.sender, command.tick, command.u[0]), (2, 7, -1.0));
+/// ```
 pub trait Controller {
     /// Step 1 of tick k: the message to the children, from the own state `x_i(k)`.
     fn publish(&mut self, k: u64, x: &[f64; MAX_STATE]) -> NeighbourMsg;
@@ -114,6 +162,12 @@ impl Parent {
             heard_at: None,
             lost: false,
         }
+    }
+
+    /// Whether tick `k` waits no longer for this parent: it is lost, or its message of
+    /// tick k (or a later one) is in.
+    fn done(&self, k: u64) -> bool {
+        self.lost || self.slot.is_some_and(|m| m.tick >= k)
     }
 }
 
@@ -503,63 +557,9 @@ impl<L: MemberLink> Member<L> {
         }
     }
 
-    /// After a wait: repeats the hello until the first state, sends a heartbeat when the
-    /// plant heard nothing for a while, and ends the run when the plant is gone.
-    fn after_wait(
-        &mut self,
-        started: Option<Instant>,
-        tick: u64,
-        plant_heard: &mut Instant,
-        since: Instant,
-    ) -> Result<(), ProtocolError> {
-        let now = self.now;
-        if started.is_some() {
-            self.report(tick, REPORT_EVERY)?;
-        }
-        let quiet = now.saturating_duration_since(self.sent_to_plant);
-        match started {
-            None if quiet >= HELLO_EVERY => {
-                self.send(CommandMsg::signal(self.id, 0, FLAG_HELLO))?;
-            }
-            Some(_) if quiet >= HEARTBEAT => {
-                self.send(CommandMsg::signal(self.id, tick, FLAG_HEARTBEAT))?;
-            }
-            _ => {}
-        }
-        if started.is_none() {
-            // before the first state a plant that is not there yet looks just like one
-            // that is gone: wait for it up to the start-up timeout
-            if now.saturating_duration_since(since) > self.opts.startup_timeout {
-                return Err(ProtocolError::PeerLost(format!(
-                    "the plant never sent a state within {:.0} s: start plant-sim with the same graph file",
-                    self.opts.startup_timeout.as_secs_f64()
-                )));
-            }
-            return Ok(());
-        }
-        let heard = now.saturating_duration_since(*plant_heard);
-        if heard > PLANT_QUIET {
-            match self.link.peer(Peer::Plant) {
-                PeerView::Gone => {
-                    return Err(ProtocolError::PeerLost(format!(
-                        "the plant (plant-sim) is not running (waiting for tick {tick})"
-                    )))
-                }
-                PeerView::Alive => *plant_heard = now,
-                PeerView::Unknown if heard > PLANT_TIMEOUT => {
-                    return Err(ProtocolError::PeerLost(format!(
-                        "nothing from the plant for {:.0} s, not even a heartbeat (waiting for tick {tick})",
-                        PLANT_TIMEOUT.as_secs_f64()
-                    )))
-                }
-                PeerView::Unknown => {}
-            }
-        }
-        Ok(())
-    }
-
-    fn publish(&mut self, msg: NeighbourMsg) -> Result<(), LinkError> {
-        self.link.publish(&msg)
+    /// Whether every parent is [`Parent::done`] with tick `k`.
+    fn all_in(&self, k: u64) -> bool {
+        self.parents.iter().all(|p| p.done(k))
     }
 
     /// Runs the lockstep protocol until the plant says stop; returns the commands sent.
@@ -574,98 +574,12 @@ impl<L: MemberLink> Member<L> {
         &mut self,
         ctl: &mut (impl Controller + ?Sized),
     ) -> Result<u64, ProtocolError> {
-        self.send(CommandMsg::signal(self.id, 0, FLAG_HELLO))?;
-        let since = Instant::now();
-        let mut started: Option<Instant> = None;
-        let mut expected: u64 = 0;
-        let mut last_cmd: Option<u64> = None;
-        let mut state: Option<[f64; MAX_STATE]> = None;
-        let mut published: Option<Instant> = None;
-        let mut epoch_tick = 0;
-        let mut heard: Vec<NeighbourMsg> = Vec::new();
-        let mut held: Vec<usize> = Vec::new();
-        let mut plant_heard = Instant::now();
-        let mut commands = 0u64;
-        loop {
-            self.now = Instant::now();
-            self.drain_leader_epochs(ctl)?;
-            while let Some(m) = self.next_state()? {
-                plant_heard = self.now;
-                if m.flags & FLAG_STOP != 0 {
-                    self.report(m.tick, Duration::ZERO)?;
-                    return Ok(commands);
-                }
-                if m.flags & FLAG_HEARTBEAT != 0 {
-                    continue;
-                }
-                if m.tick < expected || (m.tick == expected && state.is_some()) {
-                    self.refuse(Reason::StaleTick);
-                    continue;
-                }
-                if m.tick > expected {
-                    if last_cmd.is_some() {
-                        tracing::warn!(
-                            from = expected,
-                            to = m.tick,
-                            "the plant went on without this agent; resuming at tick {}",
-                            m.tick
-                        );
-                    } else if started.is_none() {
-                        tracing::info!(tick = m.tick, "joining a running swarm at tick {}", m.tick);
-                    }
-                    expected = m.tick;
-                    published = None;
-                }
-                self.newest = self.newest.max(m.tick);
-                self.note_epoch(&m.epoch)?;
-                if let Some((info, leader)) = self.switch_if_due(expected) {
-                    epoch_tick = info.tick;
-                    ctl.apply_epoch(&info, leader.as_ref());
-                }
-                state = Some(m.x);
-                started.get_or_insert_with(Instant::now);
-            }
-            // while this tick's parents are not all in, looking at them finds them empty
-            // (the link rings when the last one comes)
-            if self.link.parents_complete(expected) != Some(false) {
-                self.drain_parents(Some(expected), epoch_tick)?;
-            }
-            if let (Some(x), None) = (&state, published) {
-                let msg = ctl.publish(expected, x);
-                self.publish(msg)?;
-                published = Some(self.now);
-            }
-            if let Some(since) = published {
-                let k = expected;
-                let ready = |p: &Parent| p.lost || p.slot.is_some_and(|m| m.tick >= k);
-                if !self.parents.iter().all(ready) {
-                    let waited = self.now.saturating_duration_since(since);
-                    self.check_parents(|p| (!ready(p)).then_some(waited));
-                }
-                if self.parents.iter().all(ready) {
-                    self.gather(true, &mut heard, &mut held);
-                    let x = state.take().expect("published implies state");
-                    let cmd = ctl.command(&Tick {
-                        k,
-                        x: &x,
-                        parents: &heard,
-                        held: &held,
-                        gap: last_cmd.map_or(1, |t| k - t),
-                    });
-                    self.send(cmd)?;
-                    last_cmd = Some(k);
-                    commands += 1;
-                    expected += 1;
-                    published = None;
-                    // everything that came since the last wake-up has been looked at:
-                    // sleep until the next state rings (a state that came meanwhile rang
-                    // after that wake-up, so the sleep returns at once)
-                }
-            }
-            self.link.wait(self.now + WAIT_SLICE)?;
-            self.now = Instant::now();
-            self.after_wait(started, expected, &mut plant_heard, since)?;
-        }
+        let run = Run::join(self, ctl)?;
+        run.turns(&mut Lockstep {
+            expected: 0,
+            state: None,
+            published: None,
+        })
     }
 
     /// Runs against the wall clock until the plant says stop: on every new own state
@@ -688,104 +602,377 @@ impl<L: MemberLink> Member<L> {
         &mut self,
         ctl: &mut (impl Controller + ?Sized),
     ) -> Result<u64, ProtocolError> {
-        self.send(CommandMsg::signal(self.id, 0, FLAG_HELLO))?;
-        let since = Instant::now();
-        let budget = Duration::from_secs_f64(self.parent_wait);
-        self.waits_for_parents = self.parent_wait > 0.0;
-        self.expect_parents();
-        let mut started: Option<Instant> = None;
-        let mut last_tick: Option<u64> = None;
-        let mut epoch_tick = 0;
-        let mut heard: Vec<NeighbourMsg> = Vec::new();
-        let mut held: Vec<usize> = Vec::new();
-        let mut commands: u64 = 0;
-        let mut plant_heard = Instant::now();
-        // the state being answered, when it came, and when to stop waiting for parents
-        let mut pending: Option<(StateMsg, Instant)> = None;
+        let run = Run::join(self, ctl)?;
+        let budget = Duration::from_secs_f64(run.m.parent_wait);
+        run.m.waits_for_parents = run.m.parent_wait > 0.0;
+        run.m.expect_parents();
+        run.turns(&mut Realtime {
+            budget,
+            fresh: None,
+            pending: None,
+        })
+    }
+}
+
+/// One run of the protocol on a member, as an event loop: what a turn of the loop
+/// carries to the next, and its steps as methods (join, the own state, the epoch
+/// change, publish, command, liveness, stop). Lockstep and real time share all of it;
+/// what differs (which own states are taken, when to command, how long to sleep) is a
+/// [`Schedule`]. Everything a tick needs is allocated here, once: a turn allocates
+/// nothing and receives nothing more than the two loops did when they were written out.
+struct Run<'m, L: MemberLink, C: Controller + ?Sized> {
+    m: &'m mut Member<L>,
+    ctl: &'m mut C,
+    /// when the member said hello: the start-up timeout counts from here
+    since: Instant,
+    /// when the first own state came (None: not joined yet)
+    started: Option<Instant>,
+    /// when the plant was last heard (or seen alive by the link)
+    plant_heard: Instant,
+    /// the first tick of the epoch in force: parents' messages older than it were sent
+    /// to the children of the old graph
+    epoch_tick: u64,
+    /// the tick of the last command sent
+    last_cmd: Option<u64>,
+    /// commands sent
+    commands: u64,
+    /// the parents' messages handed to the controller, and which of them are held
+    heard: Vec<NeighbourMsg>,
+    held: Vec<usize>,
+}
+
+/// What lockstep and real time do differently within a [`Run`]'s turn.
+trait Schedule {
+    /// An own state came (neither stop nor heartbeat): take it or refuse it as stale.
+    fn own_state<L: MemberLink, C: Controller + ?Sized>(
+        &mut self,
+        run: &mut Run<'_, L, C>,
+        s: StateMsg,
+    ) -> Result<(), LinkError>;
+    /// After the own states of this turn: publish, gather the parents, command when due.
+    fn act<L: MemberLink, C: Controller + ?Sized>(
+        &mut self,
+        run: &mut Run<'_, L, C>,
+    ) -> Result<(), LinkError>;
+    /// The latest moment to wake up at, from the turn's clock `now`.
+    fn wake_by(&self, now: Instant) -> Instant;
+    /// The tick named in heartbeats and in the errors of a lost plant.
+    fn tick(&self, last_cmd: Option<u64>) -> u64;
+}
+
+impl<'m, L: MemberLink, C: Controller + ?Sized> Run<'m, L, C> {
+    /// Join: say hello to the plant; the start-up timeout and the plant's silence count
+    /// from now.
+    fn join(m: &'m mut Member<L>, ctl: &'m mut C) -> Result<Self, LinkError> {
+        m.send(CommandMsg::signal(m.id, 0, FLAG_HELLO))?;
+        Ok(Self {
+            m,
+            ctl,
+            since: Instant::now(),
+            started: None,
+            plant_heard: Instant::now(),
+            epoch_tick: 0,
+            last_cmd: None,
+            commands: 0,
+            heard: Vec::new(),
+            held: Vec::new(),
+        })
+    }
+
+    /// The loop: per turn, the leader epochs and every own state that came, then the
+    /// schedule's step, then a wait until something rings or a deadline is due, then the
+    /// liveness checks. Returns the commands sent when the plant says stop.
+    fn turns(mut self, sched: &mut impl Schedule) -> Result<u64, ProtocolError> {
         loop {
-            self.now = Instant::now();
-            self.drain_leader_epochs(ctl)?;
-            let mut newest: Option<StateMsg> = None;
-            while let Some(m) = self.next_state()? {
-                plant_heard = self.now;
-                if m.flags & FLAG_STOP != 0 {
-                    self.report(m.tick, Duration::ZERO)?;
-                    return Ok(commands);
+            self.m.now = Instant::now();
+            self.m.drain_leader_epochs(self.ctl)?;
+            while let Some(s) = self.m.next_state()? {
+                self.plant_heard = self.m.now;
+                if s.flags & FLAG_STOP != 0 {
+                    return self.stop(s.tick);
                 }
-                if m.flags & FLAG_HEARTBEAT != 0 {
+                if s.flags & FLAG_HEARTBEAT != 0 {
                     continue;
                 }
-                let known = newest.or(pending.map(|p| p.0));
-                if last_tick.is_some_and(|t| m.tick <= t) || known.is_some_and(|n| m.tick <= n.tick)
-                {
-                    self.refuse(Reason::StaleTick);
-                    continue;
-                }
-                if started.is_none() && m.tick > 0 {
-                    tracing::info!(tick = m.tick, "joining a running swarm at tick {}", m.tick);
-                }
-                newest = Some(m);
-                started.get_or_insert_with(Instant::now);
+                sched.own_state(&mut self, s)?;
             }
-            if let Some(m) = newest {
-                // a newer state overtakes one still waiting for its parents: that tick is
-                // missed, the plant holds the previous command
-                self.newest = self.newest.max(m.tick);
-                self.note_epoch(&m.epoch)?;
-                if let Some((info, leader)) = self.switch_if_due(m.tick) {
-                    epoch_tick = info.tick;
-                    ctl.apply_epoch(&info, leader.as_ref());
-                }
-                let msg = ctl.publish(m.tick, &m.x);
-                self.publish(msg)?;
-                pending = Some((m, self.now));
-            }
-            self.drain_parents(None, epoch_tick)?;
-            if let Some(t0) = started {
-                // a parent never heard counts as quiet since this member started
-                let now = self.now;
-                self.check_parents(|p| {
-                    Some(now.saturating_duration_since(p.heard_at.unwrap_or(t0)))
-                });
-            }
-            if let Some((m, arrived)) = pending {
-                let k = m.tick;
-                let all_in = self
-                    .parents
-                    .iter()
-                    .all(|p| p.lost || p.slot.is_some_and(|s| s.tick >= k));
-                if all_in || self.now >= arrived + budget {
-                    self.gather(false, &mut heard, &mut held);
-                    let oldest = heard
-                        .iter()
-                        .filter(|h| !held.contains(&(h.sender as usize)))
-                        .map(|h| h.tick)
-                        .min()
-                        .unwrap_or(k)
-                        .min(k);
-                    let gap = last_tick.map_or(1, |t| k - t);
-                    let mut cmd = ctl.command(&Tick {
-                        k,
-                        x: &m.x,
-                        parents: &heard,
-                        held: &held,
-                        gap,
-                    });
-                    let age = (k - oldest) as f64 * self.dt + arrived.elapsed().as_secs_f64();
-                    cmd.age_us = (age * 1e6).min(f64::from(u32::MAX)) as u32;
-                    self.send(cmd)?;
-                    last_tick = Some(k);
-                    commands += 1;
-                    pending = None;
-                }
-            }
-            let until = match pending {
-                Some((_, arrived)) => (arrived + budget).min(self.now + WAIT_SLICE),
-                None => self.now + WAIT_SLICE,
-            };
-            self.link.wait(until)?;
-            self.now = Instant::now();
-            self.after_wait(started, last_tick.unwrap_or(0), &mut plant_heard, since)?;
+            sched.act(&mut self)?;
+            let until = sched.wake_by(self.m.now);
+            self.m.link.wait(until)?;
+            self.m.now = Instant::now();
+            self.liveness(sched.tick(self.last_cmd))?;
         }
+    }
+
+    /// An own state of tick `tick` was taken: the first one makes the member started (a
+    /// first tick past 0 means it joined a running swarm).
+    fn joined(&mut self, tick: u64) {
+        if self.started.is_none() {
+            if tick > 0 {
+                tracing::info!(tick, "joining a running swarm at tick {tick}");
+            }
+            self.started = Some(Instant::now());
+        }
+    }
+
+    /// The own state `s` of the tick being answered: notes the epoch it announces and
+    /// switches to an announced one that is due at its tick.
+    fn epoch_change(&mut self, s: &StateMsg) -> Result<(), LinkError> {
+        self.m.newest = self.m.newest.max(s.tick);
+        self.m.note_epoch(&s.epoch)?;
+        if let Some((info, leader)) = self.m.switch_if_due(s.tick) {
+            self.epoch_tick = info.tick;
+            self.ctl.apply_epoch(&info, leader.as_ref());
+        }
+        Ok(())
+    }
+
+    /// Step 1 of tick `k`: the message to the children.
+    fn publish(&mut self, k: u64, x: &[f64; MAX_STATE]) -> Result<(), LinkError> {
+        let msg = self.ctl.publish(k, x);
+        self.m.link.publish(&msg)
+    }
+
+    /// Steps 2 and 4 of tick `k`: the controller's command from the own state and what
+    /// is used of the parents (`take`: lockstep empties the slots it used).
+    fn command(&mut self, k: u64, x: &[f64; MAX_STATE], take: bool) -> CommandMsg {
+        self.m.gather(take, &mut self.heard, &mut self.held);
+        self.ctl.command(&Tick {
+            k,
+            x,
+            parents: &self.heard,
+            held: &self.held,
+            gap: self.last_cmd.map_or(1, |t| k - t),
+        })
+    }
+
+    /// Sends tick `k`'s command to the plant.
+    fn send_command(&mut self, k: u64, cmd: CommandMsg) -> Result<(), LinkError> {
+        self.m.send(cmd)?;
+        self.last_cmd = Some(k);
+        self.commands += 1;
+        Ok(())
+    }
+
+    /// The plant said stop at `tick`: the last refusal counts go out, the run ends.
+    fn stop(&mut self, tick: u64) -> Result<u64, ProtocolError> {
+        self.m.report(tick, Duration::ZERO)?;
+        Ok(self.commands)
+    }
+
+    /// After a wait: repeats the hello until the first state, sends a heartbeat when the
+    /// plant heard nothing for a while, and ends the run when the plant is gone.
+    fn liveness(&mut self, tick: u64) -> Result<(), ProtocolError> {
+        let m = &mut *self.m;
+        let now = m.now;
+        if self.started.is_some() {
+            m.report(tick, REPORT_EVERY)?;
+        }
+        let quiet = now.saturating_duration_since(m.sent_to_plant);
+        match self.started {
+            None if quiet >= HELLO_EVERY => {
+                m.send(CommandMsg::signal(m.id, 0, FLAG_HELLO))?;
+            }
+            Some(_) if quiet >= HEARTBEAT => {
+                m.send(CommandMsg::signal(m.id, tick, FLAG_HEARTBEAT))?;
+            }
+            _ => {}
+        }
+        if self.started.is_none() {
+            // before the first state a plant that is not there yet looks just like one
+            // that is gone: wait for it up to the start-up timeout
+            if now.saturating_duration_since(self.since) > m.opts.startup_timeout {
+                return Err(ProtocolError::PeerLost(format!(
+                    "the plant never sent a state within {:.0} s: start plant-sim with the same graph file",
+                    m.opts.startup_timeout.as_secs_f64()
+                )));
+            }
+            return Ok(());
+        }
+        let heard = now.saturating_duration_since(self.plant_heard);
+        if heard > PLANT_QUIET {
+            match m.link.peer(Peer::Plant) {
+                PeerView::Gone => {
+                    return Err(ProtocolError::PeerLost(format!(
+                        "the plant (plant-sim) is not running (waiting for tick {tick})"
+                    )))
+                }
+                PeerView::Alive => self.plant_heard = now,
+                PeerView::Unknown if heard > PLANT_TIMEOUT => {
+                    return Err(ProtocolError::PeerLost(format!(
+                        "nothing from the plant for {:.0} s, not even a heartbeat (waiting for tick {tick})",
+                        PLANT_TIMEOUT.as_secs_f64()
+                    )))
+                }
+                PeerView::Unknown => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Lockstep: tick by tick, the own state of tick k, then every live parent's message of
+/// tick k, then the command; nothing is skipped unless the plant went on without this
+/// member.
+struct Lockstep {
+    /// the tick being computed
+    expected: u64,
+    /// its own state, once it came
+    state: Option<[f64; MAX_STATE]>,
+    /// when its message went to the children
+    published: Option<Instant>,
+}
+
+impl Schedule for Lockstep {
+    fn own_state<L: MemberLink, C: Controller + ?Sized>(
+        &mut self,
+        run: &mut Run<'_, L, C>,
+        s: StateMsg,
+    ) -> Result<(), LinkError> {
+        if s.tick < self.expected || (s.tick == self.expected && self.state.is_some()) {
+            run.m.refuse(Reason::StaleTick);
+            return Ok(());
+        }
+        run.joined(s.tick);
+        if s.tick > self.expected {
+            if run.last_cmd.is_some() {
+                tracing::warn!(
+                    from = self.expected,
+                    to = s.tick,
+                    "the plant went on without this agent; resuming at tick {}",
+                    s.tick
+                );
+            }
+            self.expected = s.tick;
+            self.published = None;
+        }
+        run.epoch_change(&s)?;
+        self.state = Some(s.x);
+        Ok(())
+    }
+
+    fn act<L: MemberLink, C: Controller + ?Sized>(
+        &mut self,
+        run: &mut Run<'_, L, C>,
+    ) -> Result<(), LinkError> {
+        let k = self.expected;
+        // while this tick's parents are not all in, looking at them finds them empty
+        // (the link rings when the last one comes)
+        if run.m.link.parents_complete(k) != Some(false) {
+            run.m.drain_parents(Some(k), run.epoch_tick)?;
+        }
+        if let (Some(x), None) = (&self.state, self.published) {
+            run.publish(k, x)?;
+            self.published = Some(run.m.now);
+        }
+        let Some(since) = self.published else {
+            return Ok(());
+        };
+        if !run.m.all_in(k) {
+            let waited = run.m.now.saturating_duration_since(since);
+            run.m.check_parents(|p| (!p.done(k)).then_some(waited));
+            if !run.m.all_in(k) {
+                return Ok(());
+            }
+        }
+        let x = self.state.take().expect("published implies state");
+        let cmd = run.command(k, &x, true);
+        run.send_command(k, cmd)?;
+        self.expected += 1;
+        self.published = None;
+        // everything that came since the last wake-up has been looked at: sleep until
+        // the next state rings (a state that came meanwhile rang after that wake-up, so
+        // the sleep returns at once)
+        Ok(())
+    }
+
+    fn wake_by(&self, now: Instant) -> Instant {
+        now + WAIT_SLICE
+    }
+
+    fn tick(&self, _last_cmd: Option<u64>) -> u64 {
+        self.expected
+    }
+}
+
+/// Real time: answer the newest own state, with the freshest message of each parent,
+/// as soon as all of its tick are in or the parent wait is over.
+struct Realtime {
+    /// `[realtime] parent_wait`: how long a state waits for its parents' messages
+    budget: Duration,
+    /// the newest own state taken in this turn
+    fresh: Option<StateMsg>,
+    /// the state being answered, and when it came
+    pending: Option<(StateMsg, Instant)>,
+}
+
+impl Schedule for Realtime {
+    fn own_state<L: MemberLink, C: Controller + ?Sized>(
+        &mut self,
+        run: &mut Run<'_, L, C>,
+        s: StateMsg,
+    ) -> Result<(), LinkError> {
+        let known = self.fresh.or(self.pending.map(|p| p.0));
+        if run.last_cmd.is_some_and(|t| s.tick <= t) || known.is_some_and(|n| s.tick <= n.tick) {
+            run.m.refuse(Reason::StaleTick);
+            return Ok(());
+        }
+        run.joined(s.tick);
+        self.fresh = Some(s);
+        Ok(())
+    }
+
+    fn act<L: MemberLink, C: Controller + ?Sized>(
+        &mut self,
+        run: &mut Run<'_, L, C>,
+    ) -> Result<(), LinkError> {
+        if let Some(s) = self.fresh.take() {
+            // a newer state overtakes one still waiting for its parents: that tick is
+            // missed, the plant holds the previous command
+            run.epoch_change(&s)?;
+            run.publish(s.tick, &s.x)?;
+            self.pending = Some((s, run.m.now));
+        }
+        run.m.drain_parents(None, run.epoch_tick)?;
+        if let Some(t0) = run.started {
+            // a parent never heard counts as quiet since this member started
+            let now = run.m.now;
+            run.m
+                .check_parents(|p| Some(now.saturating_duration_since(p.heard_at.unwrap_or(t0))));
+        }
+        let Some((s, arrived)) = self.pending else {
+            return Ok(());
+        };
+        let k = s.tick;
+        if !(run.m.all_in(k) || run.m.now >= arrived + self.budget) {
+            return Ok(());
+        }
+        let mut cmd = run.command(k, &s.x, false);
+        // the age of the oldest message behind the command, held ones aside (they are
+        // predicted, not late)
+        let oldest = run
+            .heard
+            .iter()
+            .filter(|h| !run.held.contains(&(h.sender as usize)))
+            .map(|h| h.tick)
+            .min()
+            .unwrap_or(k)
+            .min(k);
+        let age = (k - oldest) as f64 * run.m.dt + arrived.elapsed().as_secs_f64();
+        cmd.age_us = (age * 1e6).min(f64::from(u32::MAX)) as u32;
+        run.send_command(k, cmd)?;
+        self.pending = None;
+        Ok(())
+    }
+
+    fn wake_by(&self, now: Instant) -> Instant {
+        match self.pending {
+            Some((_, arrived)) => (arrived + self.budget).min(now + WAIT_SLICE),
+            None => now + WAIT_SLICE,
+        }
+    }
+
+    fn tick(&self, last_cmd: Option<u64>) -> u64 {
+        last_cmd.unwrap_or(0)
     }
 }
