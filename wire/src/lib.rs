@@ -12,6 +12,8 @@
 //! iceoryx2 (crate `link-iceoryx2`) and the bridge between hosts implement [`link`]; the
 //! protocol never sees a transport type.
 
+#![warn(missing_docs)]
+
 use std::time::Duration;
 
 use thiserror::Error;
