@@ -3,6 +3,8 @@
 //! ([`member::FollowerMember`]). The same controller runs in the in-process reference and
 //! in the `agent` process, so the two agree to the last digit.
 
+#![warn(missing_docs)]
+
 pub mod delay;
 pub mod laws;
 pub mod member;

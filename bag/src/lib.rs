@@ -8,6 +8,8 @@
 //! SDK: the test harness needs every dependency built again with unwinding panics, and
 //! Rerun's is the largest tree of the workspace.
 
+#![warn(missing_docs)]
+
 pub mod bag;
 pub mod ros;
 

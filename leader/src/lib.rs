@@ -3,6 +3,8 @@
 //! ([`member::LeaderMember`]). The leader is autonomous: its input depends only on time
 //! and its own state, never on the followers.
 
+#![warn(missing_docs)]
+
 pub mod member;
 
 use nalgebra::SVector;

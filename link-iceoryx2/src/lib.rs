@@ -1,7 +1,8 @@
 //! The swarm's link inside one host: iceoryx2 zero-copy publish-subscribe and events over
-//! shared memory. This is the one crate that knows iceoryx2 (the benchmark aside); the
-//! protocol it carries is [`wire`]'s, and the process binaries are thin shells around
-//! [`shell`].
+//! shared memory. This is the one crate that knows iceoryx2 (the test tools of crate
+//! `swarm-tests` aside, which forge and time its services; [`bench`] has the ends of the
+//! tunnel benchmark); the protocol it carries is [`wire`]'s, and the process binaries are
+//! thin shells around [`shell`].
 //!
 //! Services, each under `formation/<swarm name>/`, and every file under the iceoryx2 prefix
 //! `iox2_<swarm name>_`, so that two swarms never meet:
@@ -22,6 +23,9 @@
 //! Liveness has a fast path here: a peer whose iceoryx2 node is gone from the node list is
 //! dead at once (a SIGKILL shows there immediately), without waiting for a deadline.
 
+#![warn(missing_docs)]
+
+pub mod bench;
 pub mod latch;
 mod link;
 mod node;
@@ -33,6 +37,7 @@ pub mod telemetry;
 
 pub use link::{IoxMember, IoxPlant, WaitMode};
 pub use node::{
-    alive_nodes, claim_member, claim_swarm, cleanup_dead_nodes, config, config_toml, node,
-    release_swarm, restrict_to_owner, IoxError, SwarmConfig, SwarmNode, BRIDGE_NODE, PLANT_NODE,
+    alive_nodes, claim_member, claim_swarm, cleanup_dead_nodes, config, config_toml, node, pause,
+    release_swarm, restrict_to_owner, IoxError, Pause, SwarmConfig, SwarmNode, BRIDGE_NODE,
+    PLANT_NODE,
 };

@@ -128,6 +128,28 @@ pub fn node(config: &Config, name: &str) -> Result<SwarmNode, IoxError> {
         .map_err(ice(format!("node {name}")))
 }
 
+/// How a process's pause between polls ended ([`pause`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pause {
+    /// The time passed, or a signal that is no reason to stop cut it short (a SIGCONT
+    /// after a SIGSTOP): poll again.
+    Elapsed,
+    /// SIGINT or SIGTERM arrived since the last look: finish and leave.
+    Stop,
+}
+
+/// Sleeps `cycle` on the node's cycle wait and says whether the process was asked to
+/// stop. iceoryx2's wait fails on a termination request and on any other signal that cuts
+/// its sleep short alike; only the first is a reason to stop, and a process that polls
+/// (the observer) should not need iceoryx2's error type to tell them apart. A request is
+/// reported once: the next pause sleeps again.
+pub fn pause(node: &SwarmNode, cycle: Duration) -> Pause {
+    match node.wait(cycle) {
+        Err(iceoryx2::node::NodeWaitFailure::TerminationRequest) => Pause::Stop,
+        Err(iceoryx2::node::NodeWaitFailure::Interrupt) | Ok(()) => Pause::Elapsed,
+    }
+}
+
 /// Live nodes of a swarm as `(name, pid)`.
 pub fn alive_nodes(config: &Config) -> Result<Vec<(String, i32)>, IoxError> {
     let mut out = Vec::new();
@@ -245,5 +267,28 @@ pub(crate) fn retrying<T, E: std::fmt::Debug>(
                 pause = (pause * 2).min(Duration::from_millis(100));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The observer stops on SIGTERM and only then: a pause that nothing cut short goes
+    /// on, a termination request stops it once, and the pause after sleeps again.
+    #[test]
+    fn a_pause_stops_on_a_termination_request_only() {
+        let swarm = format!("pause-test-{}", std::process::id());
+        let config = config(&swarm).unwrap();
+        let node = node(&config, "pauser").unwrap();
+        // the first pause also installs iceoryx2's signal handler
+        assert_eq!(pause(&node, Duration::from_millis(1)), Pause::Elapsed);
+        // SAFETY: raise has no preconditions; iceoryx2's handler records SIGTERM instead
+        // of ending the process.
+        assert_eq!(unsafe { libc::raise(libc::SIGTERM) }, 0);
+        assert_eq!(pause(&node, Duration::from_millis(1)), Pause::Stop);
+        assert_eq!(pause(&node, Duration::from_millis(1)), Pause::Elapsed);
+        drop(node);
+        assert!(release_swarm(&config, &swarm).unwrap());
     }
 }

@@ -4,6 +4,8 @@
 //! ([`analysis`]) and random swarms ([`generate`]). Every process of a swarm reads the same
 //! file through this crate, so they agree on what the swarm is.
 
+#![warn(missing_docs)]
+
 pub mod analysis;
 pub mod generate;
 pub mod graph_file;

@@ -7,6 +7,8 @@
 //!   transport into a queue at once, so that the plant's buffer never fills while the
 //!   writers (Rerun's encoder, zstd) take their time on a second thread.
 
+#![warn(missing_docs)]
+
 pub mod scene;
 
 pub mod observe;

@@ -1,0 +1,94 @@
+//! The ends of a plain iceoryx2 ping-pong, to measure a tunnel between hosts that this
+//! project did not write: iceoryx2's own `iox2 tunnel zenoh`, driven by `zenoh-hop
+//! iox-ping` / `iox-pong` (scripts/bench-iox2-tunnel.sh). It lives here so that iceoryx2
+//! stays inside this crate; no swarm process uses it.
+//!
+//! Unlike a swarm's services these use iceoryx2's default configuration, no swarm prefix:
+//! the tunnel, started by hand, must find them as they are.
+
+use std::time::Instant;
+
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::node::{ice, IoxError};
+
+/// Bytes of a ping: the size of a neighbour message, so that the tunnel carries what the
+/// swarm's bridge would.
+pub const PING_BYTES: usize = 72;
+
+/// The event service every send notifies, which the tunnel is told to wake on
+/// (`--listener bench/wake`): without it the tunnel polls, and the figure measures its
+/// poll period instead of its hop.
+pub const WAKE_SERVICE: &str = "bench/wake";
+
+/// One end of the ping-pong: a publisher on one service, a subscriber on the other, and
+/// a notifier on [`WAKE_SERVICE`].
+pub struct PingEnd {
+    // the ports live as long as their node
+    _node: Node<ipc::Service>,
+    publ: Publisher<ipc::Service, [u8; PING_BYTES], ()>,
+    sub: Subscriber<ipc::Service, [u8; PING_BYTES], ()>,
+    wake: Notifier<ipc::Service>,
+}
+
+impl PingEnd {
+    /// Opens (or creates) the services `send` and `receive` and the wake service, in
+    /// whichever order the two ends start.
+    pub fn open(send: &str, receive: &str) -> Result<Self, IoxError> {
+        let node = NodeBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(ice("node"))?;
+        let pubsub = |name: &str| {
+            node.service_builder(&ServiceName::new(name).map_err(ice("service name"))?)
+                .publish_subscribe::<[u8; PING_BYTES]>()
+                .open_or_create()
+                .map_err(ice(name))
+        };
+        let publ = pubsub(send)?
+            .publisher_builder()
+            .create()
+            .map_err(ice("publisher"))?;
+        let sub = pubsub(receive)?
+            .subscriber_builder()
+            .create()
+            .map_err(ice("subscriber"))?;
+        let wake = node
+            .service_builder(&ServiceName::new(WAKE_SERVICE).map_err(ice("service name"))?)
+            .event()
+            .open_or_create()
+            .map_err(ice(WAKE_SERVICE))?
+            .notifier_builder()
+            .create()
+            .map_err(ice("notifier"))?;
+        Ok(Self {
+            _node: node,
+            publ,
+            sub,
+            wake,
+        })
+    }
+
+    /// Sends `msg` and rings the wake service, so that the tunnel forwards it at once.
+    pub fn send(&self, msg: [u8; PING_BYTES]) -> Result<(), IoxError> {
+        self.publ.send_copy(msg).map_err(ice("send"))?;
+        self.wake.notify().map_err(ice("notify"))?;
+        Ok(())
+    }
+
+    /// Busy-polls for the next message, at most until `deadline`: a sleep would add its
+    /// wake-up to every hop measured.
+    pub fn receive(&self, deadline: Instant) -> Result<Option<[u8; PING_BYTES]>, IoxError> {
+        loop {
+            if let Some(s) = self.sub.receive().map_err(ice("receive"))? {
+                return Ok(Some(*s.payload()));
+            }
+            if Instant::now() >= deadline {
+                return Ok(None);
+            }
+            std::hint::spin_loop();
+        }
+    }
+}
