@@ -2,8 +2,11 @@
 //! over Zenoh exactly the channels whose edges cross hosts (`wire::remote::routes`), says
 //! hello with its build and graph file's hash, and tells this host's processes which
 //! remote processes run (Zenoh liveliness for the host, a status every 50 ms for its
-//! members). The shared-memory side is `link_iceoryx2::relay`; this file only wires it to
-//! a Zenoh session.
+//! members). The shared-memory side is `link_iceoryx2::relay`, and what to do about what
+//! the other hosts say (accept or refuse a host, a host lost or back, what to tell this
+//! host's processes, whether to relay) is decided by `wire::hosts::OtherHosts`, where it
+//! is unit-tested; this file only wires both to a Zenoh session and carries the
+//! decisions out.
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -16,8 +19,11 @@ use link_iceoryx2::latch::{VIEW_ALIVE, VIEW_GONE, VIEW_UNKNOWN};
 use link_iceoryx2::relay::{IoxRelay, Waker};
 use link_iceoryx2::shell::{abort_on_panic, init_logging};
 use topology::{Deployment, Swarm};
-use wire::link::LinkError;
-use wire::remote::{self, Hello, Route, STATUS_EVERY};
+use wire::hosts::{
+    dialled, host_in, Data, HelloVerdict, LatchWrite, Liveliness, OtherHosts, RunOver,
+};
+use wire::link::{LinkError, PeerView};
+use wire::remote::{self, Route, STATUS_EVERY};
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
@@ -60,21 +66,6 @@ enum Event {
     Status(String, Vec<u8>),
     /// a bridge's liveliness token came (true) or went (false)
     Liveliness(String, bool),
-}
-
-/// The host name in `formation/<swarm>/bridge/<host>[/...]`.
-fn host_in(key: &str, swarm: &str) -> Option<String> {
-    let rest = key.strip_prefix(&format!("formation/{swarm}/bridge/"))?;
-    Some(rest.split('/').next()?.to_string())
-}
-
-/// The endpoints host `h` connects to: those of the hosts declared before it in the graph
-/// file (the others connect to it), so that each pair of hosts has one link.
-fn dialled(hosts: &Deployment, h: usize) -> Vec<&String> {
-    hosts.hosts[..h]
-        .iter()
-        .flat_map(|o| o.endpoints.iter())
-        .collect()
 }
 
 /// This host's Zenoh configuration: a peer that listens on its own endpoints and
@@ -216,11 +207,27 @@ struct Figures {
     sent: HashMap<String, u64>,
     received: HashMap<String, u64>,
     refused: HashMap<String, u64>,
-    /// messages that came before their host's hello was accepted, dropped
-    early: HashMap<String, u64>,
     /// by source host: age of its data on arrival here, µs
     age: Vec<hdrhistogram::Histogram<u64>>,
-    lost: Vec<u64>,
+}
+
+/// The latch's value for a view (`link_iceoryx2::latch`).
+fn latch_view(v: PeerView) -> u32 {
+    match v {
+        PeerView::Alive => VIEW_ALIVE,
+        PeerView::Gone => VIEW_GONE,
+        PeerView::Unknown => VIEW_UNKNOWN,
+    }
+}
+
+/// Carries out the writes [`OtherHosts`] decided on.
+fn write_latch(relay: &IoxRelay, writes: &[LatchWrite]) {
+    for w in writes {
+        match *w {
+            LatchWrite::Peer(r, v) => relay.set_peer_view(r, latch_view(v)),
+            LatchWrite::Host(x, v) => relay.set_host_view(x, latch_view(v)),
+        }
+    }
 }
 
 fn main() -> Result<()> {
@@ -249,7 +256,6 @@ fn main() -> Result<()> {
 }
 
 fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
-    let n = swarm.n();
     let name = &swarm.name;
     let routes = remote::routes(swarm, hosts, h);
     let plant_here = hosts.plant == h;
@@ -354,34 +360,19 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("status publisher: {e}"))?;
     drop(tx);
 
-    let ours = Hello::ours(swarm, &cli.host);
-    let hello_bytes = ours.to_bytes();
-    // per host: its hello was accepted, it is connected (liveliness)
-    let mut accepted = vec![false; hosts.hosts.len()];
-    let mut connected = vec![false; hosts.hosts.len()];
-    let mut refused_hello: Vec<Option<String>> = vec![None; hosts.hosts.len()];
-    // per remote process (members 0..=n, the plant n + 1): seen running in a status
-    let mut seen_alive = vec![false; n + 2];
-    // per remote process: its host's last status said it, once seen running, no longer runs
-    let mut said_gone = vec![false; n + 2];
-    accepted[h] = true;
-    connected[h] = true;
-    let sources: Vec<usize> = imports
-        .iter()
-        .map(|r| remote::source_host(hosts, r))
-        .collect();
+    // what this bridge knows of the other hosts, and its decisions on what it hears
+    let mut others = OtherHosts::new(swarm, hosts, h, &imports);
+    let hello_bytes = others.ours().to_bytes();
     let mut figures = Figures {
         sent: HashMap::new(),
         received: HashMap::new(),
         refused: HashMap::new(),
-        early: HashMap::new(),
         age: (0..hosts.hosts.len())
             .map(|_| hdrhistogram::Histogram::new(3).expect("3 significant figures"))
             .collect(),
-        lost: vec![0; hosts.hosts.len()],
     };
     let export_names: Vec<String> = relay.exports().map(Route::service).collect();
-    let mut over_since: Option<Instant> = None;
+    let mut over = RunOver::new(plant_here);
     tracing::info!(
         "bridge of host {} (swarm {name}): exports {:?}, imports {:?}",
         cli.host,
@@ -389,9 +380,6 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         imports.iter().map(Route::service).collect::<Vec<_>>()
     );
     let mut next_status = Instant::now();
-    let mut had_members = false;
-    let mut had_plant = false;
-    let mut ready = false;
     loop {
         match relay.wait(next_status) {
             Ok(()) => {}
@@ -403,13 +391,8 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         }
         let woke = Instant::now();
         let mut failed: Option<anyhow::Error> = None;
-        // Nothing is relayed until every host has said hello: a hello is sent after its
-        // bridge declared its subscribers, on the same link, so then every route between
-        // hosts is up. What members send before (their hellos, repeated every 100 ms
-        // until the plant answers) would be dropped by Zenoh on a route not yet there;
-        // here it is dropped knowingly, and the plant's start-up barrier, which counts
-        // only the hellos that got through, starts tick 0 with every route in place.
-        ready = ready || accepted.iter().all(|a| *a);
+        // nothing is relayed until every host has said hello (OtherHosts::relaying says why)
+        let ready = others.relaying();
         relay.drain(|idx, bytes, signal| {
             if !ready {
                 return;
@@ -437,14 +420,11 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         while let Ok(ev) = rx.try_recv() {
             match ev {
                 Event::Data(idx, bytes, age) => {
-                    let from = sources[idx];
                     let service = imports[idx].service();
-                    if !accepted[from] || !ready {
-                        // before the hellos (start-up, a host back after a loss): not
-                        // refused, only early
-                        *figures.early.entry(service).or_default() += 1;
+                    if others.data(idx) == Data::Early {
                         continue;
                     }
+                    let from = others.source(idx);
                     match relay.import(idx, &bytes)? {
                         Ok(_) => {
                             *figures.received.entry(service).or_default() += 1;
@@ -458,98 +438,31 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
                         }
                     }
                 }
-                Event::Hello(host, bytes) => {
-                    let Some(x) = hosts.find(&host) else {
-                        tracing::warn!(
-                            "hello from host {host:?}, which {} does not declare",
-                            cli.graph.display()
-                        );
-                        continue;
-                    };
-                    if x == h {
-                        continue;
+                Event::Hello(host, bytes) => match others.hello(&host, &bytes) {
+                    HelloVerdict::Stranger => tracing::warn!(
+                        "hello from host {host:?}, which {} does not declare",
+                        cli.graph.display()
+                    ),
+                    HelloVerdict::Own | HelloVerdict::Accepted { first: false } => {}
+                    HelloVerdict::Accepted { first: true } => {
+                        tracing::info!("host {host} said hello: same build, same graph file");
                     }
-                    let verdict = Hello::parse(&bytes, &remote::hello_key(name, &host))
-                        .and_then(|theirs| ours.accept(&theirs, hosts));
-                    match verdict {
-                        Ok(()) => {
-                            if !accepted[x] {
-                                tracing::info!(
-                                    "host {host} said hello: same build, same graph file"
-                                );
-                            }
-                            accepted[x] = true;
-                            refused_hello[x] = None;
-                        }
-                        Err(e) => {
-                            if refused_hello[x].as_deref() != Some(&e.to_string()) {
-                                tracing::error!("refusing host {host}: {e}");
-                                eprintln!("swarm-bridge: refusing host {host}: {e}");
-                            }
-                            refused_hello[x] = Some(e.to_string());
-                            accepted[x] = false;
+                    HelloVerdict::Refused { why, new } => {
+                        if new {
+                            tracing::error!("refusing host {host}: {why}");
+                            eprintln!("swarm-bridge: refusing host {host}: {why}");
                         }
                     }
-                }
-                Event::Status(host, bytes) => {
-                    let Some(x) = hosts.find(&host) else { continue };
-                    if x == h || !accepted[x] || !connected[x] {
-                        continue;
-                    }
-                    let Some((alive, plant)) = remote::status_from_bytes(&bytes) else {
-                        continue;
-                    };
-                    // a process not seen yet is not known to be gone: a status sent before
-                    // it started must not make its neighbours drop it at the first tick
-                    let mut say = |r: usize, runs: bool| {
-                        if runs {
-                            seen_alive[r] = true;
-                            relay.set_peer_view(r, VIEW_ALIVE);
-                        } else if seen_alive[r] {
-                            relay.set_peer_view(r, VIEW_GONE);
-                        }
-                        said_gone[r] = seen_alive[r] && !runs;
-                    };
-                    for r in 0..=n {
-                        if hosts.agents[r] == x {
-                            say(r, alive.contains(&r));
-                        }
-                    }
-                    if hosts.plant == x {
-                        say(n + 1, plant);
-                    }
-                    relay.set_host_view(x, VIEW_ALIVE);
-                }
-                Event::Liveliness(host, up) => {
-                    let Some(x) = hosts.find(&host) else { continue };
-                    if x == h {
-                        continue;
-                    }
-                    if up && !connected[x] {
-                        tracing::info!("host {host} is connected");
-                    }
-                    if !up && connected[x] {
+                },
+                Event::Status(host, bytes) => write_latch(&relay, &others.status(&host, &bytes)),
+                Event::Liveliness(host, up) => match others.liveliness(&host, up) {
+                    Liveliness::Unchanged => {}
+                    Liveliness::Connected => tracing::info!("host {host} is connected"),
+                    Liveliness::Lost(writes) => {
                         tracing::warn!("host {host} is lost (its Zenoh session is gone)");
-                        figures.lost[x] += 1;
-                        for r in 0..=n {
-                            if hosts.agents[r] == x {
-                                relay.set_peer_view(r, VIEW_GONE);
-                            }
-                        }
-                        // the plant's host lost is not the plant dead: members wait for the
-                        // link (and give up only past their plant timeout). But a plant
-                        // that its host said had ended stays gone: at the end of a run the
-                        // plant's bridge leaves half a second after the plant, and a member
-                        // whose stop was lost must not wait 10 s for a plant that is over.
-                        if hosts.plant == x && !said_gone[n + 1] {
-                            relay.set_peer_view(n + 1, VIEW_UNKNOWN);
-                        }
-                        relay.set_host_view(x, VIEW_GONE);
-                        // it must say hello again when it comes back
-                        accepted[x] = false;
+                        write_latch(&relay, &writes);
                     }
-                    connected[x] = up;
-                }
+                },
             }
         }
         let now = Instant::now();
@@ -567,8 +480,6 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
                     now.elapsed().as_secs_f64() * 1e3
                 );
             }
-            had_members |= !local.members.is_empty();
-            had_plant |= local.plant;
             let _ = hello_pub.put(hello_bytes.clone()).wait();
             let _ = status_pub
                 .put(remote::status_to_bytes(&local.members, local.plant))
@@ -587,22 +498,10 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
                     );
                 }
             }
-            // the run is over for this bridge when this host's processes have left (their
-            // last messages drained above): the plant, on its host, once it sent every
-            // stop (or failed); elsewhere every member, whether the stop came or they gave
-            // up on a plant that never came
-            let done = if plant_here {
-                had_plant && !local.plant
-            } else {
-                had_members && local.members.is_empty()
-            };
-            if done {
-                let since = *over_since.get_or_insert(now);
-                // a grace period for the other hosts' last messages
-                if now.duration_since(since) >= Duration::from_millis(500) {
-                    tracing::info!("the run is over: this host's processes are gone");
-                    break;
-                }
+            // this host's processes' last messages were drained above
+            if over.local(!local.members.is_empty(), local.plant, now) {
+                tracing::info!("the run is over: this host's processes are gone");
+                break;
             }
         }
     }
@@ -616,8 +515,8 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
                 "name": o.name,
                 "members": hosts.members_of(x),
                 "remote_age_ms": percentiles(&figures.age[x]),
-                "lost": figures.lost[x],
-                "refused_hello": refused_hello[x],
+                "lost": others.host(x).lost,
+                "refused_hello": others.host(x).refused_hello,
             })
         })
         .collect();
@@ -626,7 +525,7 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         "sent": figures.sent,
         "received": figures.received,
         "refused": figures.refused,
-        "early": figures.early,
+        "early": others.early(),
         "from": hosts_json,
     });
     tracing::info!("bridge figures: {report}");

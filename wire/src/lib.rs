@@ -19,6 +19,7 @@ use std::time::Duration;
 use thiserror::Error;
 
 pub mod faults;
+pub mod hosts;
 pub mod link;
 pub mod mem;
 pub mod member;
