@@ -78,6 +78,49 @@ pub enum LinkError {
 
 /// A member's (the leader's or a follower's) link: its own state from the plant, its
 /// parents' messages, its message to its children, its command to the plant.
+///
+/// # Example
+///
+/// One tick by hand on the in-memory link ([`crate::mem`], a whole implementation of both
+/// traits in one file): the plant hands follower 1 its state, the leader publishes to its
+/// child, and the follower's command reaches the plant on follower 1's own channel. A
+/// [`crate::member::Member`] makes these calls, with the waiting and checking between.
+///
+/// ```
+/// use std::time::{Duration, Instant};
+/// use wire::link::{MemberLink, Peer, PeerView, PlantLink};
+/// use wire::mem::Hub;
+/// use wire::msg::{CommandMsg, EpochInfo, NeighbourMsg, StateMsg, MAX_INPUT, MAX_STATE};
+///
+/// # fn main() -> Result<(), wire::link::LinkError> {
+/// let hub = Hub::new(1); // channels for a plant, the leader (0) and follower 1
+/// let mut plant = hub.plant();
+/// let mut leader = hub.member(0);
+/// let mut follower = hub.member(1);
+/// follower.open_parent(0)?; // the edge 0 -> 1, from both ends
+/// leader.open_child(1)?;
+///
+/// // tick 0: the plant sends follower 1 its own state x_1(0)
+/// let x = [1.0, 2.0, 0.0, -0.5, 0.0, 0.0];
+/// let epoch: EpochInfo = bytemuck::Zeroable::zeroed();
+/// plant.send_state(1, &StateMsg::new(1, 0, x, 0, epoch))?;
+/// follower.wait(Instant::now() + Duration::from_secs(1))?;
+/// let state = follower.recv_state()?.expect("the state of tick 0");
+/// assert_eq!((state.tick, state.x), (0, x));
+///
+/// // the leader publishes x_0(0) and gamma to its children
+/// leader.publish(&NeighbourMsg::new(0, 0, [0.0; MAX_STATE], 1.0))?;
+/// let heard = follower.recv_parent(0)?.expect("the leader's message");
+/// assert_eq!((heard.sender, heard.tick, heard.gamma), (0, 0, 1.0));
+///
+/// // the command goes to the plant, which learns whose channel it came on
+/// follower.send_command(&CommandMsg::new(1, 0, [0.5; MAX_INPUT], 1.0, None))?;
+/// let (from, command) = plant.recv_command()?.expect("the command of tick 0");
+/// assert_eq!((from, command.tick, command.u[0]), (1, 0, 0.5));
+/// assert_eq!(follower.peer(Peer::Plant), PeerView::Alive);
+/// # Ok(())
+/// # }
+/// ```
 pub trait MemberLink {
     /// The next message from the plant on this member's own channel.
     fn recv_state(&mut self) -> Result<Option<StateMsg>, LinkError>;
@@ -115,6 +158,27 @@ pub trait MemberLink {
 }
 
 /// The plant's link: a channel to each agent and one from each agent.
+///
+/// # Example
+///
+/// What the plant's link knows of the processes, on the in-memory link: a member that
+/// runs is `Alive`, one that never started or died is `Gone`, and a link of one host
+/// knows nothing of hosts.
+///
+/// ```
+/// use wire::link::{HostView, Peer, PeerView, PlantLink};
+/// use wire::mem::Hub;
+///
+/// let hub = Hub::new(2); // a plant, the leader and followers 1 and 2
+/// let mut plant = hub.plant();
+/// let _leader = hub.member(0);
+/// let _one = hub.member(1); // follower 2 is not started
+/// assert_eq!(plant.peer(Peer::Member(1)), PeerView::Alive);
+/// assert_eq!(plant.peer(Peer::Member(2)), PeerView::Gone);
+/// assert_eq!(plant.host(0), HostView::UNKNOWN);
+/// // nobody commanded yet: a receive never blocks, it finds nothing
+/// assert!(plant.recv_command().unwrap().is_none());
+/// ```
 pub trait PlantLink {
     /// Sends agent `i` its state (or the stop message, a heartbeat).
     fn send_state(&mut self, i: usize, msg: &StateMsg) -> Result<(), LinkError>;

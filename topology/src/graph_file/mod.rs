@@ -594,6 +594,55 @@ impl Swarm {
 
     /// Validates graph-file text; `path` names the file in messages and anchors relative
     /// paths (the CSV leader input).
+    ///
+    /// # Example
+    ///
+    /// A leader and two followers in a chain under the adaptive protocol, every key left
+    /// out taking its default (docs/graph-file.md lists them all); then the same text with
+    /// a misspelt key, refused at its line rather than read as a default:
+    ///
+    /// ```
+    /// use std::path::Path;
+    /// use topology::{ConfigError, Protocol, Swarm};
+    ///
+    /// let text = r#"
+    /// name = "chain"
+    /// protocol = "adaptive"
+    /// dim = 2
+    /// epsilon = 0.01
+    /// dt = 0.001
+    /// duration = 10.0
+    ///
+    /// [leader]
+    /// input_bound = 1.0
+    /// p = [0.0, 0.0]
+    ///
+    /// [followers]
+    /// input_bound = 3.0
+    ///
+    /// [[follower]]
+    /// id = 1
+    /// p = [1.0, 0.0]
+    ///
+    /// [[follower]]
+    /// id = 2
+    /// p = [2.0, 0.5]
+    ///
+    /// [graph]
+    /// edges = ["0 -> 1", "1 -> 2"]
+    /// "#;
+    /// let swarm = Swarm::parse(text, Path::new("chain.toml"))?;
+    /// assert_eq!((swarm.n(), swarm.protocol), (2, Protocol::Adaptive));
+    /// assert_eq!(swarm.graph.in_neighbours(2), vec![1]);
+    /// assert_eq!(swarm.ticks(), 10_000);
+    ///
+    /// let typo = text.replace("input_bound = 3.0", "input_bund = 3.0");
+    /// match Swarm::parse(&typo, Path::new("chain.toml")) {
+    ///     Err(ConfigError::Invalid(problems)) => assert_eq!(problems[0].line, 14),
+    ///     other => panic!("a misspelt key was taken: {other:?}"),
+    /// }
+    /// # Ok::<(), ConfigError>(())
+    /// ```
     pub fn parse(text: &str, path: &Path) -> Result<Swarm, ConfigError> {
         let src = Source { text, path };
         let raw: raw::RawFile = toml::from_str(text).map_err(|e| {
