@@ -1,8 +1,12 @@
 //! The plant simulator: the exact zero-order-hold integration of every agent under its
-//! own saturation ([`plant`]), the run directory every mode writes ([`record`]), the
-//! single-process reference run ([`reference`]), the plant of a swarm of processes on any
-//! link ([`run`]), live edits of the graph file ([`live`]), the figures ([`plot`]) and the
-//! study beyond the paper's ideal law ([`study`]).
+//! own saturation ([`plant`]), the run directory every mode writes ([`record`]) and the
+//! schema of its `summary.json` ([`summary`]), the single-process reference run
+//! ([`reference`]), the plant of a swarm of processes on any link ([`run`]), live edits of
+//! the graph file ([`live`]), the telemetry stream ([`telemetry`]), the figures ([`plot`]),
+//! the summary of a crashed run ([`summarize`]) and the study beyond the paper's ideal law
+//! ([`study`]).
+
+#![warn(missing_docs)]
 
 pub mod live;
 pub mod plant;
@@ -12,7 +16,8 @@ pub mod reference;
 pub mod run;
 pub mod study;
 pub mod summarize;
+pub mod summary;
 pub mod telemetry;
 
-pub use record::{describe, Summary};
 pub use reference::{run_in_process, RunError};
+pub use summary::{describe, Summary};

@@ -8,42 +8,10 @@ use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
 
 use notify::{RecursiveMode, Watcher};
-use serde::{Deserialize, Serialize};
 use topology::{Edge, Swarm};
 use wire::{EpochInfo, LeaderEpoch};
 
-/// A graph epoch that took effect, as `summary.json` lists it.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct EpochRecord {
-    /// epoch number (the initial graph is 0)
-    pub epoch: u32,
-    /// simulated time it took effect, s
-    pub t: f64,
-    /// the tick it took effect
-    pub tick: u64,
-    /// directed edges added, `[from, to]`
-    pub edges_added: Vec<[usize; 2]>,
-    /// directed edges removed
-    pub edges_removed: Vec<[usize; 2]>,
-    /// followers whose formation offset changed
-    pub offsets_changed: Vec<usize>,
-    /// true when the leader's input profile changed
-    pub leader_input_changed: bool,
-    /// mu2 in force from then on (static protocol)
-    pub mu2: Option<f64>,
-    /// every follower's offset `p_di` from then on, index = id - 1 (what the figures need
-    /// to draw the errors of each epoch against its own formation)
-    pub offsets: Vec<Vec<f64>>,
-}
-
-/// An edit that was refused, and why.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct RejectedEdit {
-    /// simulated time the edit was seen, s
-    pub t: f64,
-    /// the messages, `file:line:col: ...`
-    pub error: String,
-}
+use crate::summary::{EpochRecord, RejectedEdit};
 
 /// Quiet time after the last file event before the file is read: editors write in
 /// several steps (truncate, write, rename) and a half-written file is no edit.
@@ -352,168 +320,217 @@ fn locate(text: &str, table: Option<&str>, key: &str) -> (usize, usize) {
     header.unwrap_or((1, 1))
 }
 
+/// One setting that only a restart can change: where the file writes it, and what an
+/// edit changed of it, in the words of the refusal.
+struct Fixed {
+    /// its table, None for the top level
+    table: Option<&'static str>,
+    /// its key (the refusal points at the table's header when the key is not written)
+    key: &'static str,
+    /// what changed from the old swarm to the new, as the refusal names it; None when
+    /// nothing did
+    changed: fn(&Swarm, &Swarm) -> Option<String>,
+}
+
+/// `what (old -> new)` when the two differ.
+fn from_to<T: PartialEq + std::fmt::Display>(what: &str, old: T, new: T) -> Option<String> {
+    (old != new).then(|| format!("{what} ({old} -> {new})"))
+}
+
+/// `what` when `differ`.
+fn named(differ: bool, what: &str) -> Option<String> {
+    differ.then(|| what.to_string())
+}
+
+/// `[a, b]` of a `record = [...]` list.
+fn recordings(r: &[topology::Recording]) -> String {
+    let v: Vec<String> = r.iter().map(|x| x.to_string()).collect();
+    format!("[{}]", v.join(", "))
+}
+
+/// Every setting an edit may not change while the swarm runs, one row each, in the order
+/// a refusal lists them (it points at the first one's line). The edges, the offsets, the
+/// leader's input and mu2 are not here: they change live, as a new epoch. The laws and
+/// the disturbance are here because every agent would have to switch at one tick, and a
+/// study compares whole runs.
+const FIXED: &[Fixed] = &[
+    Fixed {
+        table: Some("follower"),
+        key: "id",
+        changed: |o, n| from_to("the number of followers", o.n(), n.n()),
+    },
+    Fixed {
+        table: None,
+        key: "protocol",
+        changed: |o, n| from_to("protocol", &o.protocol, &n.protocol),
+    },
+    Fixed {
+        table: None,
+        key: "epsilon",
+        changed: |o, n| from_to("epsilon", o.epsilon, n.epsilon),
+    },
+    Fixed {
+        table: None,
+        key: "dim",
+        changed: |o, n| from_to("dim", o.dim, n.dim),
+    },
+    Fixed {
+        table: None,
+        key: "model",
+        changed: |o, n| from_to("model", &o.model, &n.model),
+    },
+    Fixed {
+        table: None,
+        key: "name",
+        changed: |o, n| (o.name != n.name).then(|| format!("name ({:?} -> {:?})", o.name, n.name)),
+    },
+    Fixed {
+        table: None,
+        key: "dt",
+        changed: |o, n| from_to("dt", o.dt, n.dt),
+    },
+    Fixed {
+        table: None,
+        key: "duration",
+        changed: |o, n| from_to("duration", o.duration, n.duration),
+    },
+    Fixed {
+        table: None,
+        key: "mode",
+        changed: |o, n| from_to("mode", &o.mode, &n.mode),
+    },
+    Fixed {
+        table: None,
+        key: "record_every",
+        changed: |o, n| from_to("record_every", o.record_every, n.record_every),
+    },
+    Fixed {
+        table: None,
+        key: "record",
+        changed: |o, n| {
+            (o.record != n.record).then(|| {
+                format!(
+                    "record ({} -> {})",
+                    recordings(&o.record),
+                    recordings(&n.record)
+                )
+            })
+        },
+    },
+    Fixed {
+        table: Some("leader"),
+        key: "input_bound",
+        changed: |o, n| from_to("leader.input_bound", o.leader.gamma, n.leader.gamma),
+    },
+    Fixed {
+        table: Some("followers"),
+        key: "input_bound",
+        changed: |o, n| from_to("followers.input_bound", o.delta, n.delta),
+    },
+    Fixed {
+        table: Some("observer"),
+        key: "mu1",
+        changed: |o, n| named(o.mu1 != n.mu1 || o.rho != n.rho, "[observer] mu1 or rho"),
+    },
+    Fixed {
+        table: Some("faults"),
+        key: "",
+        changed: |o, n| named(o.faults != n.faults, "[faults]"),
+    },
+    Fixed {
+        table: Some("realtime"),
+        key: "parent_wait",
+        changed: |o, n| named(o.realtime != n.realtime, "[realtime]"),
+    },
+    Fixed {
+        table: Some("laws"),
+        key: "boundary_layer",
+        changed: |o, n| {
+            named(
+                o.laws.boundary_layer != n.laws.boundary_layer,
+                "[laws] boundary_layer",
+            )
+        },
+    },
+    Fixed {
+        table: Some("laws"),
+        key: "control_period",
+        changed: |o, n| {
+            named(
+                o.laws.control_ticks != n.laws.control_ticks,
+                "[laws] control_period",
+            )
+        },
+    },
+    Fixed {
+        table: Some("disturbance"),
+        key: "link_delay",
+        changed: |o, n| {
+            named(
+                o.disturbance.link_delay != n.disturbance.link_delay,
+                "[disturbance] link_delay",
+            )
+        },
+    },
+    Fixed {
+        table: Some("disturbance"),
+        key: "position_noise",
+        changed: |o, n| {
+            let (od, nd) = (&o.disturbance, &n.disturbance);
+            named(
+                od.position_noise != nd.position_noise || od.seed != nd.seed,
+                "[disturbance] position_noise or seed",
+            )
+        },
+    },
+    Fixed {
+        table: Some("host"),
+        key: "name",
+        changed: |o, n| {
+            named(
+                o.hosts != n.hosts,
+                "where the processes run ([[host]], [plant] host, the members' host)",
+            )
+        },
+    },
+];
+
 /// What an edit changes that only a restart can: each with where the new file says it.
+/// The rows of [`FIXED`], then, on unchanged hosts, each new edge between two of them.
 fn restart_needed(old: &Swarm, next: &Swarm, text: &str) -> Vec<(usize, usize, String)> {
-    let mut out = Vec::new();
-    let mut push = |table: Option<&str>, key: &str, what: String| {
+    let at = |table: Option<&str>, key: &str, what: String| {
         let (l, c) = locate(text, table, key);
-        out.push((l, c, what));
+        (l, c, what)
     };
-    if next.n() != old.n() {
-        push(
-            Some("follower"),
-            "id",
-            format!("the number of followers ({} -> {})", old.n(), next.n()),
-        );
+    let mut out: Vec<_> = FIXED
+        .iter()
+        .filter_map(|f| (f.changed)(old, next).map(|what| at(f.table, f.key, what)))
+        .collect();
+    if next.hosts == old.hosts {
+        if let Some(d) = &next.hosts {
+            out.extend(
+                edges_across_hosts_added(old, next, d)
+                    .into_iter()
+                    .map(|what| at(Some("graph"), "edges", what)),
+            );
+        }
     }
-    if next.protocol != old.protocol {
-        push(
-            None,
-            "protocol",
-            format!("protocol ({} -> {})", old.protocol, next.protocol),
-        );
-    }
-    if next.epsilon != old.epsilon {
-        push(
-            None,
-            "epsilon",
-            format!("epsilon ({} -> {})", old.epsilon, next.epsilon),
-        );
-    }
-    if next.dim != old.dim {
-        push(None, "dim", format!("dim ({} -> {})", old.dim, next.dim));
-    }
-    if next.model != old.model {
-        push(
-            None,
-            "model",
-            format!("model ({} -> {})", old.model, next.model),
-        );
-    }
-    if next.name != old.name {
-        push(
-            None,
-            "name",
-            format!("name ({:?} -> {:?})", old.name, next.name),
-        );
-    }
-    if next.dt != old.dt {
-        push(None, "dt", format!("dt ({} -> {})", old.dt, next.dt));
-    }
-    if next.duration != old.duration {
-        push(
-            None,
-            "duration",
-            format!("duration ({} -> {})", old.duration, next.duration),
-        );
-    }
-    if next.mode != old.mode {
-        push(
-            None,
-            "mode",
-            format!("mode ({} -> {})", old.mode, next.mode),
-        );
-    }
-    if next.record_every != old.record_every {
-        push(
-            None,
-            "record_every",
-            format!(
-                "record_every ({} -> {})",
-                old.record_every, next.record_every
-            ),
-        );
-    }
-    if next.record != old.record {
-        let names = |r: &[topology::Recording]| {
-            let v: Vec<String> = r.iter().map(|x| x.to_string()).collect();
-            format!("[{}]", v.join(", "))
-        };
-        push(
-            None,
-            "record",
-            format!("record ({} -> {})", names(&old.record), names(&next.record)),
-        );
-    }
-    if next.leader.gamma != old.leader.gamma {
-        push(
-            Some("leader"),
-            "input_bound",
-            format!(
-                "leader.input_bound ({} -> {})",
-                old.leader.gamma, next.leader.gamma
-            ),
-        );
-    }
-    if next.delta != old.delta {
-        push(
-            Some("followers"),
-            "input_bound",
-            format!("followers.input_bound ({} -> {})", old.delta, next.delta),
-        );
-    }
-    if next.mu1 != old.mu1 || next.rho != old.rho {
-        push(Some("observer"), "mu1", "[observer] mu1 or rho".into());
-    }
-    if next.faults != old.faults {
-        push(Some("faults"), "", "[faults]".into());
-    }
-    if next.realtime != old.realtime {
-        push(Some("realtime"), "parent_wait", "[realtime]".into());
-    }
-    // every agent would have to switch at one tick, and a study compares whole runs
-    let (ol, nl) = (&old.laws, &next.laws);
-    if nl.boundary_layer != ol.boundary_layer {
-        push(
-            Some("laws"),
-            "boundary_layer",
-            "[laws] boundary_layer".into(),
-        );
-    }
-    if nl.control_ticks != ol.control_ticks {
-        push(
-            Some("laws"),
-            "control_period",
-            "[laws] control_period".into(),
-        );
-    }
-    let (od, nd) = (&old.disturbance, &next.disturbance);
-    if nd.link_delay != od.link_delay {
-        push(
-            Some("disturbance"),
-            "link_delay",
-            "[disturbance] link_delay".into(),
-        );
-    }
-    if nd.position_noise != od.position_noise || nd.seed != od.seed {
-        push(
-            Some("disturbance"),
-            "position_noise",
-            "[disturbance] position_noise or seed".into(),
-        );
-    }
-    if next.hosts != old.hosts {
-        push(
-            Some("host"),
-            "name",
-            "where the processes run ([[host]], [plant] host, the members' host)".into(),
-        );
-    } else if let Some(d) = &next.hosts {
-        // the bridges relay the edges the swarm started with
-        for j in 0..=next.n().min(old.n()) {
-            let before = old.graph.children(j);
-            for c in next.graph.children(j) {
-                if !before.contains(&c) && wire::remote::crosses(d, j, c) {
-                    push(
-                        Some("graph"),
-                        "edges",
-                        format!(
-                            "a new edge {j} -> {c} between hosts {} and {} (the bridges relay the edges between hosts the swarm started with)",
-                            d.hosts[d.agents[j]].name,
-                            d.hosts[d.agents[c]].name
-                        ),
-                    );
-                }
+    out
+}
+
+/// The edges between two hosts that `next` has and `old` had not, as a refusal names
+/// them: the bridges relay the edges between hosts the swarm started with.
+fn edges_across_hosts_added(old: &Swarm, next: &Swarm, d: &topology::Deployment) -> Vec<String> {
+    let mut out = Vec::new();
+    for j in 0..=next.n().min(old.n()) {
+        let before = old.graph.children(j);
+        for c in next.graph.children(j) {
+            if !before.contains(&c) && wire::remote::crosses(d, j, c) {
+                out.push(format!(
+                    "a new edge {j} -> {c} between hosts {} and {} (the bridges relay the edges between hosts the swarm started with)",
+                    d.hosts[d.agents[j]].name,
+                    d.hosts[d.agents[c]].name
+                ));
             }
         }
     }
@@ -640,6 +657,58 @@ mod tests {
             "{}",
             live.rejected[1].error
         );
+    }
+
+    #[test]
+    fn each_setting_fixed_for_the_run_is_refused_at_its_own_line() {
+        let (path, text, mut live) = watched("fixed");
+        assert!(
+            FIXED
+                .iter()
+                .all(|f| (f.changed)(&live.current, &live.current).is_none()),
+            "no row sees a change in the same swarm"
+        );
+        let edits = [
+            (
+                "dt = 0.001",
+                "dt = 0.002",
+                ":8:1: dt (0.001 -> 0.002) cannot change",
+            ),
+            (
+                "duration = 60.0",
+                "duration = 30.0",
+                ":9:1: duration (60 -> 30) ",
+            ),
+            (
+                r#"name = "paper-adaptive""#,
+                r#"name = "renamed""#,
+                r#":3:1: name ("paper-adaptive" -> "renamed") "#,
+            ),
+            (
+                "mu1 = 1.0",
+                "mu1 = 2.0",
+                ":13:1: [observer] mu1 or rho cannot",
+            ),
+        ];
+        for (i, (from, to, expect)) in edits.iter().enumerate() {
+            assert!(text.contains(from), "{from}");
+            std::fs::write(&path, text.replace(from, to)).unwrap();
+            assert_eq!(live.read_edit(10 + i as u64, 2), None);
+            let err = &live.rejected[i].error;
+            assert!(err.contains(expect), "{err}");
+        }
+        // two at once: both named, in the table's order, at the first one's line
+        let both = text
+            .replace("dt = 0.001", "dt = 0.002")
+            .replace("epsilon = 0.01", "epsilon = 0.02");
+        std::fs::write(&path, both).unwrap();
+        assert_eq!(live.read_edit(20, 2), None);
+        let err = &live.rejected[edits.len()].error;
+        assert!(
+            err.contains(":7:1: epsilon (0.01 -> 0.02), dt (0.001 -> 0.002) cannot change"),
+            "{err}"
+        );
+        assert!(live.announced.is_none());
     }
 
     #[test]

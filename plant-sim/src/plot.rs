@@ -83,7 +83,7 @@ fn input_err(path: &Path, msg: impl ToString) -> PlotError {
 
 fn load(dir: &Path) -> Result<Run, PlotError> {
     let sp = dir.join("summary.json");
-    let s = crate::record::Summary::load(dir).map_err(|e| input_err(&sp, e))?;
+    let s = crate::summary::Summary::load(dir).map_err(|e| input_err(&sp, e))?;
     let (n, dim) = (s.n, s.dim);
     let edges = s.edges.iter().map(|e| (e[0], e[1])).collect();
     let per_agent = |offsets: &[Vec<f64>]| -> Vec<Vec<f64>> {
@@ -816,6 +816,74 @@ plot_fn!(graph, |run: &Run, root: &DrawingArea<DB, Shift>| {
     Ok(())
 });
 
+/// A figure's drawing function, instantiated for both backends: the same code draws the
+/// SVG and the PNG.
+struct Painter {
+    svg: fn(&Run, &DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), String>,
+    png: fn(&Run, &DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+}
+
+/// The [`Painter`] of a function made by `plot_fn!`.
+macro_rules! painter {
+    ($f:ident) => {
+        Painter {
+            svg: |run, area| $f(run, area),
+            png: |run, area| $f(run, area),
+        }
+    };
+}
+
+/// One figure of a run directory.
+struct Figure {
+    /// its file name in `figures/`, without the extension
+    stem: &'static str,
+    /// whether this run has it
+    drawn_for: fn(&Run) -> bool,
+    /// how it is drawn
+    painter: Painter,
+}
+
+/// Every figure of a run, in the order they are written, one row each (its comment says
+/// what it draws): a new figure is its drawing function and a row here.
+const FIGURES: &[Figure] = &[
+    // the formation in the plane, the paper's trajectory plots
+    Figure {
+        stem: "trajectories",
+        drawn_for: |_| true,
+        painter: painter!(trajectories),
+    },
+    // |e_i| on a log axis, Fig. 6 and 11
+    Figure {
+        stem: "errors",
+        drawn_for: |_| true,
+        painter: painter!(errors),
+    },
+    // the observer of the leader's input bound, Fig. 4
+    Figure {
+        stem: "gamma_hat",
+        drawn_for: |_| true,
+        painter: painter!(gamma_hat),
+    },
+    // the inputs against their bounds, Fig. 5 and 10
+    Figure {
+        stem: "inputs",
+        drawn_for: |_| true,
+        painter: painter!(inputs),
+    },
+    // the adaptive gains, Fig. 12: the static protocol has none
+    Figure {
+        stem: "alpha",
+        drawn_for: |run| run.protocol == "adaptive",
+        painter: painter!(alpha),
+    },
+    // the communication graph
+    Figure {
+        stem: "graph",
+        drawn_for: |_| true,
+        painter: painter!(graph),
+    },
+];
+
 /// Draws every figure of `run_dir` into `run_dir/figures/` and returns the files written.
 pub fn plot_run(run_dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     register_font();
@@ -829,34 +897,15 @@ pub fn plot_run(run_dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     let dir = run_dir.join("figures");
     std::fs::create_dir_all(&dir).map_err(|e| input_err(&dir, e))?;
     let mut out = Vec::new();
-    out.extend(both(
-        &dir,
-        "trajectories",
-        |a| trajectories(&run, a),
-        |a| trajectories(&run, a),
-    )?);
-    out.extend(both(
-        &dir,
-        "errors",
-        |a| errors(&run, a),
-        |a| errors(&run, a),
-    )?);
-    out.extend(both(
-        &dir,
-        "gamma_hat",
-        |a| gamma_hat(&run, a),
-        |a| gamma_hat(&run, a),
-    )?);
-    out.extend(both(
-        &dir,
-        "inputs",
-        |a| inputs(&run, a),
-        |a| inputs(&run, a),
-    )?);
-    if run.protocol == "adaptive" {
-        out.extend(both(&dir, "alpha", |a| alpha(&run, a), |a| alpha(&run, a))?);
+    for fig in FIGURES.iter().filter(|f| (f.drawn_for)(&run)) {
+        let p = &fig.painter;
+        out.extend(both(
+            &dir,
+            fig.stem,
+            |a| (p.svg)(&run, a),
+            |a| (p.png)(&run, a),
+        )?);
     }
-    out.extend(both(&dir, "graph", |a| graph(&run, a), |a| graph(&run, a))?);
     Ok(out)
 }
 

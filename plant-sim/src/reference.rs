@@ -15,7 +15,8 @@ use topology::math::noise::measured;
 use topology::Mode;
 
 use crate::plant::Plant;
-use crate::record::{Recorder, RunFacts, Summary, TickState};
+use crate::record::{Recorder, RunFacts, TickState};
+use crate::summary::Summary;
 
 /// Why a run could not be completed.
 #[derive(Debug, thiserror::Error)]

@@ -25,9 +25,9 @@ use link_iceoryx2::placement::Placement;
 
 use crate::live::{Change, LiveGraph};
 use crate::plant::Plant;
-use crate::record::{
-    AgentTiming, RealtimeReport, Recorder, RunFacts, Summary, TickState, TickWall, KEPT_UP_PERCENT,
-    PLANT_RECEIVER,
+use crate::record::{Recorder, RunFacts, TickState};
+use crate::summary::{
+    AgentTiming, HostReport, RealtimeReport, Summary, TickWall, KEPT_UP_PERCENT, PLANT_RECEIVER,
 };
 use crate::telemetry::{EventSources, NoTelemetry, Telemetry, TickView};
 use wire::telemetry::TelemetrySink;
@@ -269,15 +269,342 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
     out: &Path,
     opts: &RunOptions,
 ) -> anyhow::Result<Summary> {
-    let n = swarm.n();
-    let realtime = opts.mode == Mode::Realtime;
-    let mut rec = Recorder::<D, N>::create(out, swarm, opts.mode).with_context(|| {
-        format!(
-            "cannot write the run directory {} (give --out a folder you can write, on a disk with room)",
-            out.display()
-        )
-    })?;
-    let mut side = PlantSide::new(link, swarm);
+    PlantLoop::<D, N, L>::start(swarm, link, telemetry, out, opts)?.fly()
+}
+
+/// The plant's event loop as a value, one method per step, the shape of iceoryx2's and
+/// dora's event loops: [`start`](Self::start) (the run directory, the members' join, the
+/// observers), then per tick [`exchange`](Self::exchange) (the graph's epochs, the states
+/// out, the commands in: the one step where lockstep and real time differ) and
+/// [`record`](Self::record) (saturate, record, publish, tell the faults), and at the end
+/// [`finish`](Self::finish) (stop the members, write the summary). A field lives here when
+/// more than one step reads it.
+struct PlantLoop<'a, const D: usize, const N: usize, L: PlantLink> {
+    swarm: &'a Swarm,
+    opts: &'a RunOptions,
+    /// `opts.mode` is real time (else lockstep)
+    realtime: bool,
+    rec: Recorder<D, N>,
+    side: PlantSide<L>,
+    tele: Telemetry<'a>,
+    /// the telemetry failed once: reported then, and the run went on without it
+    tele_failed: bool,
+    plant: Plant<D, N>,
+    ts: TickState<D>,
+    /// each agent's command of this tick (lockstep) or its newest (real time)
+    cmds: Vec<Option<CommandMsg>>,
+    timing: Timing,
+    live: LiveGraph,
+    /// how far ahead an epoch is announced, ticks ([`lead`])
+    lead: u64,
+    bar: Progress,
+    /// `dt` on the wall clock
+    period: Duration,
+    /// wall time per tick, ns
+    tick_ns: Histogram<u64>,
+    /// the console of a slow swarm: a lockstep tick that waits, real time falling behind
+    slow: Console,
+    /// fault events printed so far
+    faults_told: usize,
+    /// real time, at the last look at the lag: missed agent-ticks, when, due agent-ticks
+    behind: (u64, Instant, u64),
+    /// the last tick flown
+    flown: Option<u64>,
+    /// when tick 0 started: tick k is due at `t0 + k dt`
+    t0: Instant,
+}
+
+impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
+    /// Creates the run directory (failing here, before anything flies, when it cannot be
+    /// written), waits for every member and for the observers a recording needs, and
+    /// starts the clock.
+    fn start(
+        swarm: &'a Swarm,
+        link: L,
+        telemetry: &'a mut dyn TelemetrySink,
+        out: &Path,
+        opts: &'a RunOptions,
+    ) -> anyhow::Result<Self> {
+        let n = swarm.n();
+        let rec = Recorder::<D, N>::create(out, swarm, opts.mode).with_context(|| {
+            format!(
+                "cannot write the run directory {} (give --out a folder you can write, on a disk with room)",
+                out.display()
+            )
+        })?;
+        let mut side = PlantSide::new(link, swarm);
+        let started = join(&mut side, n, opts)?;
+        let tele = Telemetry::new(telemetry, swarm);
+        await_observers(&tele, opts, started)?;
+        tracing::info!("starting");
+        Ok(Self {
+            swarm,
+            opts,
+            realtime: opts.mode == Mode::Realtime,
+            rec,
+            side,
+            tele,
+            tele_failed: false,
+            plant: Plant::from_swarm(swarm),
+            ts: TickState::new(swarm),
+            cmds: vec![None; n + 1],
+            timing: Timing::new(n),
+            live: LiveGraph::watch(swarm),
+            lead: lead(opts.mode, swarm.dt),
+            bar: Progress::new(swarm, opts.progress),
+            period: Duration::from_secs_f64(swarm.dt),
+            tick_ns: histogram(),
+            slow: Console::new(Duration::from_secs(5)),
+            faults_told: 0,
+            behind: (0, Instant::now(), 0),
+            flown: None,
+            t0: Instant::now(),
+        })
+    }
+
+    /// Flies tick 0 to the last, then [`finish`](Self::finish)es: a member or a link that
+    /// fails mid-run stops the flight, and what was flown is written all the same.
+    fn fly(mut self) -> anyhow::Result<Summary> {
+        let ticks = self.swarm.ticks();
+        let mut stopped = None;
+        for k in 0..=ticks {
+            self.pace(k);
+            let tick_start = Instant::now();
+            if self.realtime && tick_start > self.t0 + self.period * k as u32 + self.period {
+                self.timing.overruns += 1;
+            }
+            if let Err(e) = self.exchange(k, tick_start) {
+                stopped = Some(e);
+                break;
+            }
+            self.record(k, tick_start)?;
+            if self.realtime {
+                self.watch_lag(k);
+            }
+            if k == ticks {
+                break;
+            }
+            self.plant.step(&self.ts.applied, self.swarm.dt);
+        }
+        self.finish(stopped)
+    }
+
+    /// Lockstep under `--pace`: waits until tick `k` is due at the pace asked for.
+    fn pace(&self, k: u64) {
+        if let (false, Some(pace)) = (self.realtime, self.opts.pace) {
+            let due = self.t0 + Duration::from_secs_f64(k as f64 * self.swarm.dt / pace);
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+    }
+
+    /// Tick `k`'s traffic: the graph's epochs, every agent's state out, the commands in.
+    /// An error here (a member gone for good, a broken link) stops the flight.
+    fn exchange(&mut self, k: u64, tick_start: Instant) -> anyhow::Result<()> {
+        self.follow_graph(k)?;
+        let followers = !self.realtime || self.swarm.followers_active_at(k);
+        let plant = &self.plant;
+        self.side
+            .send_states(k, |i| pad(&plant.x[i]), self.live.infos(), followers)?;
+        if self.realtime {
+            self.collect_realtime(k, tick_start)
+        } else {
+            self.collect_lockstep(k)
+        }
+    }
+
+    /// Polls the graph file: hands the leader an announced epoch's new input, and takes a
+    /// switched epoch's offsets and graph at its tick.
+    fn follow_graph(&mut self, k: u64) -> anyhow::Result<()> {
+        match self.live.poll(k, self.lead) {
+            Change::Announced { leader: Some(e) } => self.side.send_leader_epoch(e.to_bytes())?,
+            Change::Switched => {
+                self.rec.offsets_from(&self.live.current);
+                self.side.set_graph(&self.live.current.graph, k);
+            }
+            Change::Announced { leader: None } | Change::None => {}
+        }
+        Ok(())
+    }
+
+    /// Real time: the newest command of each agent by the tick's deadline, held until a
+    /// newer one arrives, and the book of which were missed.
+    fn collect_realtime(&mut self, k: u64, tick_start: Instant) -> anyhow::Result<()> {
+        let deadline = (self.t0 + self.period * (k as u32 + 1)).max(tick_start);
+        self.side
+            .collect_realtime(k, deadline, &mut self.cmds, &mut self.timing.late)?;
+        let m = self.swarm.laws.control_ticks;
+        for (i, cmd) in self.cmds.iter().enumerate() {
+            let due = if i == 0 || m == 1 {
+                Some(k)
+            } else {
+                (k + 1).is_multiple_of(m).then(|| k + 1 - m)
+            };
+            self.timing.note(i, cmd.as_ref(), due);
+            if let Some(c) = cmd {
+                self.ts.take(i, c);
+            }
+            if self.side.input(i) == Input::Zero {
+                self.ts.commanded[i] = SVector::zeros();
+            }
+        }
+        Ok(())
+    }
+
+    /// Lockstep: every agent's command of tick `k`, or what the `[faults]` policies put
+    /// in place of a missing one; a wait of more than 2 s names who it waits for.
+    fn collect_lockstep(&mut self, k: u64) -> anyhow::Result<()> {
+        let (slow, dt) = (&mut self.slow, self.swarm.dt);
+        self.side
+            .collect_lockstep(k, &mut self.cmds, |waited, missing| {
+                if waited > Duration::from_secs(2) {
+                    slow.say(|| {
+                        format!(
+                            "tick {k} (t = {:.3} s) has waited {:.1} s for {}",
+                            k as f64 * dt,
+                            waited.as_secs_f64(),
+                            names(missing)
+                        )
+                    });
+                }
+            })?;
+        for (i, cmd) in self.cmds.iter().enumerate() {
+            match (cmd, self.side.input(i)) {
+                (Some(c), _) => self.ts.take(i, c),
+                (None, Input::Zero) => self.ts.commanded[i] = SVector::zeros(),
+                // held: the last command (and the last gamma_hat, alpha it reported)
+                (None, _) => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// Tick `k`'s inputs saturated, the tick recorded and published, its faults told.
+    fn record(&mut self, k: u64, tick_start: Instant) -> anyhow::Result<()> {
+        self.ts.saturate(&self.plant);
+        self.rec
+            .tick(k, &self.plant.x, &self.ts, self.live.epoch())?;
+        let view = tick_view(k, &self.plant, &self.ts, &self.live, &self.side, &self.rec);
+        observer_trouble(self.tele.tick(&view), &mut self.tele_failed);
+        self.flown = Some(k);
+        self.bar.tick(k);
+        self.tick_ns
+            .saturating_record(tick_start.elapsed().as_nanos() as u64);
+        // what a user must hear of at once, not only in the log
+        for e in &self.side.health.events[self.faults_told..] {
+            eprintln!(
+                "plant-sim: fault at t = {:.3} s: {} {}",
+                e.t,
+                e.who(),
+                e.event.as_str()
+            );
+        }
+        self.faults_told = self.side.health.events.len();
+        Ok(())
+    }
+
+    /// Real time, once a second: warns when more than a tenth of the last second's
+    /// agent-ticks were missed.
+    fn watch_lag(&mut self, k: u64) {
+        if self.behind.1.elapsed() < Duration::from_secs(1) {
+            return;
+        }
+        let missed: u64 = self.timing.missed.iter().sum();
+        let share =
+            (missed - self.behind.0) as f64 / (self.timing.due - self.behind.2).max(1) as f64;
+        if share > 0.1 {
+            let dt = self.swarm.dt;
+            self.slow.say(|| {
+                format!(
+                    "real time is falling behind at t = {:.1} s: {:.0} % of the last second's agent-ticks were missed",
+                    k as f64 * dt,
+                    100.0 * share
+                )
+            });
+        }
+        self.behind = (missed, Instant::now(), self.timing.due);
+    }
+
+    /// Ends the run: the observers' last frame after an early stop, the members stopped
+    /// after a complete one, and in either case the summary of what was flown (marked
+    /// incomplete after a stop, which is then the error returned).
+    fn finish(mut self, stopped: Option<anyhow::Error>) -> anyhow::Result<Summary> {
+        let ticks = self.swarm.ticks();
+        let wall = self.t0.elapsed().as_secs_f64();
+        self.bar.finish();
+        if stopped.is_some() {
+            let view = tick_view(
+                self.flown.unwrap_or(0),
+                &self.plant,
+                &self.ts,
+                &self.live,
+                &self.side,
+                &self.rec,
+            );
+            observer_trouble(self.tele.stopped(&view), &mut self.tele_failed);
+        }
+        let telemetry_report = self.tele.report;
+        if stopped.is_none() {
+            self.side.stop(ticks + 1, self.live.infos())?;
+        }
+        let swarm = self.swarm;
+        let parent_wait_ms = swarm.realtime.parent_wait_seconds(swarm.dt) * 1e3;
+        let realtime_report = self.realtime.then(|| self.timing.report(parent_wait_ms));
+        if let Some(r) = &realtime_report {
+            tracing::info!(
+                missed = r.missed_ticks,
+                late = r.late_commands,
+                overruns = r.plant_overruns,
+                "real-time run finished"
+            );
+        }
+        let side = &mut self.side;
+        let flown = self.flown;
+        let facts = RunFacts {
+            wall_seconds: wall,
+            rejected: std::iter::once((PLANT_RECEIVER.to_string(), side.rejected))
+                .chain(
+                    side.member_rejected
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, r)| r.total() > 0)
+                        .map(|(i, r)| (wire::member_name(i), *r)),
+                )
+                .collect(),
+            tick_wall_us: TickWall::from_nanos(&self.tick_ns),
+            epochs: std::mem::take(&mut self.live.epochs),
+            rejected_edits: std::mem::take(&mut self.live.rejected),
+            faults: std::mem::take(&mut side.health.events),
+            realtime: realtime_report,
+            placement: self.opts.placement.clone(),
+            telemetry: Some(telemetry_report),
+            hosts: swarm
+                .hosts
+                .as_ref()
+                .map(|d| HostReport::of(d, &side.host_ages())),
+            last_tick: stopped.as_ref().map(|_| flown.unwrap_or(0)),
+        };
+        // whatever stopped the run, what was flown is written, marked incomplete
+        let summary = self.rec.finish(&self.live.current, self.opts.mode, facts)?;
+        match stopped {
+            Some(e) => Err(e.context(format!(
+                "stopped after tick {} of {ticks}; the run directory has what was flown, marked \"complete\": false",
+                flown.map_or("none".to_string(), |k| k.to_string())
+            ))),
+            None => Ok(summary),
+        }
+    }
+}
+
+/// Waits for every member to join, telling the console who is missing after 2 s; returns
+/// when the wait began (the observers' wait counts from there too).
+fn join<L: PlantLink>(
+    side: &mut PlantSide<L>,
+    n: usize,
+    opts: &RunOptions,
+) -> anyhow::Result<Instant> {
     tracing::info!(n, "plant up, waiting for the leader and {n} followers");
     let started = Instant::now();
     let mut joining = Console::new(Duration::from_secs(2));
@@ -294,186 +621,7 @@ fn run<const D: usize, const N: usize, L: PlantLink>(
         }
     })?;
     tracing::info!("every agent joined");
-    let mut tele = Telemetry::new(telemetry, swarm);
-    await_observers(&tele, opts, started)?;
-    tracing::info!("starting");
-    let mut tele_failed = false;
-
-    let mut plant = Plant::<D, N>::from_swarm(swarm);
-    let mut ts = TickState::<D>::new(swarm);
-    let mut cmds: Vec<Option<CommandMsg>> = vec![None; n + 1];
-    let mut timing = Timing::new(n);
-    let ticks = swarm.ticks();
-    let mut live = LiveGraph::watch(swarm);
-    let lead = lead(opts.mode, swarm.dt);
-    let bar = Progress::new(swarm, opts.progress);
-    let period = Duration::from_secs_f64(swarm.dt);
-    let mut tick_ns = histogram();
-    let mut slow = Console::new(Duration::from_secs(5));
-    let mut faults_told = 0;
-    let mut behind = (0u64, Instant::now(), 0u64);
-    let t0 = Instant::now();
-    let mut flown: Option<u64> = None;
-    let mut stopped: Option<anyhow::Error> = None;
-    for k in 0..=ticks {
-        if let (false, Some(pace)) = (realtime, opts.pace) {
-            let due = t0 + Duration::from_secs_f64(k as f64 * swarm.dt / pace);
-            let now = Instant::now();
-            if due > now {
-                std::thread::sleep(due - now);
-            }
-        }
-        let tick_start = Instant::now();
-        if realtime && tick_start > t0 + period * k as u32 + period {
-            timing.overruns += 1;
-        }
-        let step = (|| -> anyhow::Result<()> {
-            match live.poll(k, lead) {
-                Change::Announced { leader: Some(e) } => side.send_leader_epoch(e.to_bytes())?,
-                Change::Switched => {
-                    rec.offsets_from(&live.current);
-                    side.set_graph(&live.current.graph, k);
-                }
-                Change::Announced { leader: None } | Change::None => {}
-            }
-            let followers = !realtime || swarm.followers_active_at(k);
-            side.send_states(k, |i| pad(&plant.x[i]), live.infos(), followers)?;
-            if realtime {
-                // real time: the newest command of each agent, held until a newer one
-                let deadline = (t0 + period * (k as u32 + 1)).max(tick_start);
-                side.collect_realtime(k, deadline, &mut cmds, &mut timing.late)?;
-                for (i, cmd) in cmds.iter().enumerate() {
-                    let m = swarm.laws.control_ticks;
-                    let due = if i == 0 || m == 1 {
-                        Some(k)
-                    } else {
-                        ((k + 1) % m == 0).then(|| k + 1 - m)
-                    };
-                    timing.note(i, cmd.as_ref(), due);
-                    if let Some(c) = cmd {
-                        ts.take(i, c);
-                    }
-                    if side.input(i) == Input::Zero {
-                        ts.commanded[i] = SVector::zeros();
-                    }
-                }
-            } else {
-                side.collect_lockstep(k, &mut cmds, |waited, missing| {
-                    if waited > Duration::from_secs(2) {
-                        slow.say(|| {
-                            format!(
-                                "tick {k} (t = {:.3} s) has waited {:.1} s for {}",
-                                k as f64 * swarm.dt,
-                                waited.as_secs_f64(),
-                                names(missing)
-                            )
-                        });
-                    }
-                })?;
-                for (i, cmd) in cmds.iter().enumerate() {
-                    match (cmd, side.input(i)) {
-                        (Some(c), _) => ts.take(i, c),
-                        (None, Input::Zero) => ts.commanded[i] = SVector::zeros(),
-                        // held: the last command (and the last gamma_hat, alpha it reported)
-                        (None, _) => {}
-                    }
-                }
-            }
-            Ok(())
-        })();
-        if let Err(e) = step {
-            stopped = Some(e);
-            break;
-        }
-        ts.saturate(&plant);
-        rec.tick(k, &plant.x, &ts, live.epoch())?;
-        let published = tele.tick(&tick_view(k, &plant, &ts, &live, &side, &rec));
-        observer_trouble(published, &mut tele_failed);
-        flown = Some(k);
-        bar.tick(k);
-        tick_ns.saturating_record(tick_start.elapsed().as_nanos() as u64);
-        // what a user must hear of at once, not only in the log
-        for e in &side.health.events[faults_told..] {
-            eprintln!(
-                "plant-sim: fault at t = {:.3} s: {} {}",
-                e.t,
-                e.who(),
-                e.event.as_str()
-            );
-        }
-        faults_told = side.health.events.len();
-        if realtime && behind.1.elapsed() >= Duration::from_secs(1) {
-            let missed: u64 = timing.missed.iter().sum();
-            let share = (missed - behind.0) as f64 / (timing.due - behind.2).max(1) as f64;
-            if share > 0.1 {
-                slow.say(|| {
-                    format!(
-                        "real time is falling behind at t = {:.1} s: {:.0} % of the last second's agent-ticks were missed",
-                        k as f64 * swarm.dt,
-                        100.0 * share
-                    )
-                });
-            }
-            behind = (missed, Instant::now(), timing.due);
-        }
-        if k == ticks {
-            break;
-        }
-        plant.step(&ts.applied, swarm.dt);
-    }
-    let wall = t0.elapsed().as_secs_f64();
-    bar.finish();
-    if stopped.is_some() {
-        let view = tick_view(flown.unwrap_or(0), &plant, &ts, &live, &side, &rec);
-        observer_trouble(tele.stopped(&view), &mut tele_failed);
-    }
-    let telemetry_report = tele.report;
-    if stopped.is_none() {
-        side.stop(ticks + 1, live.infos())?;
-    }
-    let parent_wait_ms = swarm.realtime.parent_wait_seconds(swarm.dt) * 1e3;
-    let realtime_report = realtime.then(|| timing.report(parent_wait_ms));
-    if let Some(r) = &realtime_report {
-        tracing::info!(
-            missed = r.missed_ticks,
-            late = r.late_commands,
-            overruns = r.plant_overruns,
-            "real-time run finished"
-        );
-    }
-    let facts = RunFacts {
-        wall_seconds: wall,
-        rejected: std::iter::once((PLANT_RECEIVER.to_string(), side.rejected))
-            .chain(
-                side.member_rejected
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, r)| r.total() > 0)
-                    .map(|(i, r)| (wire::member_name(i), *r)),
-            )
-            .collect(),
-        tick_wall_us: TickWall::from_nanos(&tick_ns),
-        epochs: std::mem::take(&mut live.epochs),
-        rejected_edits: std::mem::take(&mut live.rejected),
-        faults: std::mem::take(&mut side.health.events),
-        realtime: realtime_report,
-        placement: opts.placement.clone(),
-        telemetry: Some(telemetry_report),
-        hosts: swarm
-            .hosts
-            .as_ref()
-            .map(|d| crate::record::HostReport::of(d, &side.host_ages())),
-        last_tick: stopped.as_ref().map(|_| flown.unwrap_or(0)),
-    };
-    // whatever stopped the run, what was flown is written, marked incomplete
-    let summary = rec.finish(&live.current, opts.mode, facts)?;
-    match stopped {
-        Some(e) => Err(e.context(format!(
-            "stopped after tick {} of {ticks}; the run directory has what was flown, marked \"complete\": false",
-            flown.map_or("none".to_string(), |k| k.to_string())
-        ))),
-        None => Ok(summary),
-    }
+    Ok(started)
 }
 
 /// What tick `k` leaves for the telemetry, from the plant's parts that hold it.

@@ -13,7 +13,7 @@ use serde::Serialize;
 use topology::Swarm;
 
 use crate::plot::{both, color, register_font, PlotError, FONT};
-use crate::record::Summary;
+use crate::summary::Summary;
 
 /// Why the study stopped.
 #[derive(Debug, thiserror::Error)]

@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use nalgebra::SVector;
 use topology::{Mode, Swarm};
 
-use crate::record::{Recorder, RunFacts, Summary, TickState, GRAPH_COPY, RUN_INFO};
+use crate::record::{Recorder, RunFacts, TickState, GRAPH_COPY, RUN_INFO};
+use crate::summary::Summary;
 
 /// Why a run directory could not be summarised.
 #[derive(Debug, thiserror::Error)]

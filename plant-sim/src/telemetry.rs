@@ -18,8 +18,8 @@ use wire::telemetry::{
 };
 use wire::EpochInfo;
 
-use crate::live::{EpochRecord, RejectedEdit};
 use crate::record::TickState;
+use crate::summary::{EpochRecord, RejectedEdit, TelemetryReport};
 
 /// A sink nobody reads: runs without telemetry.
 #[derive(Debug, Default)]
@@ -33,17 +33,6 @@ impl TelemetrySink for NoTelemetry {
     fn observers(&self) -> usize {
         0
     }
-}
-
-/// What the plant's telemetry counted, for `summary.json`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TelemetryReport {
-    /// frames published (to at least one observer)
-    pub frames: u64,
-    /// frames an observer did not get because its buffer was full, summed over observers
-    pub dropped: u64,
-    /// most observers attached at once
-    pub observers_max: usize,
 }
 
 /// Where the events of a run come from: the plant's fault book and the live graph's
