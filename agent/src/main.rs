@@ -6,7 +6,8 @@ use std::process::ExitCode;
 
 use agent::member::FollowerMember;
 use clap::Parser;
-use link_iceoryx2::shell::{abort_on_panic, member_main, quiet_sigpipe, MemberArgs};
+use link_iceoryx2::shell::{member_main, MemberArgs};
+use topology::process::{self, Sigpipe};
 use wire::member::Controller;
 
 #[derive(Parser)]
@@ -20,28 +21,29 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    abort_on_panic();
-    quiet_sigpipe();
-    let cli = Cli::parse();
-    let id = cli.id;
-    member_main(
-        &format!("agent --id {id}"),
-        &cli.member,
-        |swarm| {
-            swarm.follower(id).map(|f| f.id).ok_or_else(|| {
-                format!(
-                    "{} has no follower {id}: its followers are 1 to {}; start the agent with one of those ids",
-                    swarm.path.display(),
-                    swarm.n()
-                )
-            })
-        },
-        |swarm, id| {
-            let p =
-                topology::analysis::riccati_p(swarm, swarm.epsilon).map_err(|e| e.to_string())?;
-            Ok(topology::with_dims!(swarm.model, swarm.dim, |D, N| {
-                Box::new(FollowerMember::<D, N>::new(swarm, id, &p)) as Box<dyn Controller>
-            }))
-        },
-    )
+    // member_main reports its own failures (and logs them): the body cannot fail
+    process::main("agent", Sigpipe::Quiet, || {
+        let cli = Cli::parse();
+        let id = cli.id;
+        Ok::<_, std::convert::Infallible>(member_main(
+            &format!("agent --id {id}"),
+            &cli.member,
+            |swarm| {
+                swarm.follower(id).map(|f| f.id).ok_or_else(|| {
+                    format!(
+                        "{} has no follower {id}: its followers are 1 to {}; start the agent with one of those ids",
+                        swarm.path.display(),
+                        swarm.n()
+                    )
+                })
+            },
+            |swarm, id| {
+                let p = topology::analysis::riccati_p(swarm, swarm.epsilon)
+                    .map_err(|e| e.to_string())?;
+                Ok(topology::with_dims!(swarm.model, swarm.dim, |D, N| {
+                    Box::new(FollowerMember::<D, N>::new(swarm, id, &p)) as Box<dyn Controller>
+                }))
+            },
+        ))
+    })
 }

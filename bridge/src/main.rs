@@ -17,7 +17,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use link_iceoryx2::latch::{VIEW_ALIVE, VIEW_GONE, VIEW_UNKNOWN};
 use link_iceoryx2::relay::{IoxRelay, Waker};
-use link_iceoryx2::shell::{abort_on_panic, init_logging};
+use link_iceoryx2::shell::init_logging;
 use topology::{Deployment, Swarm};
 use wire::hosts::{
     dialled, host_in, Data, HelloVerdict, LatchWrite, Liveliness, OtherHosts, RunOver,
@@ -230,29 +230,30 @@ fn write_latch(relay: &IoxRelay, writes: &[LatchWrite]) {
     }
 }
 
-fn main() -> Result<()> {
-    abort_on_panic();
-    // No quiet_sigpipe() here, unlike the other binaries: Zenoh writes to sockets whose
+fn main() -> std::process::ExitCode {
+    // SIGPIPE stays ignored, unlike the other binaries: Zenoh writes to sockets whose
     // peer may have gone (a host that ended or was cut), and the default SIGPIPE would
     // kill the bridge silently instead of letting Zenoh see EPIPE.
-    let cli = Cli::parse();
-    init_logging(cli.log.as_deref()).context("opening the log file")?;
-    let swarm = Swarm::load(&cli.graph).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let Some(hosts) = swarm.hosts.clone() else {
-        bail!(
-            "{} declares no [[host]]: a swarm on one host needs no bridge",
-            cli.graph.display()
-        );
-    };
-    let Some(h) = hosts.find(&cli.host) else {
-        bail!(
-            "--host {:?} is not a host of {}: use one of {}",
-            cli.host,
-            cli.graph.display(),
-            hosts.names()
-        );
-    };
-    run(&cli, &swarm, &hosts, h)
+    topology::process::main("swarm-bridge", topology::process::Sigpipe::Ignored, || {
+        let cli = Cli::parse();
+        init_logging(cli.log.as_deref()).context("opening the log file")?;
+        let swarm = Swarm::load(&cli.graph).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let Some(hosts) = swarm.hosts.clone() else {
+            bail!(
+                "{} declares no [[host]]: a swarm on one host needs no bridge",
+                cli.graph.display()
+            );
+        };
+        let Some(h) = hosts.find(&cli.host) else {
+            bail!(
+                "--host {:?} is not a host of {}: use one of {}",
+                cli.host,
+                cli.graph.display(),
+                hosts.names()
+            );
+        };
+        run(&cli, &swarm, &hosts, h)
+    })
 }
 
 fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {

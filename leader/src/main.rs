@@ -5,7 +5,8 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use leader::member::LeaderMember;
-use link_iceoryx2::shell::{abort_on_panic, member_main, quiet_sigpipe, MemberArgs};
+use link_iceoryx2::shell::{member_main, MemberArgs};
+use topology::process::{self, Sigpipe};
 use wire::member::Controller;
 
 #[derive(Parser)]
@@ -16,17 +17,18 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    abort_on_panic();
-    quiet_sigpipe();
-    let cli = Cli::parse();
-    member_main(
-        "leader",
-        &cli.member,
-        |_| Ok(0),
-        |swarm, _| {
-            Ok(topology::with_dims!(swarm.model, swarm.dim, |D, N| {
-                Box::new(LeaderMember::<D, N>::new(swarm)) as Box<dyn Controller>
-            }))
-        },
-    )
+    // member_main reports its own failures (and logs them): the body cannot fail
+    process::main("leader", Sigpipe::Quiet, || {
+        let cli = Cli::parse();
+        Ok::<_, std::convert::Infallible>(member_main(
+            "leader",
+            &cli.member,
+            |_| Ok(0),
+            |swarm, _| {
+                Ok(topology::with_dims!(swarm.model, swarm.dim, |D, N| {
+                    Box::new(LeaderMember::<D, N>::new(swarm)) as Box<dyn Controller>
+                }))
+            },
+        ))
+    })
 }

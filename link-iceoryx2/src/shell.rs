@@ -79,30 +79,6 @@ pub fn init_logging(log: Option<&Path>) -> std::io::Result<()> {
     Ok(())
 }
 
-/// Lets a closed pipe end the process quietly, as Unix tools do (`plant-sim in-process g
-/// | head -3`), instead of a panic on the next print: restores the default SIGPIPE that
-/// Rust ignores. Call first thing in `main`, before any thread or output exists.
-pub fn quiet_sigpipe() {
-    // SAFETY: called before any other thread exists; signal(2) only changes a disposition.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
-}
-
-/// Ends the whole process on a panic in any thread, after the usual message: a swarm
-/// process that lost a thread must die at once, so that its peers see its node gone
-/// (dead-node detection) instead of talking to a process half-way through a tick. This is
-/// `panic = "abort"` for the process binaries, set here rather than in the release
-/// profile so that the test harness, which needs unwinding, shares the release build of
-/// every dependency instead of building them all a second time. Call first in `main`.
-pub fn abort_on_panic() {
-    let report = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        report(info);
-        std::process::abort();
-    }));
-}
-
 /// Runs member `id` of `swarm` over iceoryx2 with the controller `ctl` until the plant says
 /// stop; returns the commands it sent.
 pub fn run_member(

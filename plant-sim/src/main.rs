@@ -1,12 +1,14 @@
 //! `plant-sim`: the plant process of a swarm, or the whole swarm in one process.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 
 use anyhow::Context;
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use link_iceoryx2::placement::{allowed_cpus, pin, place, CpuSpec};
-use link_iceoryx2::shell::{abort_on_panic, init_logging, quiet_sigpipe};
+use link_iceoryx2::shell::init_logging;
 use link_iceoryx2::{IoxPlant, WaitMode};
+use topology::process::{self, Sigpipe};
 use topology::{Mode, Swarm};
 
 #[derive(Parser)]
@@ -39,40 +41,7 @@ enum Cmd {
         graph: PathBuf,
     },
     /// Run the plant of a swarm whose leader and agents run as their own processes.
-    Run {
-        /// the graph file
-        graph: PathBuf,
-        /// the run directory to write
-        #[arg(long, default_value = "runs/latest")]
-        out: PathBuf,
-        /// busy-poll instead of blocking on events (latency runs only)
-        #[arg(long)]
-        spin: bool,
-        /// step against the wall clock (also `mode = "realtime"` in the graph file)
-        #[arg(long)]
-        realtime: bool,
-        /// seconds to wait for every process to join
-        #[arg(long, default_value_t = 30.0)]
-        startup_timeout: f64,
-        /// lockstep at most this many times real time (e.g. 1 to follow a run by hand);
-        /// the trajectory is the same, only slower
-        #[arg(long, value_parser = positive_pace)]
-        pace: Option<f64>,
-        /// no progress bar
-        #[arg(long)]
-        no_progress: bool,
-        /// write the log here instead of stderr
-        #[arg(long)]
-        log: Option<PathBuf>,
-        /// CPUs to run on: auto (one core for a small swarm, all for a large one), none,
-        /// or a list such as 0 or 0,1 or 0-3; give every process of a swarm the same
-        #[arg(long, default_value = "auto")]
-        cpus: CpuSpec,
-        /// telemetry observers (recorders) to wait for before the first tick, so that
-        /// their recordings start at t = 0
-        #[arg(long, default_value_t = 0)]
-        observers: usize,
-    },
+    Run(RunArgs),
     /// Run the study of docs/beyond-the-paper.md (boundary layer, control period, link
     /// delay, position noise) in process and write its tables and figures.
     Study {
@@ -102,181 +71,219 @@ enum Cmd {
     },
 }
 
-fn main() -> std::process::ExitCode {
-    abort_on_panic();
-    quiet_sigpipe();
-    match real_main() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("plant-sim: {e:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
+// The flags of `plant-sim run` (a struct of their own, so that the subcommand is a
+// function that takes them); no doc comment, which clap would take for the subcommand's.
+#[derive(Args)]
+struct RunArgs {
+    /// the graph file
+    graph: PathBuf,
+    /// the run directory to write
+    #[arg(long, default_value = "runs/latest")]
+    out: PathBuf,
+    /// busy-poll instead of blocking on events (latency runs only)
+    #[arg(long)]
+    spin: bool,
+    /// step against the wall clock (also `mode = "realtime"` in the graph file)
+    #[arg(long)]
+    realtime: bool,
+    /// seconds to wait for every process to join
+    #[arg(long, default_value_t = 30.0)]
+    startup_timeout: f64,
+    /// lockstep at most this many times real time (e.g. 1 to follow a run by hand);
+    /// the trajectory is the same, only slower
+    #[arg(long, value_parser = positive_pace)]
+    pace: Option<f64>,
+    /// no progress bar
+    #[arg(long)]
+    no_progress: bool,
+    /// write the log here instead of stderr
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// CPUs to run on: auto (one core for a small swarm, all for a large one), none,
+    /// or a list such as 0 or 0,1 or 0-3; give every process of a swarm the same
+    #[arg(long, default_value = "auto")]
+    cpus: CpuSpec,
+    /// telemetry observers (recorders) to wait for before the first tick, so that
+    /// their recordings start at t = 0
+    #[arg(long, default_value_t = 0)]
+    observers: usize,
 }
 
-fn real_main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
-    match cli.cmd {
-        Cmd::Plot { run_dir } => {
-            let files = plant_sim::plot::plot_run(&run_dir)?;
-            println!(
-                "  figures: {} files in {}",
-                files.len(),
-                run_dir.join("figures").display()
-            );
-        }
-        Cmd::Summarize { run_dir, no_plots } => {
-            let (s, read) = plant_sim::summarize::summarize(&run_dir)?;
-            print!("{}", plant_sim::describe(&s));
-            println!(
-                "  summarised from {} whole ticks of trajectory.csv (to t = {:.3} s){}; written to {}",
-                read.ticks_read,
-                s.ticks as f64 * s.dt,
-                if read.rows_dropped > 0 {
-                    format!(", {} row(s) of a tick cut short dropped", read.rows_dropped)
-                } else {
-                    String::new()
-                },
-                run_dir.join("summary.json").display()
-            );
-            if !no_plots {
-                let files = plant_sim::plot::plot_run(&run_dir)?;
-                println!(
-                    "  figures: {} files in {}",
-                    files.len(),
-                    run_dir.join("figures").display()
-                );
-            }
-        }
-        Cmd::Clean { graph } => {
-            let swarm = Swarm::load(&graph)?;
-            let config = link_iceoryx2::config(&swarm.name)?;
-            let cleaned = link_iceoryx2::cleanup_dead_nodes(&config)?;
-            if cleaned > 0 {
-                println!(
-                    "removed the resources of {cleaned} dead process(es) of swarm {:?}",
-                    swarm.name
-                );
-            }
-            if !link_iceoryx2::release_swarm(&config, &swarm.name)? {
-                let alive = link_iceoryx2::alive_nodes(&config)?;
-                let who: Vec<String> = alive
-                    .iter()
-                    .map(|(n, p)| format!("{n} (pid {p})"))
-                    .collect();
-                println!("swarm {:?} is running: {}", swarm.name, who.join(", "));
-            }
-        }
-        Cmd::Study { graphs, doc } => {
-            let scratch = std::env::temp_dir().join(format!("study-{}", std::process::id()));
-            let started = std::time::Instant::now();
-            let results = plant_sim::study::run(&graphs, &scratch);
-            let _ = std::fs::remove_dir_all(&scratch);
-            let results = results?;
-            let stem = doc.with_extension("");
-            let figures = plant_sim::study::figures(&results, &stem)?;
-            let old = std::fs::read_to_string(&doc).unwrap_or_default();
-            let text = plant_sim::study::splice(&old, &plant_sim::study::markdown(&results));
-            std::fs::write(&doc, text).with_context(|| format!("writing {}", doc.display()))?;
-            let json = doc.with_extension("json");
-            std::fs::write(&json, serde_json::to_string_pretty(&results)?)
-                .with_context(|| format!("writing {}", json.display()))?;
-            println!(
-                "study: {} runs in {:.1} s; wrote {}, {} and {} figures in {}",
-                results.boundary_layer.len()
-                    + results.control_period.len()
-                    + results.link_delay.len()
-                    + results.position_noise.len(),
-                started.elapsed().as_secs_f64(),
-                doc.display(),
-                json.display(),
-                figures.len(),
-                stem.display()
-            );
-        }
-        Cmd::Iox2Config { graph, dir } => {
-            let swarm = Swarm::load(&graph)?;
-            let path = dir.join("config").join("iceoryx2.toml");
-            std::fs::create_dir_all(dir.join("config"))
-                .with_context(|| format!("creating {}", dir.join("config").display()))?;
-            std::fs::write(&path, link_iceoryx2::config_toml(&swarm.name)?)
-                .with_context(|| format!("writing {}", path.display()))?;
-            println!(
-                "wrote {}: run the iox2 tools from {} to see swarm {:?}",
-                path.display(),
-                dir.display(),
-                swarm.name
-            );
-        }
-        Cmd::Run {
-            graph,
-            out,
-            spin,
-            realtime,
-            startup_timeout,
-            pace,
-            no_progress,
-            log,
-            cpus,
-            observers,
-        } => {
-            init_logging(log.as_deref()).context("opening the log file")?;
-            let swarm = Swarm::load(&graph)?;
-            // the log keeps them; the console has them from `topology check` (swarm.sh)
-            for w in &swarm.warnings {
-                tracing::warn!("{w}");
-            }
-            raise_fd_limit();
-            let mode = if realtime || swarm.mode == Mode::Realtime {
-                Mode::Realtime
-            } else {
-                Mode::Lockstep
-            };
-            if mode == Mode::Realtime {
-                clock_first();
-            }
-            let placement = place(&cpus, &swarm.name, swarm.n(), &allowed_cpus());
-            pin(&placement.plant).map_err(anyhow::Error::msg)?;
-            let opts = plant_sim::run::RunOptions {
-                placement: Some(placement),
-                mode,
-                startup_timeout: std::time::Duration::from_secs_f64(startup_timeout),
-                progress: !no_progress,
-                pace,
-                observers,
-            };
-            let wait = if spin {
-                WaitMode::Spin
-            } else {
-                WaitMode::Blocking
-            };
-            let summary = connect(&swarm, wait).and_then(|link| {
-                let mut telemetry = link.telemetry(&swarm)?;
-                plant_sim::run::run_plant_observed(&swarm, link, &mut telemetry, &out, &opts)
-            });
-            // the link (and the plant's node) is gone: the last of the swarm to leave frees
-            // its shared memory, whoever that is (the agents do the same)
-            if let Ok(config) = link_iceoryx2::config(&swarm.name) {
-                let _ = link_iceoryx2::release_swarm(&config, &swarm.name);
-            }
-            let summary = summary
-                .inspect_err(|e| tracing::error!("{e:#}"))
-                .with_context(|| format!("{mode} run of {}", graph.display()))?;
-            tracing::info!("run finished");
-            print!("{}", plant_sim::describe(&summary));
-            println!("  run directory: {}", out.display());
-        }
-        Cmd::InProcess { graph, out } => {
-            let swarm = Swarm::load(&graph)?;
-            for w in &swarm.warnings {
-                eprintln!("warning: {w}");
-            }
-            let summary = plant_sim::run_in_process(&swarm, &out)
-                .with_context(|| format!("in-process run of {}", graph.display()))?;
-            print!("{}", plant_sim::describe(&summary));
-            println!("  run directory: {}", out.display());
-        }
+fn main() -> ExitCode {
+    process::main("plant-sim", Sigpipe::Quiet, || match Cli::parse().cmd {
+        Cmd::Plot { run_dir } => plot(&run_dir),
+        Cmd::Summarize { run_dir, no_plots } => summarize(&run_dir, no_plots),
+        Cmd::Clean { graph } => clean(&graph),
+        Cmd::Run(args) => run(&args),
+        Cmd::Study { graphs, doc } => study(&graphs, &doc),
+        Cmd::Iox2Config { graph, dir } => iox2_config(&graph, &dir),
+        Cmd::InProcess { graph, out } => in_process(&graph, &out),
+    })
+}
+
+/// `plot`: the figures of a run directory.
+fn plot(run_dir: &Path) -> anyhow::Result<()> {
+    let files = plant_sim::plot::plot_run(run_dir)?;
+    println!(
+        "  figures: {} files in {}",
+        files.len(),
+        run_dir.join("figures").display()
+    );
+    Ok(())
+}
+
+/// `summarize`: the summary (and figures) of a run whose plant died, from its trajectory.
+fn summarize(run_dir: &Path, no_plots: bool) -> anyhow::Result<()> {
+    let (s, read) = plant_sim::summarize::summarize(run_dir)?;
+    print!("{}", plant_sim::describe(&s));
+    println!(
+        "  summarised from {} whole ticks of trajectory.csv (to t = {:.3} s){}; written to {}",
+        read.ticks_read,
+        s.ticks as f64 * s.dt,
+        if read.rows_dropped > 0 {
+            format!(", {} row(s) of a tick cut short dropped", read.rows_dropped)
+        } else {
+            String::new()
+        },
+        run_dir.join("summary.json").display()
+    );
+    if !no_plots {
+        plot(run_dir)?;
     }
+    Ok(())
+}
+
+/// `clean`: frees what dead processes of the swarm left in shared memory, and all of it
+/// when none of the swarm is alive; names the live ones otherwise.
+fn clean(graph: &Path) -> anyhow::Result<()> {
+    let swarm = Swarm::load(graph)?;
+    let config = link_iceoryx2::config(&swarm.name)?;
+    let cleaned = link_iceoryx2::cleanup_dead_nodes(&config)?;
+    if cleaned > 0 {
+        println!(
+            "removed the resources of {cleaned} dead process(es) of swarm {:?}",
+            swarm.name
+        );
+    }
+    if !link_iceoryx2::release_swarm(&config, &swarm.name)? {
+        let alive = link_iceoryx2::alive_nodes(&config)?;
+        let who: Vec<String> = alive
+            .iter()
+            .map(|(n, p)| format!("{n} (pid {p})"))
+            .collect();
+        println!("swarm {:?} is running: {}", swarm.name, who.join(", "));
+    }
+    Ok(())
+}
+
+/// `study`: the runs of docs/beyond-the-paper.md, in process, into its generated part,
+/// its JSON and its figures.
+fn study(graphs: &Path, doc: &Path) -> anyhow::Result<()> {
+    let scratch = std::env::temp_dir().join(format!("study-{}", std::process::id()));
+    let started = std::time::Instant::now();
+    let results = plant_sim::study::run(graphs, &scratch);
+    let _ = std::fs::remove_dir_all(&scratch);
+    let results = results?;
+    let stem = doc.with_extension("");
+    let figures = plant_sim::study::figures(&results, &stem)?;
+    let old = std::fs::read_to_string(doc).unwrap_or_default();
+    let text = plant_sim::study::splice(&old, &plant_sim::study::markdown(&results));
+    std::fs::write(doc, text).with_context(|| format!("writing {}", doc.display()))?;
+    let json = doc.with_extension("json");
+    std::fs::write(&json, serde_json::to_string_pretty(&results)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    println!(
+        "study: {} runs in {:.1} s; wrote {}, {} and {} figures in {}",
+        results.boundary_layer.len()
+            + results.control_period.len()
+            + results.link_delay.len()
+            + results.position_noise.len(),
+        started.elapsed().as_secs_f64(),
+        doc.display(),
+        json.display(),
+        figures.len(),
+        stem.display()
+    );
+    Ok(())
+}
+
+/// `iox2-config`: the swarm's iceoryx2 config where the iox2 tools look for it.
+fn iox2_config(graph: &Path, dir: &Path) -> anyhow::Result<()> {
+    let swarm = Swarm::load(graph)?;
+    let path = dir.join("config").join("iceoryx2.toml");
+    std::fs::create_dir_all(dir.join("config"))
+        .with_context(|| format!("creating {}", dir.join("config").display()))?;
+    std::fs::write(&path, link_iceoryx2::config_toml(&swarm.name)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    println!(
+        "wrote {}: run the iox2 tools from {} to see swarm {:?}",
+        path.display(),
+        dir.display(),
+        swarm.name
+    );
+    Ok(())
+}
+
+/// `run`: the plant of a swarm of processes, from claiming the swarm's name to the summary.
+fn run(args: &RunArgs) -> anyhow::Result<()> {
+    init_logging(args.log.as_deref()).context("opening the log file")?;
+    let swarm = Swarm::load(&args.graph)?;
+    // the log keeps them; the console has them from `topology check` (swarm.sh)
+    for w in &swarm.warnings {
+        tracing::warn!("{w}");
+    }
+    raise_fd_limit();
+    let mode = if args.realtime || swarm.mode == Mode::Realtime {
+        Mode::Realtime
+    } else {
+        Mode::Lockstep
+    };
+    if mode == Mode::Realtime {
+        clock_first();
+    }
+    let placement = place(&args.cpus, &swarm.name, swarm.n(), &allowed_cpus());
+    pin(&placement.plant).map_err(anyhow::Error::msg)?;
+    let opts = plant_sim::run::RunOptions {
+        placement: Some(placement),
+        mode,
+        startup_timeout: std::time::Duration::from_secs_f64(args.startup_timeout),
+        progress: !args.no_progress,
+        pace: args.pace,
+        observers: args.observers,
+    };
+    let wait = if args.spin {
+        WaitMode::Spin
+    } else {
+        WaitMode::Blocking
+    };
+    let summary = connect(&swarm, wait).and_then(|link| {
+        let mut telemetry = link.telemetry(&swarm)?;
+        plant_sim::run::run_plant_observed(&swarm, link, &mut telemetry, &args.out, &opts)
+    });
+    // the link (and the plant's node) is gone: the last of the swarm to leave frees
+    // its shared memory, whoever that is (the agents do the same)
+    if let Ok(config) = link_iceoryx2::config(&swarm.name) {
+        let _ = link_iceoryx2::release_swarm(&config, &swarm.name);
+    }
+    let summary = summary
+        .inspect_err(|e| tracing::error!("{e:#}"))
+        .with_context(|| format!("{mode} run of {}", args.graph.display()))?;
+    tracing::info!("run finished");
+    print!("{}", plant_sim::describe(&summary));
+    println!("  run directory: {}", args.out.display());
+    Ok(())
+}
+
+/// `in-process`: the whole swarm in this process, the reference of every other mode.
+fn in_process(graph: &Path, out: &Path) -> anyhow::Result<()> {
+    let swarm = Swarm::load(graph)?;
+    for w in &swarm.warnings {
+        eprintln!("warning: {w}");
+    }
+    let summary = plant_sim::run_in_process(&swarm, out)
+        .with_context(|| format!("in-process run of {}", graph.display()))?;
+    print!("{}", plant_sim::describe(&summary));
+    println!("  run directory: {}", out.display());
     Ok(())
 }
 

@@ -10,6 +10,7 @@ pub mod analysis;
 pub mod generate;
 pub mod graph_file;
 pub mod math;
+pub mod process;
 
 pub use graph_file::{
     dt_decimals, tick_time, ConfigError, DeadFollower, Deployment, Diagnostic, Disturbance,

@@ -3,10 +3,12 @@
 //! Exit status: 0 when the file is valid, 1 when it is not (every problem is listed as
 //! `file:line:col: message`), 2 on a usage error.
 
-use std::path::PathBuf;
+use std::convert::Infallible;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use topology::process::{self, Sigpipe};
 use topology::{analysis, Protocol, Swarm};
 
 #[derive(Parser)]
@@ -87,53 +89,42 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
-    // `topology check g.toml | head` must end quietly when head does, as Unix tools do,
-    // not panic on the closed pipe: restore the default SIGPIPE that Rust ignores.
-    // SAFETY: called first thing, before any thread or any output exists.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
-    let cli = Cli::parse();
-    if let Cmd::Random {
-        n,
-        seed,
-        protocol,
-        name,
-        duration,
-    } = &cli.cmd
-    {
-        let protocol = match protocol.as_str() {
-            "static" => Protocol::Static,
-            "adaptive" => Protocol::Adaptive,
-            other => {
-                eprintln!("topology random: --protocol {other:?}: use static or adaptive");
-                return ExitCode::from(2);
+    // every failure is reported where it is found, in the form scripts and tests read
+    // (`file:line:col: message` for a broken file), so the body itself never fails
+    process::main("topology", Sigpipe::Quiet, || {
+        Ok::<_, Infallible>(match Cli::parse().cmd {
+            Cmd::Check { file } => with_swarm(&file, Warnings::Print, check),
+            Cmd::Name { file } => with_swarm(&file, Warnings::Skip, name),
+            Cmd::Followers { file } => with_swarm(&file, Warnings::Skip, followers),
+            Cmd::Hosts { file } => with_swarm(&file, Warnings::Skip, hosts),
+            Cmd::TlsDir { file } => with_swarm(&file, Warnings::Skip, tls_dir),
+            Cmd::Members { file, host } => {
+                with_swarm(&file, Warnings::Skip, |swarm| members(swarm, &host))
             }
-        };
-        if *n == 0 || *n >= topology::MAX_AGENTS {
-            eprintln!(
-                "topology random: --n {n}: give 1 to {} followers (the wire format addresses {} agents, the leader included)",
-                topology::MAX_AGENTS - 1,
-                topology::MAX_AGENTS
-            );
-            return ExitCode::from(2);
-        }
-        let mut g = topology::generate::RandomSwarm::new(name, *n, *seed, protocol);
-        g.duration = *duration;
-        print!("{}", g.to_toml());
-        return ExitCode::SUCCESS;
-    }
-    let file = match &cli.cmd {
-        Cmd::Random { .. } => unreachable!("handled above"),
-        Cmd::Check { file }
-        | Cmd::Dot { file }
-        | Cmd::Name { file }
-        | Cmd::Followers { file }
-        | Cmd::Members { file, .. }
-        | Cmd::Hosts { file }
-        | Cmd::TlsDir { file }
-        | Cmd::Record { file } => file,
-    };
+            Cmd::Record { file } => with_swarm(&file, Warnings::Skip, record),
+            Cmd::Random {
+                n,
+                seed,
+                protocol,
+                name,
+                duration,
+            } => random(n, seed, &protocol, &name, duration),
+            Cmd::Dot { file } => with_swarm(&file, Warnings::Print, dot),
+        })
+    })
+}
+
+/// Whether a subcommand repeats the file's warnings on stderr: the ones that describe the
+/// swarm to a person do; the ones whose output a script reads do not (it ran `check`).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Warnings {
+    Print,
+    Skip,
+}
+
+/// Loads `file` and runs the subcommand `cmd` on its swarm; a file that does not load is
+/// listed problem by problem (`file:line:col: message`) with exit status 1.
+fn with_swarm(file: &Path, warnings: Warnings, cmd: impl FnOnce(&Swarm) -> ExitCode) -> ExitCode {
     let swarm = match Swarm::load(file) {
         Ok(s) => s,
         Err(e) => {
@@ -141,71 +132,102 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    if matches!(cli.cmd, Cmd::Check { .. } | Cmd::Dot { .. }) {
+    if warnings == Warnings::Print {
         for w in &swarm.warnings {
             eprintln!("warning: {w}");
         }
     }
-    match cli.cmd {
-        Cmd::Check { .. } => check(&swarm),
-        Cmd::Random { .. } => unreachable!("handled above"),
-        Cmd::Name { .. } => {
-            println!("{}", swarm.name);
-            ExitCode::SUCCESS
+    cmd(&swarm)
+}
+
+/// `random`: a random swarm that satisfies the assumptions, as a graph file; a bad
+/// `--protocol` or `--n` is a usage error (status 2).
+fn random(n: usize, seed: u64, protocol: &str, name: &str, duration: f64) -> ExitCode {
+    let protocol = match protocol {
+        "static" => Protocol::Static,
+        "adaptive" => Protocol::Adaptive,
+        other => {
+            eprintln!("topology random: --protocol {other:?}: use static or adaptive");
+            return ExitCode::from(2);
         }
-        Cmd::Followers { .. } => {
-            for f in &swarm.followers {
-                println!("{}", f.id);
-            }
-            ExitCode::SUCCESS
-        }
-        Cmd::Hosts { .. } => {
-            for h in swarm.hosts.iter().flat_map(|d| &d.hosts) {
-                println!("{} {}", h.name, h.endpoints.join(" "));
-            }
-            ExitCode::SUCCESS
-        }
-        Cmd::TlsDir { .. } => {
-            if let Some(dir) = swarm.hosts.as_ref().and_then(|d| d.tls_dir.as_ref()) {
-                println!("{}", dir.display());
-            }
-            ExitCode::SUCCESS
-        }
-        Cmd::Members { host, .. } => {
-            let Some(d) = &swarm.hosts else {
-                eprintln!(
-                    "{}: the file declares no [[host]]: run it without --host (everything on this machine)",
-                    swarm.path.display()
-                );
-                return ExitCode::from(2);
-            };
-            let Some(h) = d.find(&host) else {
-                eprintln!(
-                    "{}: no host {host:?}: use one of {}",
-                    swarm.path.display(),
-                    d.names()
-                );
-                return ExitCode::from(2);
-            };
-            if d.plant == h {
-                println!("plant");
-            }
-            for i in d.members_of(h) {
-                println!("{i}");
-            }
-            ExitCode::SUCCESS
-        }
-        Cmd::Record { .. } => {
-            for r in &swarm.record {
-                println!("{r}");
-            }
-            ExitCode::SUCCESS
-        }
-        Cmd::Dot { .. } => {
-            print!("{}", dot(&swarm));
-            ExitCode::SUCCESS
-        }
+    };
+    if n == 0 || n >= topology::MAX_AGENTS {
+        eprintln!(
+            "topology random: --n {n}: give 1 to {} followers (the wire format addresses {} agents, the leader included)",
+            topology::MAX_AGENTS - 1,
+            topology::MAX_AGENTS
+        );
+        return ExitCode::from(2);
     }
+    let mut g = topology::generate::RandomSwarm::new(name, n, seed, protocol);
+    g.duration = duration;
+    print!("{}", g.to_toml());
+    ExitCode::SUCCESS
+}
+
+/// `name`: the swarm's name (scripts name its processes and files after it).
+fn name(swarm: &Swarm) -> ExitCode {
+    println!("{}", swarm.name);
+    ExitCode::SUCCESS
+}
+
+/// `followers`: the follower ids, one per line (scripts start one agent each).
+fn followers(swarm: &Swarm) -> ExitCode {
+    for f in &swarm.followers {
+        println!("{}", f.id);
+    }
+    ExitCode::SUCCESS
+}
+
+/// `hosts`: each host's name and endpoints on a line; nothing for a swarm on one machine.
+fn hosts(swarm: &Swarm) -> ExitCode {
+    for h in swarm.hosts.iter().flat_map(|d| &d.hosts) {
+        println!("{} {}", h.name, h.endpoints.join(" "));
+    }
+    ExitCode::SUCCESS
+}
+
+/// `tls-dir`: the certificates' directory of `[tls]`, if any.
+fn tls_dir(swarm: &Swarm) -> ExitCode {
+    if let Some(dir) = swarm.hosts.as_ref().and_then(|d| d.tls_dir.as_ref()) {
+        println!("{}", dir.display());
+    }
+    ExitCode::SUCCESS
+}
+
+/// `members --host H`: `plant` if the plant runs on H, then the ids of H's members; a file
+/// without hosts or an unknown host is a usage error (status 2).
+fn members(swarm: &Swarm, host: &str) -> ExitCode {
+    let Some(d) = &swarm.hosts else {
+        eprintln!(
+            "{}: the file declares no [[host]]: run it without --host (everything on this machine)",
+            swarm.path.display()
+        );
+        return ExitCode::from(2);
+    };
+    let Some(h) = d.find(host) else {
+        eprintln!(
+            "{}: no host {host:?}: use one of {}",
+            swarm.path.display(),
+            d.names()
+        );
+        return ExitCode::from(2);
+    };
+    if d.plant == h {
+        println!("plant");
+    }
+    for i in d.members_of(h) {
+        println!("{i}");
+    }
+    ExitCode::SUCCESS
+}
+
+/// `record`: the recordings the file asks for, one per line.
+fn record(swarm: &Swarm) -> ExitCode {
+    for r in &swarm.record {
+        println!("{r}");
+    }
+    ExitCode::SUCCESS
 }
 
 fn fmt_matrix(m: &nalgebra::DMatrix<f64>, digits: usize) -> String {
@@ -230,6 +252,8 @@ fn fmt_matrix(m: &nalgebra::DMatrix<f64>, digits: usize) -> String {
     s
 }
 
+/// `check`: the swarm, its assumptions, L1, mu2, P(epsilon) and the semi-global and
+/// real-time checks; status 1 when the Riccati equation has no solution.
 fn check(swarm: &Swarm) -> ExitCode {
     let g = &swarm.graph;
     println!("swarm {:?} ({})", swarm.name, swarm.path.display());
@@ -402,8 +426,8 @@ fn yes(b: bool) -> &'static str {
     }
 }
 
-/// Graphviz DOT: undirected follower pairs as one edge without arrows.
-fn dot(swarm: &Swarm) -> String {
+/// `dot`: the graph as Graphviz DOT, undirected follower pairs as one edge without arrows.
+fn dot(swarm: &Swarm) -> ExitCode {
     let g = &swarm.graph;
     let mut s = format!("digraph \"{}\" {{\n  rankdir=LR;\n", swarm.name);
     s.push_str("  0 [label=\"0 (leader)\", shape=doublecircle];\n");
@@ -424,5 +448,6 @@ fn dot(swarm: &Swarm) -> String {
         }
     }
     s.push_str("}\n");
-    s
+    print!("{s}");
+    ExitCode::SUCCESS
 }

@@ -8,12 +8,12 @@ use std::time::{Duration, Instant};
 use anyhow::Context as _;
 use bag::Bag;
 use clap::Parser;
-use iceoryx2::node::NodeWaitFailure;
 use link_iceoryx2::placement::{allowed_cpus, observer_cpus, pin, place, CpuSpec};
-use link_iceoryx2::shell::{abort_on_panic, init_logging, quiet_sigpipe};
+use link_iceoryx2::shell::init_logging;
 use link_iceoryx2::telemetry::TelemetrySubscriber;
 use swarm_view::observe::{self, End, Outcome, Queue, Writers};
 use swarm_view::scene::Scene;
+use topology::process::{self, Sigpipe};
 use topology::Swarm;
 
 /// The Rerun release this build logs with; the viewer must be the same.
@@ -55,15 +55,7 @@ struct Cli {
 }
 
 fn main() -> std::process::ExitCode {
-    abort_on_panic();
-    quiet_sigpipe();
-    match real_main() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("swarm-view: {e:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
+    process::main("swarm-view", Sigpipe::Quiet, real_main)
 }
 
 /// The viewer to start: the one given, else `rerun` on PATH, else the one
@@ -202,12 +194,9 @@ fn read_inner(swarm: &Swarm, wait: Duration, queue: &mut Queue) -> anyhow::Resul
                 );
             }
         }
-        // iceoryx2's cycle wait: fails on SIGINT/SIGTERM, and on any other signal that
-        // cuts its sleep short (a SIGCONT), which is no reason to stop: the next call
-        // checks for a termination request first
-        match node.wait(Duration::from_millis(1)) {
-            Err(NodeWaitFailure::TerminationRequest) => return Ok(End::Interrupted),
-            Err(NodeWaitFailure::Interrupt) | Ok(()) => {}
+        // SIGINT/SIGTERM end the recording; a SIGCONT that cut the pause short does not
+        if link_iceoryx2::pause(&node, Duration::from_millis(1)) == link_iceoryx2::Pause::Stop {
+            return Ok(End::Interrupted);
         }
     }
 }

@@ -180,7 +180,13 @@ fn summary(h: &hdrhistogram::Histogram<u64>) -> serde_json::Value {
     })
 }
 
-fn main() -> Result<()> {
+fn main() -> std::process::ExitCode {
+    // SIGPIPE stays ignored, as in the bridge: Zenoh must see EPIPE on a closed socket
+    topology::process::main("zenoh-hop", topology::process::Sigpipe::Ignored, hop)
+}
+
+/// Runs the subcommand the command line names (the body of `main`).
+fn hop() -> Result<()> {
     match Cli::parse().cmd {
         Cmd::Pong { listen, udp } => {
             if let Some(addr) = udp {
