@@ -146,10 +146,35 @@ fn three_hosts_fly_the_single_host_trajectory_byte_for_byte() {
     let client_out = dir.join("client.jsonl");
     let client_err = dir.join("client.err");
     let mut client_status = None;
+    // its Rust twin, the example a user copies (examples/zenoh_neighbours.rs), built by
+    // `cargo test --workspace` like every example
+    let rust_client = bin("examples/zenoh_neighbours");
+    let rust_out = dir.join("rust-client.jsonl");
+    let rust_err = dir.join("rust-client.err");
+    let mut rust_status = None;
     let run = netns_hosts_with(&graph, &out, &[], Duration::from_secs(600), |procs, pid| {
         // an outside client, Zenoh's own Python API, in the ground host's namespace
         let ns = format!("fs{pid}-ground");
         await_netns(&ns, Duration::from_secs(60));
+        // the Rust one first: it starts in milliseconds, Python in a second, and it takes
+        // ten times as many messages, so that the two overlap
+        procs.spawn(
+            "rust-client",
+            Command::new("ip")
+                .args(["netns", "exec", &ns])
+                .arg(&rust_client)
+                .args([
+                    "--connect",
+                    "tcp/10.31.0.1:7447",
+                    "--swarm",
+                    &name,
+                    "--parent",
+                    "1",
+                ])
+                .args(["--count", "3000", "--timeout", "120"])
+                .stdout(std::fs::File::create(&rust_out).unwrap())
+                .stderr(std::fs::File::create(&rust_err).unwrap()),
+        );
         procs.spawn(
             "client",
             Command::new("ip")
@@ -169,6 +194,7 @@ fn three_hosts_fly_the_single_host_trajectory_byte_for_byte() {
                 .stderr(std::fs::File::create(&client_err).unwrap()),
         );
         client_status = Some(procs.wait("client", Duration::from_secs(180)));
+        rust_status = Some(procs.wait("rust-client", Duration::from_secs(180)));
     });
     assert!(
         run.status.success(),
@@ -181,6 +207,12 @@ fn three_hosts_fly_the_single_host_trajectory_byte_for_byte() {
         client_status.success(),
         "the outside Zenoh client failed: {}",
         std::fs::read_to_string(&client_err).unwrap_or_default()
+    );
+    let rust_status = rust_status.unwrap();
+    assert!(
+        rust_status.success(),
+        "the Rust Zenoh client (examples/zenoh_neighbours.rs) failed: {}",
+        std::fs::read_to_string(&rust_err).unwrap_or_default()
     );
 
     // the same swarm on one host
@@ -284,6 +316,61 @@ fn three_hosts_fly_the_single_host_trajectory_byte_for_byte() {
     assert!(
         matched >= 25,
         "only {matched} of the client's messages fell on recorded ticks"
+    );
+
+    // the Rust client decoded the same: consecutive ticks of follower 1, its state as
+    // trajectory.csv has it, and on the ticks both clients got, the Python client's JSON
+    // to the last bit
+    let rust: Vec<serde_json::Value> = std::fs::read_to_string(&rust_out)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rust.len(), 3000);
+    for (m, next) in rust.iter().zip(rust.iter().skip(1)) {
+        assert_eq!(
+            (m["sender"].as_u64(), m["layout"].as_u64()),
+            (Some(1), Some(1)),
+            "{m}"
+        );
+        assert_eq!(
+            next["tick"].as_u64().unwrap(),
+            m["tick"].as_u64().unwrap() + 1,
+            "{m} {next}"
+        );
+    }
+    let mut recorded = 0;
+    for m in &rust {
+        let k = m["tick"].as_u64().unwrap();
+        if let Some(x) = rows.get(&format!("{:.3}", k as f64 * 0.001)) {
+            let xbar: Vec<f64> = m["xbar"].as_array().unwrap()[..4]
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(&xbar, x, "Rust client, tick {k}");
+            recorded += 1;
+        }
+    }
+    assert!(
+        recorded >= 250,
+        "only {recorded} of the Rust client's messages fell on recorded ticks"
+    );
+    let by_tick: std::collections::HashMap<u64, &serde_json::Value> = rust
+        .iter()
+        .map(|m| (m["tick"].as_u64().unwrap(), m))
+        .collect();
+    let mut same = 0;
+    for m in &msgs {
+        if let Some(r) = by_tick.get(&m["tick"].as_u64().unwrap()) {
+            assert_eq!(*r, m, "the Rust and the Python client differ");
+            same += 1;
+        }
+    }
+    assert!(
+        same >= 100,
+        "the two clients got only {same} ticks in common (Python from tick {}, Rust from {})",
+        msgs[0]["tick"],
+        rust[0]["tick"]
     );
 }
 
