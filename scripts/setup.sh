@@ -2,7 +2,7 @@
 # Everything a fresh machine needs before the first build. The Rust toolchain comes with
 # the machine; iceoryx2 needs only libc and a C compiler, which are there too. This script
 # checks instead of assuming, and says what is missing.
-set -euo pipefail
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 missing=()
 for tool in cargo cc; do
   command -v "$tool" > /dev/null 2>&1 || missing+=("$tool")
@@ -21,10 +21,11 @@ fi
 # Python tools in target/venv, only when asked:
 #   --viewer   the Rerun viewer (rerun-sdk ships it) for scripts/swarm.sh --view
 #   --readers  the viewer and the readers the tests check recordings with (rerun-sdk,
-#              rosbags, mcap), pinned in scripts/requirements-readers.txt
+#              rosbags, mcap, eclipse-zenoh) and the reference the quadrotor model is
+#              checked against (rotorpy), pinned in scripts/requirements-readers.txt and
+#              scripts/requirements-reference.txt
 # and, with --netns, the tools of scripts/netns-hosts.sh and scripts/certs.sh (ip from
 # iproute2, unshare, openssl), from Debian's packages when they are missing.
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 venv="$here/target/venv"
 want="" netns=0
 for a in "$@"; do
@@ -58,12 +59,14 @@ if [ -n "$want" ]; then
     fi
   fi
   req="$here/scripts/requirements-readers.txt"
-  stamp="$venv/.installed-$want-$(sha256sum "$req" | cut -c1-16)"
+  ref="$here/scripts/requirements-reference.txt"
+  stamp="$venv/.installed-$want-$(cat "$req" "$ref" | sha256sum | cut -c1-16)"
   if [ ! -e "$stamp" ]; then
     [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
     echo "setup.sh: installing the $want into $venv (once; rerun-sdk is a 160 MB download)" >&2
     if [ "$want" = readers ]; then
       "$venv/bin/pip" install -q --disable-pip-version-check -r "$req"
+      "$venv/bin/pip" install -q --disable-pip-version-check --no-deps -r "$ref"
     else
       "$venv/bin/pip" install -q --disable-pip-version-check "$(grep -m1 '^rerun-sdk==' "$req")"
     fi
