@@ -8,8 +8,7 @@
 # FILE default graphs/paper-adaptive.toml), and prints ticks/s per run and the ratio of
 # the medians. A benchmark, not a test: these machines are noisy, so only the ratio of
 # runs alternated in one session means anything.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 usage() { echo "usage: scripts/ab-lockstep.sh REV [--runs K] [--graph FILE]" >&2; exit 2; }
 [ $# -ge 1 ] || usage
 rev=$1; shift
@@ -29,8 +28,8 @@ if [ ! -d "$tree" ]; then
   git worktree add --detach "$tree" "$sha" >&2
 fi
 echo "building $sha in $tree and this tree (release)" >&2
-(cd "$tree" && cargo build --release --quiet --bins)
-cargo build --release --quiet --bins
+(cd "$tree" && cargo build --release --quiet --bin plant-sim --bin agent --bin leader --bin topology)
+build swarm
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 tps() { grep -o '([0-9]* ticks/s)' | tr -dc '0-9'; }

@@ -7,10 +7,9 @@
 #   scripts/bench-control-period.sh [--n 64] [--seconds 20] [--period 0.01]
 #
 # A benchmark, not a test: it prints figures.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 cd "$here"
 "$here/scripts/setup.sh" >&2
-cargo build --release --quiet --bins
+build swarm bench
 ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
 target/release/bench control-period "$@"

@@ -12,8 +12,7 @@
 #
 # The tunnel is built once into target/tools (cargo install --locked: its own lock file,
 # its own Zenoh with every transport; several minutes). Not part of the test suite.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 count=20000 out="" md=""
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -27,8 +26,7 @@ while [ $# -gt 0 ]; do
 done
 [ "$(id -u)" = 0 ] || { echo "bench-iox2-tunnel.sh: needs root (network namespaces)" >&2; exit 2; }
 "$here/scripts/setup.sh" --netns >&2
-bin="$here/target/release"
-[ -x "$bin/zenoh-hop" ] || (cd "$here" && cargo build --release --locked --bins >&2)
+build hop
 # the tunnel of the very iceoryx2 release the swarm is pinned to
 iox_version=$(sed -n 's/^iceoryx2 = "=\([0-9.]*\)".*/\1/p' "$here/Cargo.toml")
 tools="$here/target/tools"

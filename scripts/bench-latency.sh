@@ -8,11 +8,10 @@
 # alone unless --markdown names a file. Then, as root, scripts/bench-multihost.sh: the hop
 # between hosts (one_hop.zenoh_veth) and the paper's case split over 2 and 3 hosts. Not
 # part of the test suite (a benchmark is not a test).
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 cd "$here"
 "$here/scripts/setup.sh" >&2
-cargo build --release --quiet --bins
+build swarm bench
 ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
 out=bench.json
 md="$here/BENCHMARKS.md"

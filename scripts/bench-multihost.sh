@@ -11,8 +11,7 @@
 # Merges its figures into FILE.json (keys "one_hop"."zenoh_veth", "one_hop"."udp_veth",
 # "multihost") and writes its block of BENCHMARKS.md (between its own markers).
 # scripts/bench-latency.sh runs it after its own part.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 runs=2 count=20000 out="" md=""
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -26,8 +25,7 @@ while [ $# -gt 0 ]; do
 done
 [ "$(id -u)" = 0 ] || { echo "bench-multihost.sh: needs root (network namespaces); skipped" >&2; exit 0; }
 "$here/scripts/setup.sh" --netns >&2
-bin="$here/target/release"
-[ -x "$bin/zenoh-hop" ] || (cd "$here" && cargo build --release --bins >&2)
+build swarm bridge hop
 work=$(mktemp -d)
 tag="fb$$"
 pids=()

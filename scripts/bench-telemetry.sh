@@ -6,10 +6,9 @@
 # ROUNDS times each (default 3). Prints ticks/s of each run, the medians and their ratio.
 #
 #   scripts/bench-telemetry.sh [ROUNDS]
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 rounds=${1:-3}
-(cd "$here" && cargo build --release --bins)
+build swarm view
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 graph="$work/bench-telemetry.toml"

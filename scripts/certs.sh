@@ -10,8 +10,7 @@
 # ca.pem (every host), ca.key (keep it off the hosts: it makes new members), and per host
 # <host>.pem and <host>.key (copy each host only its own pair and ca.pem). Existing files
 # are kept: delete DIR to start over with a new authority.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 usage() { echo "usage: scripts/certs.sh GRAPH [--dir DIR] [--days N]" >&2; exit 2; }
 graph="" dir="" days=825
 while [ $# -gt 0 ]; do
@@ -26,8 +25,7 @@ while [ $# -gt 0 ]; do
 done
 [ -n "$graph" ] || usage
 command -v openssl > /dev/null 2>&1 || "$here/scripts/setup.sh" --netns >&2
-bin="$here/target/release"
-[ -x "$bin/topology" ] || (cd "$here" && cargo build --release --bin topology >&2)
+built swarm || build swarm
 "$bin/topology" check "$graph" > /dev/null
 if [ -z "$dir" ]; then
   dir=$("$bin/topology" tls-dir "$graph")

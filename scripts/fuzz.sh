@@ -6,8 +6,7 @@
 #   scripts/fuzz.sh [CASES]        # default 1,000,000 (about 6 minutes on 2 cores)
 #
 # A failing case is printed minimised, with the mutations that make it.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 cd "$here"
 "$here/scripts/setup.sh" >&2
 FUZZ_CASES=${1:-1000000} cargo test --release --locked -p topology --test fuzz -- --nocapture every_mutated_graph_file

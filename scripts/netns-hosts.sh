@@ -18,9 +18,7 @@
 # --graph-of HOST=FILE: host HOST runs FILE instead of GRAPH (a host whose copy of the
 #   file differs, as a mistake in a deployment would make it; the other bridges refuse it).
 # Everything it made (namespaces, links, processes) is removed at exit, also on failure.
-set -euo pipefail
-
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 usage() { echo "usage: scripts/netns-hosts.sh GRAPH [--out DIR] [--cut HOST:AT:FOR] [--graph-of HOST=FILE] [-- SWARM.SH OPTIONS]" >&2; exit 2; }
 graph="" out="" cut="" opts=()
 declare -A graph_of=()
@@ -46,9 +44,12 @@ command -v unshare > /dev/null 2>&1 || { echo "netns-hosts.sh: unshare (util-lin
 graph=$(cd "$(dirname "$graph")" && pwd)/$(basename "$graph")
 if [ "${SWARM_NO_BUILD:-0}" != 1 ]; then
   "$here/scripts/setup.sh" >&2
-  (cd "$here" && cargo build --release --bins >&2)
+  build swarm bridge
+  # the observer only when a host records or is watched
+  if [ -n "$("$bin/topology" record "$graph")" ] || [[ " ${opts[*]-} " == *" --record "* || " ${opts[*]-} " == *" --view "* ]]; then
+    build view
+  fi
 fi
-bin="$here/target/release"
 "$bin/topology" check "$graph" > /dev/null
 name=$("$bin/topology" name "$graph")
 mapfile -t hosts < <("$bin/topology" hosts "$graph")

@@ -1,8 +1,7 @@
 #!/usr/bin/env bash
 # Runs the paper's four cases in-process and copies their figures to docs/figures/<case>/,
 # the figures docs/paper-reproduction.md shows. Re-run after changing the laws.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 cd "$here"
 for case in paper-static paper-static-flight paper-adaptive paper-adaptive-flight; do
   out="runs/reproduce-$case"

@@ -8,15 +8,14 @@
 #
 # Installs Xvfb and Mesa's Vulkan driver (Debian packages, as root) and the viewer
 # (scripts/setup.sh --viewer) when they are missing.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 png=${1:-$here/docs/figures/rerun-view.png}
 "$here/scripts/setup.sh" --viewer
 if ! command -v Xvfb > /dev/null 2>&1 || ! command -v xdotool > /dev/null 2>&1 || [ ! -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ]; then
   [ "$(id -u)" = 0 ] || { echo "screenshot-view.sh: needs Xvfb, xdotool and mesa-vulkan-drivers (apt-get install xvfb xdotool mesa-vulkan-drivers)" >&2; exit 1; }
   apt-get update -qq && apt-get install -y -qq xvfb xdotool mesa-vulkan-drivers > /dev/null
 fi
-(cd "$here" && cargo build --release --bins)
+build swarm view
 work=$(mktemp -d)
 xvfb=""
 swarm=""

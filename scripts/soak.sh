@@ -8,10 +8,9 @@
 #   scripts/soak.sh [--minutes M] [--cycle S] [--seed N] [--out DIR]
 #
 # A command, not a test (the test suite runs a two-minute one). Exits 1 if a check fails.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 cd "$here"
 "$here/scripts/setup.sh" >&2
-cargo build --release --quiet --bins
+build swarm soak
 ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
 target/release/soak "$@"

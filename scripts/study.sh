@@ -6,9 +6,8 @@
 # docs/beyond-the-paper/. Takes about ten seconds after the build.
 #
 #   scripts/study.sh
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 cd "$here"
 "$here/scripts/setup.sh" >&2
-cargo build --release --quiet --bins
+build swarm
 target/release/plant-sim study --graphs graphs --doc docs/beyond-the-paper.md

@@ -30,9 +30,7 @@
 # --startup-timeout S: how long the plant waits for every member to join (default 30 s);
 #   the members wait twice as long for the plant's first state (default 60 s), so that
 #   they may start first, on their host or on another.
-set -euo pipefail
-
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] [--view] [--record] GRAPH [--host NAME] [--startup-timeout S] [--out DIR] [--no-plots]" >&2; exit 2; }
 
 in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto pace=() view=0 record=0 host="" startup=() member_startup=()
@@ -65,16 +63,13 @@ done
 [ -n "$graph" ] || usage
 [ -f "$graph" ] || { echo "swarm.sh: $graph: no such graph file" >&2; exit 2; }
 
-# Build (cargo does nothing when the binaries are up to date). SWARM_NO_BUILD=1 skips it,
-# for callers that built already (the tests, which run under cargo themselves).
+# Build only what this run needs (lib.sh): the swarm's four binaries always, the observer
+# (Rerun's SDK) only for --view and recordings, the bridge (Zenoh) only for --host.
 if [ "${SWARM_NO_BUILD:-0}" != 1 ]; then
   "$here/scripts/setup.sh" >&2
-  if [ ! -x "$here/target/release/plant-sim" ]; then
-    echo "swarm.sh: building the swarm's programs in release mode (the first build takes about 3 minutes on 2 cores; later runs start at once)" >&2
-  fi
-  (cd "$here" && cargo build --release --bins)
+  built swarm || echo "swarm.sh: building the swarm's programs in release mode, once (BENCHMARKS.md \"First run\" has how long it takes; later runs start at once)" >&2
+  build swarm
 fi
-bin="$here/target/release"
 
 # Validate first: a bad file is reported with file:line:col before anything starts.
 "$bin/topology" check "$graph" > /dev/null
@@ -129,6 +124,11 @@ if [ "$in_process" = 1 ] && [ ${#observe[@]} -gt 0 ]; then
   echo "swarm.sh: --view and recordings come from the plant's telemetry of a process swarm; drop --in-process (or the graph file's record = [...]) for them" >&2
   exit 2
 fi
+# the observer and the bridge, built the first time a run needs them
+parts=()
+if [ ${#observe[@]} -gt 0 ] && [ "$plant_here" = 1 ]; then parts+=(view); fi
+if [ -n "$host" ]; then parts+=(bridge); fi
+if [ ${#parts[@]} -gt 0 ]; then build "${parts[@]}"; fi
 
 plot() {
   [ "$plots" = 1 ] || return 0

@@ -1,9 +1,26 @@
 #!/usr/bin/env bash
-# The test suite, as CI runs it: set-up, the release build (the integration tests drive the
-# real release binaries and scripts), then every test of the workspace.
-set -euo pipefail
-cd "$(dirname "${BASH_SOURCE[0]}")/.."
+# The test suite, as CI runs it: set-up, one release build of every target of the workspace
+# (the integration tests drive the real release binaries and scripts) with clippy's lints
+# on our own crates, then every test.
+#
+# The lints ride on the build: clippy-driver is rustc plus clippy's lints, so with it as
+# the workspace's compiler wrapper (what `cargo clippy` itself sets) our crates are linted
+# while they are compiled for the tests, and no second, check-mode build of the whole
+# dependency tree is needed (`cargo clippy` alone checks every dependency again).
+# Dependencies are compiled by plain rustc, exactly as `cargo build --release` does.
+# SWARM_TEST_NO_LINT=1 builds without the lints.
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+cd "$here"
 scripts/setup.sh --readers --netns
 ulimit -n "$(ulimit -Hn)" 2>/dev/null || true
-cargo build --release --locked --bins
+if [ "${SWARM_TEST_NO_LINT:-0}" != 1 ]; then
+  RUSTC_WORKSPACE_WRAPPER=$(rustup which clippy-driver 2> /dev/null || command -v clippy-driver) || {
+    echo "test.sh: clippy-driver is missing: rustup component add clippy (or SWARM_TEST_NO_LINT=1)" >&2; exit 1; }
+  export RUSTC_WORKSPACE_WRAPPER
+  # what `cargo clippy -- -D warnings` passes the driver, in its own encoding
+  export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+fi
+# One cargo invocation for binaries, libraries, tests and examples: one dependency graph
+# scheduled on every core, and `cargo test` below finds everything built.
+cargo build --release --locked --workspace --all-targets
 cargo test --release --locked --workspace

@@ -6,8 +6,7 @@
 # GRAPH is the graph file the swarm runs (it names the swarm). The view shows the swarm
 # from the frame it attaches at; it ends with the run (or Ctrl-C). --rrd / --mcap also
 # keep what it saw. For a whole run from t = 0, use scripts/swarm.sh GRAPH --view.
-set -euo pipefail
-here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 [ $# -ge 1 ] || { sed -n '2,8p' "$0" >&2; exit 2; }
 case "$1" in -h|--help) sed -n '2,8p' "$0"; exit 0 ;; esac
 graph=$1; shift
@@ -19,7 +18,5 @@ else
   echo "view.sh: no Rerun viewer is installed: run scripts/setup.sh --viewer (it installs the viewer of rerun-sdk 0.36.3 into target/venv)" >&2
   exit 2
 fi
-if [ "${SWARM_NO_BUILD:-0}" != 1 ]; then
-  (cd "$here" && cargo build --release --bins)
-fi
-exec "$here/target/release/swarm-view" "$graph" --live --wait 5 ${viewer[@]+"${viewer[@]}"} "$@"
+build swarm view
+exec "$bin/swarm-view" "$graph" --live --wait 5 ${viewer[@]+"${viewer[@]}"} "$@"
