@@ -1,5 +1,5 @@
-"""An outside Zenoh client of a running swarm, written from the README's contract alone
-("Across hosts", "The wire contract"): it joins the Zenoh network of a swarm that spans
+"""An outside Zenoh client of a running swarm, written from the published contract alone
+(docs/multi-host.md "The wire contract"): it joins the Zenoh network of a swarm that spans
 hosts, subscribes to one neighbour channel (`formation/<swarm>/out/<j>`) and prints each
 message as a JSON line. It knows nothing of this repository's code: the bytes are decoded
 with `struct` from the documented layout.
