@@ -12,25 +12,14 @@
 //! in-process), [`realtime`] (the same graphs against the wall clock), [`control_period`];
 //! [`report`] writes BENCHMARKS.md from their results, [`harness`] is what they share.
 
-// the crate root is src/bin/bench.rs (tests/Cargo.toml), whose modules would otherwise be
-// looked for beside it in src/bin/
-#[path = "bench/control_period.rs"]
 mod control_period;
-#[path = "bench/fanout.rs"]
 mod fanout;
-#[path = "bench/harness.rs"]
 mod harness;
-#[path = "bench/iox_hop.rs"]
 mod iox_hop;
-#[path = "bench/realtime.rs"]
 mod realtime;
-#[path = "bench/report.rs"]
 mod report;
-#[path = "bench/shm.rs"]
 mod shm;
-#[path = "bench/socket.rs"]
 mod socket;
-#[path = "bench/swarm.rs"]
 mod swarm;
 
 use std::path::PathBuf;
