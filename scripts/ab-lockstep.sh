@@ -1,34 +1,37 @@
 #!/usr/bin/env bash
 # A/B of the lockstep swarm's speed against an earlier commit, in one run, alternating:
 #
-#   scripts/ab-lockstep.sh REV [--runs K] [--graph FILE]
+#   scripts/ab-lockstep.sh REV [--runs K] [--graph FILE] [--config KEY=VALUE]
 #
 # Builds REV (a commit, tag or branch) in a git worktree beside this one (target/ab/),
+# with cargo's --config KEY=VALUE if given (HEAD --config 'profile.release.lto="thin"'
+# measures a build setting instead of a change),
 # then runs `scripts/swarm.sh FILE` from each tree in turn, K times each (default 5,
 # FILE default graphs/paper-adaptive.toml), and prints ticks/s per run and the ratio of
 # the medians. A benchmark, not a test: these machines are noisy, so only the ratio of
 # runs alternated in one session means anything.
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
-usage() { echo "usage: scripts/ab-lockstep.sh REV [--runs K] [--graph FILE]" >&2; exit 2; }
+usage() { echo "usage: scripts/ab-lockstep.sh REV [--runs K] [--graph FILE] [--config KEY=VALUE]" >&2; exit 2; }
 [ $# -ge 1 ] || usage
 rev=$1; shift
-runs=5 graph="$here/graphs/paper-adaptive.toml"
+runs=5 graph="$here/graphs/paper-adaptive.toml" config=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --runs) [ $# -ge 2 ] || usage; runs=$2; shift ;;
     --graph) [ $# -ge 2 ] || usage; graph=$(realpath "$2"); shift ;;
+    --config) [ $# -ge 2 ] || usage; config=(--config "$2"); shift ;;
     *) usage ;;
   esac
   shift
 done
 cd "$here"
 sha=$(git rev-parse --short "$rev")
-tree="$here/target/ab/$sha"
+tree="$here/target/ab/$sha${config[1]:+-$(sha256sum <<< "${config[1]}" | cut -c1-8)}"
 if [ ! -d "$tree" ]; then
   git worktree add --detach "$tree" "$sha" >&2
 fi
-echo "building $sha in $tree and this tree (release)" >&2
-(cd "$tree" && cargo build --release --quiet --bin plant-sim --bin agent --bin leader --bin topology)
+echo "building $sha${config[1]:+ with ${config[1]}} in $tree and this tree (release)" >&2
+(cd "$tree" && cargo build --release --quiet ${config[@]+"${config[@]}"} --bin plant-sim --bin agent --bin leader --bin topology)
 build swarm
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT

@@ -3,7 +3,7 @@
 //! schema of its `summary.json` ([`summary`]), the single-process reference run
 //! ([`reference`]), the plant of a swarm of processes on any link ([`run`]), live edits of
 //! the graph file ([`live`]), the telemetry stream ([`telemetry`]), the figures ([`plot`]),
-//! the summary of a crashed run ([`summarize`]) and the study beyond the paper's ideal law
+//! the summary of a crashed run ([`summarize`]), the percentiles it reports ([`samples`]) and the study beyond the paper's ideal law
 //! ([`study`]).
 
 #![warn(missing_docs)]
@@ -14,6 +14,7 @@ pub mod plot;
 pub mod record;
 pub mod reference;
 pub mod run;
+pub mod samples;
 pub mod study;
 pub mod summarize;
 pub mod summary;

@@ -13,7 +13,6 @@ use anyhow::Context as _;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use hdrhistogram::Histogram;
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::SVector;
 use topology::{Mode, Swarm};
@@ -26,6 +25,7 @@ use link_iceoryx2::placement::Placement;
 use crate::live::{Change, LiveGraph};
 use crate::plant::Plant;
 use crate::record::{Recorder, RunFacts, TickState};
+use crate::samples::Samples;
 use crate::summary::{
     AgentTiming, HostReport, RealtimeReport, Summary, TickWall, KEPT_UP_PERCENT, PLANT_RECEIVER,
 };
@@ -148,8 +148,8 @@ struct Timing {
     missed: Vec<u64>,
     /// per agent, and over all followers: histograms (3 significant digits), so that the
     /// book's size does not grow with the run's length (a soak of hours)
-    ages_us: Vec<Histogram<u64>>,
-    all_ages_us: Histogram<u64>,
+    ages_us: Vec<Samples>,
+    all_ages_us: Samples,
     seen_tick: Vec<Option<u64>>,
     overruns: u64,
     /// ticks flown
@@ -159,17 +159,8 @@ struct Timing {
     due: u64,
 }
 
-/// A histogram of microseconds to three significant digits, growing its range as needed.
-fn histogram() -> Histogram<u64> {
-    Histogram::new(3).expect("3 significant digits is a valid histogram")
-}
-
-fn quantiles_ms(h: &Histogram<u64>) -> (f64, f64, f64) {
-    if h.is_empty() {
-        return (0.0, 0.0, 0.0);
-    }
-    let q = |f: f64| h.value_at_quantile(f) as f64 / 1e3;
-    (q(0.5), q(0.99), h.max() as f64 / 1e3)
+fn quantiles_ms(h: &Samples) -> (f64, f64, f64) {
+    h.quantiles(1e3)
 }
 
 impl Timing {
@@ -177,8 +168,8 @@ impl Timing {
         Self {
             late: vec![0; n + 1],
             missed: vec![0; n + 1],
-            ages_us: vec![histogram(); n + 1],
-            all_ages_us: histogram(),
+            ages_us: vec![Samples::new(); n + 1],
+            all_ages_us: Samples::new(),
             seen_tick: vec![None; n + 1],
             overruns: 0,
             ticks: 0,
@@ -205,8 +196,8 @@ impl Timing {
             if self.seen_tick[i] != Some(c.tick) {
                 self.seen_tick[i] = Some(c.tick);
                 if i > 0 {
-                    self.ages_us[i].saturating_record(u64::from(c.age_us));
-                    self.all_ages_us.saturating_record(u64::from(c.age_us));
+                    self.ages_us[i].record(u64::from(c.age_us));
+                    self.all_ages_us.record(u64::from(c.age_us));
                 }
             }
         }
@@ -301,7 +292,7 @@ struct PlantLoop<'a, const D: usize, const N: usize, L: PlantLink> {
     /// `dt` on the wall clock
     period: Duration,
     /// wall time per tick, ns
-    tick_ns: Histogram<u64>,
+    tick_ns: Samples,
     /// the console of a slow swarm: a lockstep tick that waits, real time falling behind
     slow: Console,
     /// fault events printed so far
@@ -353,7 +344,7 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             lead: lead(opts.mode, swarm.dt),
             bar: Progress::new(swarm, opts.progress),
             period: Duration::from_secs_f64(swarm.dt),
-            tick_ns: histogram(),
+            tick_ns: Samples::new(),
             slow: Console::new(Duration::from_secs(5)),
             faults_told: 0,
             behind: (0, Instant::now(), 0),
@@ -490,8 +481,7 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
         observer_trouble(self.tele.tick(&view), &mut self.tele_failed);
         self.flown = Some(k);
         self.bar.tick(k);
-        self.tick_ns
-            .saturating_record(tick_start.elapsed().as_nanos() as u64);
+        self.tick_ns.record(tick_start.elapsed().as_nanos() as u64);
         // what a user must hear of at once, not only in the log
         for e in &self.side.health.events[self.faults_told..] {
             eprintln!(

@@ -237,16 +237,12 @@ pub struct TickWall {
 
 impl TickWall {
     /// Quantiles of per-tick durations in nanoseconds (None for no ticks).
-    pub fn from_nanos(ns: &hdrhistogram::Histogram<u64>) -> Option<Self> {
+    pub fn from_nanos(ns: &crate::samples::Samples) -> Option<Self> {
         if ns.is_empty() {
             return None;
         }
-        let q = |f: f64| ns.value_at_quantile(f) as f64 / 1e3;
-        Some(Self {
-            p50: q(0.5),
-            p99: q(0.99),
-            max: ns.max() as f64 / 1e3,
-        })
+        let (p50, p99, max) = ns.quantiles(1e3);
+        Some(Self { p50, p99, max })
     }
 }
 
