@@ -25,6 +25,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+// the ping-pong's ends over iceoryx2 live in link-iceoryx2, the one crate that knows it
+use link_iceoryx2::bench::PingEnd as IoxEnd;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
@@ -69,84 +71,6 @@ enum Cmd {
         #[arg(long, default_value_t = 60)]
         wait: u64,
     },
-}
-
-/// The ping-pong's ends over iceoryx2: a publisher on one service, a subscriber on the
-/// other, a notifier that wakes the tunnel.
-struct IoxEnd {
-    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
-    publ: iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, [u8; MSG], ()>,
-    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, [u8; MSG], ()>,
-    wake: iceoryx2::port::notifier::Notifier<iceoryx2::service::ipc::Service>,
-}
-
-impl IoxEnd {
-    fn open(send: &str, receive: &str) -> Result<Self> {
-        use iceoryx2::prelude::*;
-        let e = |what: &str| {
-            let what = what.to_string();
-            move |err: &dyn std::fmt::Debug| anyhow::anyhow!("iceoryx2 {what}: {err:?}")
-        };
-        let node = NodeBuilder::new()
-            .create::<ipc::Service>()
-            .map_err(|x| e("node")(&x))?;
-        let pubsub = |name: &str| {
-            let n = ServiceName::new(name).map_err(|x| e("service name")(&x))?;
-            node.service_builder(&n)
-                .publish_subscribe::<[u8; MSG]>()
-                .open_or_create()
-                .map_err(|x| e(name)(&x))
-        };
-        let publ = pubsub(send)?
-            .publisher_builder()
-            .create()
-            .map_err(|x| e("publisher")(&x))?;
-        let sub = pubsub(receive)?
-            .subscriber_builder()
-            .create()
-            .map_err(|x| e("subscriber")(&x))?;
-        let wake = node
-            .service_builder(&ServiceName::new("bench/wake").map_err(|x| e("service name")(&x))?)
-            .event()
-            .open_or_create()
-            .map_err(|x| e("bench/wake")(&x))?
-            .notifier_builder()
-            .create()
-            .map_err(|x| e("notifier")(&x))?;
-        Ok(Self {
-            _node: node,
-            publ,
-            sub,
-            wake,
-        })
-    }
-
-    fn send(&self, msg: [u8; MSG]) -> Result<()> {
-        self.publ
-            .send_copy(msg)
-            .map_err(|x| anyhow::anyhow!("iceoryx2 send: {x:?}"))?;
-        self.wake
-            .notify()
-            .map_err(|x| anyhow::anyhow!("iceoryx2 notify: {x:?}"))?;
-        Ok(())
-    }
-
-    /// Busy-polls for the next message, at most until `deadline`.
-    fn receive(&self, deadline: Instant) -> Result<Option<[u8; MSG]>> {
-        loop {
-            if let Some(s) = self
-                .sub
-                .receive()
-                .map_err(|x| anyhow::anyhow!("iceoryx2 receive: {x:?}"))?
-            {
-                return Ok(Some(*s.payload()));
-            }
-            if Instant::now() >= deadline {
-                return Ok(None);
-            }
-            std::hint::spin_loop();
-        }
-    }
 }
 
 const MSG: usize = 72;
