@@ -39,7 +39,7 @@ fn a_linear_consensus_law_flies_the_paper_adaptive_case_beside_the_paper_law() {
     let custom = number_after(&text, "custom law", "final max error ");
     let paper = number_after(&text, "paper's law", "final max error ");
     assert!(custom.is_finite(), "custom law: {custom}");
-    // the paper's adaptive case is below 0.1 from 11.7 s (README's table)
+    // the paper's adaptive case is below 0.1 from 11.7 s (docs/paper-reproduction.md "The four cases in numbers")
     assert!(paper.is_finite() && paper < 0.1, "paper's law: {paper}");
 
     // what it printed is what the runs recorded, and the custom run is a run of its own

@@ -3,7 +3,8 @@
 //! schema of its `summary.json` ([`summary`]), the single-process reference run
 //! ([`reference`]), the plant of a swarm of processes on any link ([`run`]), live edits of
 //! the graph file ([`live`]), the telemetry stream ([`telemetry`]), the figures ([`plot`]),
-//! the summary of a crashed run ([`summarize`]), the percentiles it reports ([`samples`]) and the study beyond the paper's ideal law
+//! the summary of a crashed run ([`summarize`]), the percentiles of what the plant
+//! times ([`samples`]) and the study beyond the paper's ideal law
 //! ([`study`]).
 
 #![warn(missing_docs)]

@@ -159,10 +159,6 @@ struct Timing {
     due: u64,
 }
 
-fn quantiles_ms(h: &Samples) -> (f64, f64, f64) {
-    h.quantiles(1e3)
-}
-
 impl Timing {
     fn new(n: usize) -> Self {
         Self {
@@ -206,7 +202,7 @@ impl Timing {
     fn report(self, parent_wait_ms: f64) -> RealtimeReport {
         let agents: Vec<AgentTiming> = (0..self.missed.len())
             .map(|i| {
-                let (p50, p99, max) = quantiles_ms(&self.ages_us[i]);
+                let (p50, p99, max) = self.ages_us[i].quantiles(1e3);
                 AgentTiming {
                     id: i,
                     missed_ticks: self.missed[i],
@@ -217,7 +213,7 @@ impl Timing {
                 }
             })
             .collect();
-        let (p50, p99, max) = quantiles_ms(&self.all_ages_us);
+        let (p50, p99, max) = self.all_ages_us.quantiles(1e3);
         let missed: u64 = self.missed.iter().sum();
         RealtimeReport {
             parent_wait_ms,

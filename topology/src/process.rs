@@ -1,4 +1,4 @@
-//! The `main` of every binary of the workspace: the same prologue (a panic ends the whole
+//! The `main` of every process binary of the workspace: the same prologue (a panic ends the whole
 //! process, a closed pipe ends it quietly) and the same epilogue (the error chain on
 //! stderr after the program's name, exit status 1) written once.
 //!

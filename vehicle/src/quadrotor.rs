@@ -89,11 +89,6 @@ pub fn rotation(q: &Vector4<f64>) -> Matrix3<f64> {
     )
 }
 
-/// The skew-symmetric matrix of `s`: `hat(s) r = s x r`.
-pub fn hat(s: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -s.z, s.y, s.z, 0.0, -s.x, -s.y, s.x, 0.0)
-}
-
 /// The quaternion's rate for body rates `w`: `q' = q (x) (0, w) / 2` (rotorpy's
 /// `quat_dot`, in scalar-first order).
 fn quat_dot(q: &Vector4<f64>, w: &Vector3<f64>) -> Vector4<f64> {
@@ -359,7 +354,7 @@ mod tests {
     #[test]
     fn the_crazyflie_figures() {
         let p = Params::crazyflie();
-        // 0.03 kg on four rotors of k_eta = 2.3e-8: about 1786 rad/s, and 1.95 times its weight
+        // 0.03 kg on four rotors of k_eta = 2.3e-8: about 1789 rad/s, and 1.95 times its weight
         assert!((p.hover_rotor_speed() - (0.03 * 9.81 / (4.0 * 2.3e-8f64)).sqrt()).abs() < 1e-9);
         assert!(
             (p.thrust_to_weight() - 4.0 * 2.3e-8 * 2500.0f64.powi(2) / (0.03 * 9.81)).abs() < 1e-12

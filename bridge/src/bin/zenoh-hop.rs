@@ -73,7 +73,8 @@ enum Cmd {
     },
 }
 
-const MSG: usize = 72;
+/// Bytes of a ping: a neighbour message's size, as the iceoryx2 ends take it.
+const MSG: usize = link_iceoryx2::bench::PING_BYTES;
 
 fn config(listen: Option<&str>, connect: Option<&str>) -> Result<zenoh::Config> {
     let mut c = zenoh::Config::default();
