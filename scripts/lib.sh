@@ -39,15 +39,3 @@ built() {
   local b
   for b in ${SWARM_BINS[$1]}; do [ -x "$bin/$b" ] || return 1; done
 }
-
-# await PID: wait for a child to end and return its exit status, with the script's INT and
-# TERM traps still run within a fifth of a second. bash's `wait PID` can hold a trapped
-# signal that arrives just as it starts waiting until the child ends by itself (a Ctrl-C
-# then did nothing for the rest of a run), so the wait goes in short slices.
-await() {
-  while kill -0 "$1" 2> /dev/null; do
-    sleep 0.2 &
-    wait $! || true
-  done
-  wait "$1"
-}

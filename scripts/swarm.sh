@@ -244,8 +244,8 @@ status=0
 if [ "$plant_here" = 0 ]; then
   # this host's members end with the plant's stop; then the bridge, once it has relayed
   # their last messages
-  for p in ${member_pids[@]+"${member_pids[@]}"}; do await "$p" || status=$?; done
-  bstatus=0; await "$bridge" || bstatus=$?
+  for p in ${member_pids[@]+"${member_pids[@]}"}; do wait "$p" || status=$?; done
+  bstatus=0; wait "$bridge" || bstatus=$?
   if [ "$bstatus" -ne 0 ]; then
     echo "swarm.sh: swarm-bridge failed (exit $bstatus): $(tail -3 "$out/bridge.err")" >&2
     exit "$bstatus"
@@ -254,7 +254,7 @@ if [ "$plant_here" = 0 ]; then
   echo "swarm $name, host $host: done; logs in $out" >&2
   exit 0
 fi
-await "$plant" || status=$?
+wait "$plant" || status=$?
 if [ "$status" -ne 0 ]; then
   echo "swarm.sh: plant-sim failed (exit $status); its log: $out/plant-sim.log" >&2
   cat "$out/plant-sim.out" >&2 || true

@@ -1,6 +1,7 @@
 //! The swarm as separate processes over iceoryx2, driven through the real binaries and
 //! scripts. Every test swarm has a name of its own and every process is reaped.
 
+use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -196,17 +197,23 @@ fn sigint_to_the_script_leaves_no_process_and_no_shared_memory() {
     let graph = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(600.0));
     let out = dir.join("run");
     let mut procs = Procs::new(&graph);
-    let script_pid = procs.spawn(
-        "swarm.sh",
-        script(&[
-            graph.as_os_str(),
-            "--out".as_ref(),
-            out.as_os_str(),
-            "--no-plots".as_ref(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null()),
-    );
+    let mut cmd = script(&[
+        graph.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--no-plots".as_ref(),
+    ]);
+    // SIGINT as a terminal delivers it: a suite started in the background of a
+    // non-interactive shell inherits SIGINT ignored, and bash cannot trap a signal that
+    // was ignored when it started
+    // SAFETY: signal(2) between fork and exec only changes a disposition.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::signal(libc::SIGINT, libc::SIG_DFL);
+            Ok(())
+        });
+    }
+    let script_pid = procs.spawn("swarm.sh", cmd.stdout(Stdio::null()).stderr(Stdio::null()));
     await_log(
         &out.join("plant-sim.log"),
         "every agent joined",
