@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use link_iceoryx2::placement::Placement;
 use nalgebra::SVector;
 use topology::math::dynamics;
-use topology::{Mode, Model, Protocol, Swarm};
+use topology::{Mode, Protocol, Swarm};
 use wire::faults::FaultEvent;
 use wire::reject::Rejected;
 use wire::CommandMsg;
@@ -215,7 +215,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         for a in &axes[..D] {
             write!(header, ",p{a}").ok();
         }
-        if swarm.model == Model::DoubleIntegrator {
+        if swarm.model.has_velocity() {
             for a in &axes[..D] {
                 write!(header, ",v{a}").ok();
             }

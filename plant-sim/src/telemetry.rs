@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 
 use bytemuck::Zeroable;
 use nalgebra::SVector;
-use topology::{Model, Protocol, Swarm};
+use topology::{Protocol, Swarm};
 use wire::faults::{FaultEvent, FaultKind, Health, Liveness};
 use wire::telemetry::{
     AgentRecord, EventRecord, Frame, FrameHeader, TelemetrySink, EVENT_EDIT_REFUSED, EVENT_EPOCH,
@@ -125,7 +125,7 @@ impl<'s> Telemetry<'s> {
         if swarm.protocol == Protocol::Adaptive {
             flags |= FRAME_ADAPTIVE;
         }
-        if swarm.model == Model::DoubleIntegrator {
+        if swarm.model.has_velocity() {
             flags |= FRAME_DOUBLE_INTEGRATOR;
         }
         if swarm.graph.followers_undirected() {

@@ -9,8 +9,8 @@ use crate::math::riccati::{self, RiccatiError};
 
 /// `(A, B)` of one agent of this swarm's model.
 pub fn plant_matrices(model: Model, dim: usize) -> (DMatrix<f64>, DMatrix<f64>) {
-    match model {
-        Model::DoubleIntegrator => riccati::double_integrator(dim),
+    match model.law() {
+        Model::DoubleIntegrator | Model::Quadrotor => riccati::double_integrator(dim),
         Model::SingleIntegrator => riccati::single_integrator(dim),
     }
 }

@@ -14,8 +14,8 @@ pub mod process;
 
 pub use graph_file::{
     dt_decimals, tick_time, ConfigError, DeadFollower, Deployment, Diagnostic, Disturbance,
-    FaultPolicy, FollowerSpec, Host, Laws, LeaderInput, Mode, Model, Mu2, OddRatio, ParentWait,
-    Protocol, RealtimePolicy, Recording, SilentNeighbour, Swarm,
+    FaultPolicy, Feedback, FollowerSpec, Host, Laws, LeaderInput, Mode, Model, Mu2, OddRatio,
+    ParentWait, Protocol, RealtimePolicy, Recording, SilentNeighbour, Swarm, VehicleSpec,
 };
 pub use math::graph::{Edge, Graph};
 
@@ -35,12 +35,12 @@ pub const MAX_HOSTS: usize = 32;
 macro_rules! with_dims {
     ($model:expr, $dim:expr, |$d:ident, $n:ident| $body:expr) => {
         match ($model, $dim) {
-            ($crate::Model::DoubleIntegrator, 2) => {
+            ($crate::Model::DoubleIntegrator | $crate::Model::Quadrotor, 2) => {
                 const $d: usize = 2;
                 const $n: usize = 4;
                 $body
             }
-            ($crate::Model::DoubleIntegrator, _) => {
+            ($crate::Model::DoubleIntegrator | $crate::Model::Quadrotor, _) => {
                 const $d: usize = 3;
                 const $n: usize = 6;
                 $body

@@ -161,15 +161,32 @@ pub enum Model {
     DoubleIntegrator,
     /// `x = p`, `u = v`.
     SingleIntegrator,
+    /// The paper's flight architecture: the agents run the double-integrator law, and each
+    /// agent's vehicle is a rigid-body quadrotor under its onboard controller (`[vehicle]`).
+    Quadrotor,
 }
 
 impl Model {
     /// State dimension `n` for spatial dimension `d`.
     pub fn state_dim(self, d: usize) -> usize {
         match self {
-            Model::DoubleIntegrator => 2 * d,
+            Model::DoubleIntegrator | Model::Quadrotor => 2 * d,
             Model::SingleIntegrator => d,
         }
+    }
+
+    /// The model the agents' law is designed for: a quadrotor's agents run the double
+    /// integrator's law (the vehicles are the plant's business, not the law's).
+    pub fn law(self) -> Model {
+        match self {
+            Model::Quadrotor => Model::DoubleIntegrator,
+            m => m,
+        }
+    }
+
+    /// Whether an agent's state carries a velocity (`x = [p; v]`).
+    pub fn has_velocity(self) -> bool {
+        self.law() == Model::DoubleIntegrator
     }
 }
 
@@ -178,6 +195,7 @@ impl fmt::Display for Model {
         f.write_str(match self {
             Model::DoubleIntegrator => "double-integrator",
             Model::SingleIntegrator => "single-integrator",
+            Model::Quadrotor => "quadrotor",
         })
     }
 }
@@ -451,6 +469,49 @@ impl Disturbance {
 /// broken link (and every follower would keep a second of messages per parent).
 pub const MAX_LINK_DELAY: f64 = 1.0;
 
+/// What the swarm feeds the vehicles (`[vehicle] feedback`, docs/spec.md "The quadrotor model").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Feedback {
+    /// The paper's Fig. 1: the plant integrates every agent's double integrator as for
+    /// `model = "double-integrator"`, the agents see that reference, and each vehicle
+    /// tracks its agent's `p`, `v` and `sat(u)`.
+    Reference,
+    /// The agents see their vehicles' true `p`, `v` (motion capture closing the law's loop
+    /// through the vehicle); the setpoint is the acceleration `sat(u)` alone on the
+    /// formation's axes.
+    Measured,
+}
+
+impl fmt::Display for Feedback {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Feedback::Reference => "reference",
+            Feedback::Measured => "measured",
+        })
+    }
+}
+
+/// The `[vehicle]` table of `model = "quadrotor"`: which quadrotor, how the swarm feeds
+/// it, and how it is integrated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleSpec {
+    /// the built-in set the parameters start from (`"crazyflie"`)
+    pub params_name: String,
+    /// the parameters in force: the built-in set with the file's overrides
+    pub params: vehicle::Params,
+    /// the names of the parameters the file overrides, in the file's order
+    pub overridden: Vec<String>,
+    /// what the agents see and what the vehicles track
+    pub feedback: Feedback,
+    /// `dim = 2`: the height every vehicle holds (m); `None` for `dim = 3`
+    pub altitude: Option<f64>,
+    /// classical RK4 steps per tick
+    pub substeps: u32,
+    /// take off from the ground at this speed (m/s) before `t = 0`, land after `duration`
+    pub takeoff_speed: Option<f64>,
+}
+
 /// A validated swarm description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Swarm {
@@ -509,6 +570,8 @@ pub struct Swarm {
     pub warnings: Vec<Diagnostic>,
     /// where each process runs when the swarm spans hosts (`[[host]]`); `None`: one host
     pub hosts: Option<Deployment>,
+    /// the quadrotors, when `model = "quadrotor"` (and only then)
+    pub vehicle: Option<VehicleSpec>,
 }
 
 impl Swarm {

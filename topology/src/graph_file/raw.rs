@@ -5,7 +5,7 @@
 use serde::Deserialize;
 use toml::Spanned;
 
-use super::{DeadFollower, Model, Protocol, SilentNeighbour};
+use super::{DeadFollower, Feedback, Model, Protocol, SilentNeighbour};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -37,6 +37,53 @@ pub(super) struct RawFile {
     pub(super) host: Vec<Spanned<RawHost>>,
     pub(super) plant: Option<Spanned<RawPlant>>,
     pub(super) tls: Option<Spanned<RawTls>>,
+    pub(super) vehicle: Option<Spanned<RawVehicle>>,
+}
+
+/// `[vehicle]`: the quadrotors of `model = "quadrotor"`. Every parameter of the built-in
+/// set may be overridden under its reference implementation's name (rotorpy's), and a key
+/// that names none is refused like any other typo.
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawVehicle {
+    pub(super) params: Option<Spanned<String>>,
+    pub(super) feedback: Option<Spanned<Feedback>>,
+    pub(super) altitude: Option<Spanned<f64>>,
+    pub(super) substeps: Option<Spanned<i64>>,
+    pub(super) takeoff_speed: Option<Spanned<f64>>,
+    pub(super) mass: Option<Spanned<f64>>,
+    #[serde(rename = "Ixx")]
+    pub(super) ixx: Option<Spanned<f64>>,
+    #[serde(rename = "Iyy")]
+    pub(super) iyy: Option<Spanned<f64>>,
+    #[serde(rename = "Izz")]
+    pub(super) izz: Option<Spanned<f64>>,
+    #[serde(rename = "Ixy")]
+    pub(super) ixy: Option<Spanned<f64>>,
+    #[serde(rename = "Iyz")]
+    pub(super) iyz: Option<Spanned<f64>>,
+    #[serde(rename = "Ixz")]
+    pub(super) ixz: Option<Spanned<f64>>,
+    pub(super) arm_length: Option<Spanned<f64>>,
+    #[serde(rename = "c_Dx")]
+    pub(super) c_dx: Option<Spanned<f64>>,
+    #[serde(rename = "c_Dy")]
+    pub(super) c_dy: Option<Spanned<f64>>,
+    #[serde(rename = "c_Dz")]
+    pub(super) c_dz: Option<Spanned<f64>>,
+    pub(super) k_eta: Option<Spanned<f64>>,
+    pub(super) k_m: Option<Spanned<f64>>,
+    pub(super) k_d: Option<Spanned<f64>>,
+    pub(super) k_z: Option<Spanned<f64>>,
+    pub(super) k_h: Option<Spanned<f64>>,
+    pub(super) k_flap: Option<Spanned<f64>>,
+    pub(super) tau_m: Option<Spanned<f64>>,
+    pub(super) rotor_speed_min: Option<Spanned<f64>>,
+    pub(super) rotor_speed_max: Option<Spanned<f64>>,
+    pub(super) kp_att: Option<Spanned<f64>>,
+    pub(super) kd_att: Option<Spanned<f64>>,
+    pub(super) kp_pos: Option<Spanned<Vec<f64>>>,
+    pub(super) kd_pos: Option<Spanned<Vec<f64>>>,
 }
 
 /// `[[host]]`: a machine of a swarm that spans hosts.

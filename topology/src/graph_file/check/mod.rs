@@ -13,6 +13,7 @@ mod leader;
 mod mu2;
 mod observer;
 mod top;
+mod vehicle;
 
 use std::ops::Range;
 
@@ -129,6 +130,11 @@ impl<'a> Validator<'a> {
         let n = raw.follower.len();
         let graph = self.edges(&raw.graph, n, top.protocol, &id_spans, followers.len() == n);
         let mu2 = self.mu2(raw.static_section.as_ref(), top.protocol, &graph);
+        let vehicle = if followers.len() == n {
+            self.vehicle(&raw, &top, gamma, delta)
+        } else {
+            None
+        };
         let hosts = if followers.len() == n {
             self.hosts(&raw)
         } else {
@@ -165,6 +171,7 @@ impl<'a> Validator<'a> {
             graph,
             warnings: Vec::new(),
             hosts,
+            vehicle,
         })
     }
 }

@@ -21,9 +21,10 @@ pub(in crate::graph_file) struct Top {
 impl Top {
     /// Velocity components of one agent's state: none for a single integrator.
     pub(in crate::graph_file) fn vel_dim(&self) -> usize {
-        match self.model {
-            Model::DoubleIntegrator => self.dim,
-            Model::SingleIntegrator => 0,
+        if self.model.has_velocity() {
+            self.dim
+        } else {
+            0
         }
     }
 }
