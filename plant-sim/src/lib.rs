@@ -1,6 +1,6 @@
 //! The plant simulator: the exact zero-order-hold integration of every agent under its
 //! own saturation ([`plant`]), the run directory every mode writes ([`record`]) and the
-//! schema of its `summary.json` ([`summary`]), the single-process reference run
+//! schema of its `summary.json` ([`summary`]), the quadrotors of `model = "quadrotor"` ([`fleet`]), the single-process reference run
 //! ([`reference`]), the plant of a swarm of processes on any link ([`run`]), live edits of
 //! the graph file ([`live`]), the telemetry stream ([`telemetry`]), the figures ([`plot`]),
 //! the summary of a crashed run ([`summarize`]), the percentiles of what the plant
@@ -9,6 +9,7 @@
 
 #![warn(missing_docs)]
 
+pub mod fleet;
 pub mod live;
 pub mod plant;
 pub mod plot;
@@ -20,6 +21,7 @@ pub mod study;
 pub mod summarize;
 pub mod summary;
 pub mod telemetry;
+pub mod vehicles;
 
 pub use reference::{run_in_process, RunError};
 pub use summary::{describe, Summary};

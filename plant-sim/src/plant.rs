@@ -1,27 +1,44 @@
-//! The plant: every agent's integrator under its own saturation bound (eq. 1, 2, 24).
+//! The plant: every agent's integrator under its own saturation bound (eq. 1, 2, 24), and
+//! under `model = "quadrotor"` every agent's vehicle ([`Fleet`]).
 
 use nalgebra::SVector;
+
+use crate::fleet::{Fleet, FleetError};
 use topology::math::dynamics::{sat, zoh_step};
 use topology::Swarm;
 
 /// All agents' states (index 0 = leader) and their input bounds.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Plant<const D: usize, const N: usize> {
     /// `x_i(k)`, index = agent id
     pub x: Vec<SVector<f64, N>>,
     /// saturation bound of each agent: gamma for the leader, Delta for followers
     pub bounds: Vec<f64>,
+    /// the quadrotors, under `model = "quadrotor"`
+    pub fleet: Option<Fleet>,
 }
 
 impl<const D: usize, const N: usize> Plant<D, N> {
-    /// The plant at the swarm's initial states.
-    pub fn from_swarm(swarm: &Swarm) -> Self {
+    /// The plant at the swarm's initial states (of the agents and of their vehicles).
+    pub fn from_swarm(swarm: &Swarm) -> Result<Self, FleetError> {
         let x = (0..=swarm.n())
             .map(|i| SVector::from_vec(swarm.initial_state(i)))
             .collect();
         let mut bounds = vec![swarm.delta; swarm.n() + 1];
         bounds[0] = swarm.leader.gamma;
-        Self { x, bounds }
+        Ok(Self {
+            x,
+            bounds,
+            fleet: Fleet::from_swarm(swarm)?,
+        })
+    }
+
+    /// After saturating tick `k`'s inputs, before recording it: every vehicle's setpoint
+    /// and rotor command from its agent's `x_i(k)` and `sat(u_i(k))`.
+    pub fn command(&mut self, applied: &[SVector<f64, D>]) {
+        if let Some(f) = &mut self.fleet {
+            f.command(&self.x, applied);
+        }
     }
 
     /// `sat(u_i)` with agent i's own bound.
@@ -29,11 +46,19 @@ impl<const D: usize, const N: usize> Plant<D, N> {
         sat(u, self.bounds[i])
     }
 
-    /// Step 3 of a tick: applies the saturated inputs and integrates to `x(k + 1)`.
-    pub fn step(&mut self, applied: &[SVector<f64, D>], dt: f64) {
+    /// Step 3 of a tick: applies the saturated inputs and integrates to `x(k + 1)`, and
+    /// the vehicles with the rotor commands of [`command`](Self::command) held; under
+    /// `feedback = "measured"` `x(k + 1)` is then the vehicles' (`t` is tick k's time, for
+    /// the message of a vehicle that diverges).
+    pub fn step(&mut self, applied: &[SVector<f64, D>], dt: f64, t: f64) -> Result<(), FleetError> {
         for (x, u) in self.x.iter_mut().zip(applied) {
             *x = zoh_step(x, u, dt);
         }
+        if let Some(f) = &mut self.fleet {
+            f.step(dt, t)?;
+            f.measure(&mut self.x);
+        }
+        Ok(())
     }
 }
 
@@ -50,14 +75,14 @@ mod tests {
         ))
         .unwrap();
         let swarm = Swarm::parse(&text, std::path::Path::new("paper-static.toml")).unwrap();
-        let mut plant = Plant::<2, 4>::from_swarm(&swarm);
+        let mut plant = Plant::<2, 4>::from_swarm(&swarm).unwrap();
         let u = Vector2::new(5.0, -0.5);
         // gamma = 1 for the leader, Delta = 3 for the followers
         assert_eq!(plant.saturate(0, &u), Vector2::new(1.0, -0.5));
         assert_eq!(plant.saturate(2, &u), Vector2::new(3.0, -0.5));
         let x2 = plant.x[2];
         let applied = vec![Vector2::zeros(); 5];
-        plant.step(&applied, 0.5);
+        plant.step(&applied, 0.5, 0.0).unwrap();
         assert_eq!(plant.x[2], zoh_step(&x2, &Vector2::zeros(), 0.5));
     }
 }

@@ -18,11 +18,13 @@ use wire::faults::FaultEvent;
 use wire::reject::Rejected;
 use wire::CommandMsg;
 
+use crate::fleet::Fleet;
 use crate::plant::Plant;
 use crate::summary::{
     EpochRecord, FollowerSummary, HostReport, RealtimeReport, RejectedEdit, Summary,
     TelemetryReport, TickWall, GAMMA_TOL, PLANT_RECEIVER,
 };
+use crate::vehicles::{FlightError, VehicleRecord};
 
 /// The trajectory reaches the disk at least this often, and always in whole ticks, so
 /// that a plant killed mid-run leaves a `trajectory.csv` that parses to its last write.
@@ -188,6 +190,8 @@ pub struct Recorder<const D: usize, const N: usize> {
     counted: Option<(u64, u64)>,
     /// the previous tick folded in
     prev_k: u64,
+    /// `vehicles.csv` and the vehicles' book, under `model = "quadrotor"`
+    vehicles: Option<VehicleRecord<D, N>>,
 }
 
 impl<const D: usize, const N: usize> Recorder<D, N> {
@@ -226,6 +230,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         header.push_str(",gamma_hat,alpha,epoch\n");
         csv.write_all(header.as_bytes())?;
         rec.csv = Some(csv);
+        rec.vehicles = VehicleRecord::create(dir, swarm)?;
         Ok(rec)
     }
 
@@ -262,7 +267,34 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             sign_changes: vec![0; n + 1],
             counted: None,
             prev_k: 0,
+            vehicles: None,
         }
+    }
+
+    /// Flies the vehicles' take-off before tick 0 and records it; under
+    /// `feedback = "measured"` the agents then start from their vehicles' states.
+    pub fn take_off(&mut self, plant: &mut Plant<D, N>) -> Result<(), FlightError> {
+        if let (Some(v), Some(f)) = (&mut self.vehicles, &mut plant.fleet) {
+            v.take_off(f)?;
+            f.measure(&mut plant.x);
+        }
+        Ok(())
+    }
+
+    /// Folds formation tick `k` of the vehicles in, after [`tick`](Self::tick).
+    pub fn vehicles(&mut self, k: u64, fleet: Option<&Fleet>) -> io::Result<()> {
+        match (&mut self.vehicles, fleet) {
+            (Some(v), Some(f)) => v.tick(k, f),
+            _ => Ok(()),
+        }
+    }
+
+    /// Flies the vehicles' landing after the last tick and records it.
+    pub fn land(&mut self, plant: &mut Plant<D, N>) -> Result<(), FlightError> {
+        if let (Some(v), Some(f)) = (&mut self.vehicles, &mut plant.fleet) {
+            v.land(f)?;
+        }
+        Ok(())
     }
 
     /// `|e_i|` of the tick folded in last, index = agent id (0 for the leader).
@@ -359,7 +391,13 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
 
     /// Flushes the trajectory and writes `summary.json`, once, with every section:
     /// `swarm` is the graph in force at the end, `facts` what the run adds.
-    pub fn finish(mut self, swarm: &Swarm, mode: Mode, facts: RunFacts) -> io::Result<Summary> {
+    pub fn finish(
+        mut self,
+        swarm: &Swarm,
+        mode: Mode,
+        facts: RunFacts,
+        fleet: Option<&Fleet>,
+    ) -> io::Result<Summary> {
         if let Some(k) = facts.last_tick {
             // an early stop: the settle times run to the last tick flown
             self.last_tick = k;
@@ -431,6 +469,10 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             placement: facts.placement,
             telemetry: facts.telemetry,
             hosts: facts.hosts,
+            vehicles: match (&mut self.vehicles, fleet) {
+                (Some(v), Some(f)) => Some(v.report(f)?),
+                _ => None,
+            },
         };
         let json = serde_json::to_string_pretty(&summary).map_err(io::Error::other)?;
         std::fs::write(self.dir.join("summary.json"), json + "\n")?;

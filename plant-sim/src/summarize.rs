@@ -146,6 +146,6 @@ fn fold<const D: usize, const N: usize>(
         last_tick: Some(last),
         ..RunFacts::default()
     };
-    let summary = rec.finish(swarm, mode, facts)?;
+    let summary = rec.finish(swarm, mode, facts, None)?;
     Ok((summary, read))
 }

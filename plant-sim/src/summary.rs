@@ -99,6 +99,52 @@ pub struct Summary {
     /// the plant's host (absent on one host)
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hosts: Option<Vec<HostReport>>,
+    /// the quadrotors of `model = "quadrotor"`: how each tracked its reference and how
+    /// far it flew from the ideal double-integrator run (absent for the other models)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vehicles: Option<VehiclesReport>,
+}
+
+/// The `vehicles` section: the `[vehicle]` table flown and, per vehicle, the protocol's
+/// run (take-off and landing excluded) as the paper's Fig. 8 and 14 measure it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehiclesReport {
+    /// the built-in parameter set
+    pub params: String,
+    /// the parameters the file overrides
+    pub overridden: Vec<String>,
+    /// `"reference"` or `"measured"`
+    pub feedback: String,
+    /// RK4 steps per tick
+    pub substeps: u32,
+    /// the held height of `dim = 2` (null for `dim = 3`)
+    pub altitude: Option<f64>,
+    /// the take-off and landing speed (null: the vehicles start and end hovering)
+    pub takeoff_speed: Option<f64>,
+    /// how long the take-off took until every vehicle was at its start, s
+    pub takeoff_seconds: f64,
+    /// how long the landing took until every vehicle was on the ground, rotors stopped, s
+    pub landing_seconds: f64,
+    /// index = agent id (0 = the leader)
+    pub per_agent: Vec<VehicleSummary>,
+}
+
+/// One vehicle over the protocol's run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleSummary {
+    /// agent id
+    pub agent: usize,
+    /// the largest `|p - p_ref|` over the axes its setpoint has a position for, m
+    pub tracking_error_max: f64,
+    /// its root mean square over every tick, m
+    pub tracking_error_rms: f64,
+    /// the largest distance of the flown position from the ideal double-integrator run
+    /// of the same file at the same tick, m
+    pub deviation_from_ideal_max: f64,
+    /// the largest angle between body z and world z, degrees
+    pub max_tilt_deg: f64,
+    /// ticks at which a rotor command lay outside the rotor range (clipped)
+    pub rotor_saturated_ticks: u64,
 }
 
 impl Summary {

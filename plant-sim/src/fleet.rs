@@ -1,0 +1,419 @@
+//! The quadrotors of `model = "quadrotor"` (docs/spec.md "The quadrotor model"): one
+//! rigid-body vehicle per agent under its onboard SE3 controller, tracking what the
+//! consensus law generates. The agents do not change: they still receive their own state
+//! and send `u_i`; what the vehicles make of it is the plant's.
+//!
+//! Per tick `k` the plant [`command`](Fleet::command)s every vehicle from its agent's
+//! `x_i(k)` and `sat(u_i(k))` (the setpoint of the `feedback` mode), records, then
+//! [`step`](Fleet::step)s every vehicle over `dt` with that rotor command held; under
+//! `feedback = "measured"` the agents' next states are then their vehicles' (see
+//! [`Fleet::measure`]). Take-off and landing ([`Fleet::take_off`], [`Fleet::land`]) are
+//! flown by the plant alone, before the protocol's first tick and after its last.
+//!
+//! Pure code: no process, no I/O.
+
+use nalgebra::{SVector, Vector3, Vector4};
+use topology::{Feedback, Swarm, VehicleSpec};
+use vehicle::{Quadrotor, Se3Control, Setpoint, State, VehicleError};
+
+/// The flight's phase, as `vehicles.csv` writes it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// climbing from the ground to the start, before the protocol's `t = 0`
+    Takeoff,
+    /// the protocol's run, `0 <= t <= duration`
+    Formation,
+    /// descending to the ground after `duration`
+    Land,
+}
+
+impl Phase {
+    /// The name in `vehicles.csv`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Phase::Takeoff => "takeoff",
+            Phase::Formation => "formation",
+            Phase::Land => "land",
+        }
+    }
+}
+
+/// How close to its start a vehicle must be before the protocol starts (m, and m/s).
+pub const TAKEOFF_TOLERANCE: f64 = 0.05;
+
+/// How long a take-off or landing may take beyond its climb at `takeoff_speed` (s)
+/// before the run gives up on it.
+pub const PHASE_MARGIN: f64 = 30.0;
+
+/// Below this height (m), with the descent's reference at the ground, a landing vehicle's
+/// rotors are stopped.
+const CUT_HEIGHT: f64 = 0.02;
+
+/// A take-off or landing that does not end.
+#[derive(Debug, thiserror::Error)]
+pub enum FleetError {
+    /// the vehicle parameters cannot be flown (the graph file's checks make this rare)
+    #[error("{0}")]
+    Vehicle(#[from] VehicleError),
+    /// a vehicle did not reach its start within the take-off's time
+    #[error("take-off did not end: after {seconds:.1} s agent {agent} was still {distance:.3} m and {speed:.3} m/s from its start (more than {TAKEOFF_TOLERANCE} m / m/s); a slower takeoff_speed or different gains may fly it")]
+    Takeoff {
+        /// the slowest agent
+        agent: usize,
+        /// simulated seconds flown
+        seconds: f64,
+        /// its distance to its start
+        distance: f64,
+        /// its speed
+        speed: f64,
+    },
+    /// a vehicle's state stopped being finite
+    #[error("vehicle {agent} diverged at t = {t:.3} s (a non-finite state): the parameters or the setpoint ask for more than the model can integrate at this dt; try [vehicle] substeps")]
+    Diverged {
+        /// the agent
+        agent: usize,
+        /// simulated time
+        t: f64,
+    },
+}
+
+/// Every agent's vehicle, index = agent id (0 = the leader).
+#[derive(Debug, Clone)]
+pub struct Fleet {
+    /// the `[vehicle]` table
+    pub spec: VehicleSpec,
+    model: Quadrotor,
+    control: Se3Control,
+    /// the formation's dimension: 2 (x-y at `altitude`) or 3
+    dim: usize,
+    /// each vehicle's state at the current tick
+    pub states: Vec<State>,
+    /// the setpoint each vehicle's controller used at the current tick
+    pub setpoints: Vec<Setpoint>,
+    /// the rotor commands held over the current tick, as the controller gave them
+    /// (before the motors' clip)
+    pub eta_c: Vec<Vector4<f64>>,
+    /// where each vehicle's protocol starts: `p_i(0)` (at `altitude` for `dim = 2`)
+    start: Vec<Vector3<f64>>,
+    /// the phase of the current tick
+    pub phase: Phase,
+}
+
+impl Fleet {
+    /// The vehicles of `swarm`, `None` unless its model is `"quadrotor"`. Without
+    /// take-off they start hovering at their initial states (level, rotors at hover speed);
+    /// with it, on the ground below them, rotors stopped.
+    pub fn from_swarm(swarm: &Swarm) -> Result<Option<Self>, FleetError> {
+        let Some(spec) = &swarm.vehicle else {
+            return Ok(None);
+        };
+        let model = Quadrotor::new(spec.params.clone())?;
+        let control = Se3Control::new(&spec.params)?;
+        let dim = swarm.dim;
+        let lift = |x: &[f64]| -> Vector3<f64> {
+            match spec.altitude {
+                Some(h) => Vector3::new(x[0], x[1], h),
+                None => Vector3::new(x[0], x[1], x[2]),
+            }
+        };
+        let n = swarm.n();
+        let mut start = Vec::with_capacity(n + 1);
+        let mut states = Vec::with_capacity(n + 1);
+        for i in 0..=n {
+            let x = swarm.initial_state(i);
+            let p = lift(&x[..dim]);
+            let v = Vector3::from_fn(|r, _| if r < dim { x[dim + r] } else { 0.0 });
+            start.push(p);
+            states.push(if spec.takeoff_speed.is_some() {
+                State::level(Vector3::new(p.x, p.y, 0.0), 0.0)
+            } else {
+                let mut s = State::level(p, spec.params.hover_rotor_speed());
+                s.v = v;
+                s
+            });
+        }
+        let hold = Setpoint::full(Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+        Ok(Some(Self {
+            spec: spec.clone(),
+            model,
+            control,
+            dim,
+            setpoints: vec![hold; n + 1],
+            eta_c: vec![Vector4::zeros(); n + 1],
+            states,
+            start,
+            phase: if spec.takeoff_speed.is_some() {
+                Phase::Takeoff
+            } else {
+                Phase::Formation
+            },
+        }))
+    }
+
+    /// The vehicle model, for its parameters and its ground.
+    pub fn model(&self) -> &Quadrotor {
+        &self.model
+    }
+
+    /// The setpoint of agent `i`'s vehicle at a formation tick: its agent's reference
+    /// `x_i(k)` and the applied input `sat(u_i(k))` under the `feedback` mode.
+    pub fn setpoint<const D: usize, const N: usize>(
+        &self,
+        x: &SVector<f64, N>,
+        applied: &SVector<f64, D>,
+    ) -> Setpoint {
+        let d = self.dim;
+        let a = Vector3::from_fn(|r, _| if r < d { applied[r] } else { 0.0 });
+        let mut sp = Setpoint::full(Vector3::zeros(), Vector3::zeros(), a);
+        for r in 0..3 {
+            let (p, v) = match (r < d, self.spec.feedback) {
+                // the formation's axes: the agent's reference, or the acceleration alone
+                (true, Feedback::Reference) => (Some(x[r]), Some(x[d + r])),
+                (true, Feedback::Measured) => (None, None),
+                // dim = 2: the held height, with full gains
+                (false, _) => (self.spec.altitude, Some(0.0)),
+            };
+            sp.p[r] = p;
+            sp.v[r] = v;
+        }
+        sp
+    }
+
+    /// Formation tick: every vehicle's setpoint from its agent's `x_i(k)` and
+    /// `sat(u_i(k))`, and the rotor command its controller gives for it.
+    pub fn command<const D: usize, const N: usize>(
+        &mut self,
+        x: &[SVector<f64, N>],
+        applied: &[SVector<f64, D>],
+    ) {
+        self.phase = Phase::Formation;
+        for i in 0..self.states.len() {
+            let sp = self.setpoint(&x[i], &applied[i]);
+            self.set(i, sp);
+        }
+    }
+
+    /// Agent `i`'s vehicle is to track `sp` this tick.
+    fn set(&mut self, i: usize, sp: Setpoint) {
+        self.setpoints[i] = sp;
+        self.eta_c[i] = self.control.update(&self.states[i], &sp).eta_c;
+    }
+
+    /// Every vehicle over `dt`, its rotor command held; an error when one diverges (`t`
+    /// names the tick for the message).
+    pub fn step(&mut self, dt: f64, t: f64) -> Result<(), FleetError> {
+        let substeps = self.spec.substeps;
+        for (i, s) in self.states.iter_mut().enumerate() {
+            *s = self.model.step(s, &self.eta_c[i], dt, substeps);
+            if !s.is_finite() {
+                return Err(FleetError::Diverged { agent: i, t });
+            }
+        }
+        Ok(())
+    }
+
+    /// `feedback = "measured"`: the agents' states become their vehicles' true `p`, `v`
+    /// on the formation's axes (as motion capture would report them).
+    pub fn measure<const N: usize>(&self, x: &mut [SVector<f64, N>]) {
+        if self.spec.feedback != Feedback::Measured {
+            return;
+        }
+        let d = self.dim;
+        for (xi, s) in x.iter_mut().zip(&self.states) {
+            for r in 0..d {
+                xi[r] = s.p[r];
+                xi[d + r] = s.v[r];
+            }
+        }
+    }
+
+    /// Whether any rotor command of the current tick lies outside the rotor range (the
+    /// motors clip it): agent `i`'s vehicle asks for more than it has.
+    pub fn rotor_saturated(&self, i: usize) -> bool {
+        let p = self.model.params();
+        self.eta_c[i]
+            .iter()
+            .any(|e| *e > p.rotor_speed_max || *e < p.rotor_speed_min)
+    }
+
+    /// Flies the take-off before the protocol's `t = 0`: each vehicle climbs from the
+    /// ground along a straight position reference at `takeoff_speed` to its start, and the
+    /// take-off ends at the first tick at which every vehicle is within
+    /// [`TAKEOFF_TOLERANCE`] of its start, in position and in speed. `each` sees every
+    /// take-off tick (its index from 0) before it is flown. Returns the ticks flown; 0
+    /// without a take-off.
+    pub fn take_off(
+        &mut self,
+        dt: f64,
+        mut each: impl FnMut(u64, &Fleet),
+    ) -> Result<u64, FleetError> {
+        let Some(speed) = self.spec.takeoff_speed else {
+            return Ok(0);
+        };
+        self.phase = Phase::Takeoff;
+        let ground: Vec<Vector3<f64>> = self
+            .start
+            .iter()
+            .map(|p| Vector3::new(p.x, p.y, 0.0))
+            .collect();
+        let climb = self.start.iter().map(|p| p.z).fold(0.0, f64::max) / speed;
+        let limit = ((climb + PHASE_MARGIN) / dt).ceil() as u64;
+        for k in 0..=limit {
+            let t = k as f64 * dt;
+            if self.at_start() {
+                return Ok(k);
+            }
+            for i in 0..self.states.len() {
+                let h = self.start[i].z;
+                let z = (speed * t).min(h);
+                let vz = if speed * t < h { speed } else { 0.0 };
+                let sp = Setpoint::full(
+                    ground[i] + Vector3::new(0.0, 0.0, z),
+                    Vector3::new(0.0, 0.0, vz),
+                    Vector3::zeros(),
+                );
+                self.set(i, sp);
+            }
+            each(k, self);
+            self.step(dt, t - climb)?;
+        }
+        let (agent, distance, speed) = self.furthest_from_start();
+        Err(FleetError::Takeoff {
+            agent,
+            seconds: limit as f64 * dt,
+            distance,
+            speed,
+        })
+    }
+
+    /// Whether every vehicle is within the take-off's tolerance of its start.
+    fn at_start(&self) -> bool {
+        let (_, d, v) = self.furthest_from_start();
+        d <= TAKEOFF_TOLERANCE && v <= TAKEOFF_TOLERANCE
+    }
+
+    /// The vehicle furthest from its start (agent, distance, speed).
+    fn furthest_from_start(&self) -> (usize, f64, f64) {
+        let mut worst: (usize, f64, f64) = (0, 0.0, 0.0);
+        for (i, (s, p)) in self.states.iter().zip(&self.start).enumerate() {
+            let (d, v) = ((s.p - p).norm(), s.v.norm());
+            if d.max(v) > worst.1.max(worst.2) {
+                worst = (i, d, v);
+            }
+        }
+        worst
+    }
+
+    /// Flies the landing after the protocol's last tick: each vehicle descends from where
+    /// it is, straight down at `takeoff_speed`, and its rotors are stopped once the
+    /// reference has reached the ground and the vehicle is within a few centimetres of
+    /// it; the landing ends when every vehicle is on the ground with its rotors slower
+    /// than a tenth of hover. `each` sees every landing tick (from 0) before it is
+    /// flown. Returns the ticks flown; 0 without a take-off (the vehicles then hover on).
+    pub fn land(&mut self, dt: f64, mut each: impl FnMut(u64, &Fleet)) -> Result<u64, FleetError> {
+        let Some(speed) = self.spec.takeoff_speed else {
+            return Ok(0);
+        };
+        self.phase = Phase::Land;
+        let top: Vec<Vector3<f64>> = self.states.iter().map(|s| s.p).collect();
+        let descent = top.iter().map(|p| p.z).fold(0.0, f64::max) / speed;
+        let limit = ((descent + PHASE_MARGIN) / dt).ceil() as u64;
+        let idle = 0.1 * self.model.params().hover_rotor_speed();
+        for k in 0..=limit {
+            let t = k as f64 * dt;
+            let landed = self
+                .states
+                .iter()
+                .all(|s| self.model.on_ground(s) && s.eta.amax() < idle);
+            if landed {
+                return Ok(k);
+            }
+            for i in 0..self.states.len() {
+                let z = (top[i].z - speed * t).max(0.0);
+                let vz = if z > 0.0 { -speed } else { 0.0 };
+                let sp = Setpoint::full(
+                    Vector3::new(top[i].x, top[i].y, z),
+                    Vector3::new(0.0, 0.0, vz),
+                    Vector3::zeros(),
+                );
+                self.set(i, sp);
+                if z == 0.0 && self.states[i].p.z <= CUT_HEIGHT {
+                    self.eta_c[i] = Vector4::zeros();
+                }
+            }
+            each(k, self);
+            self.step(dt, t)?;
+        }
+        // the run is over; a vehicle that did not settle is reported by its rows
+        Ok(limit + 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Vector2, Vector4 as V4};
+
+    fn swarm(extra: &str) -> Swarm {
+        let text = format!(
+            "name = \"q\"\nprotocol = \"adaptive\"\nmodel = \"quadrotor\"\ndim = 2\nepsilon = 0.01\ndt = 0.002\nduration = 1.0\n[vehicle]\naltitude = 1.0\n{extra}\n[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\n[followers]\ninput_bound = 3.0\n[[follower]]\nid = 1\np = [1.0, 0.5]\n[graph]\nedges = [\"0 -> 1\"]\n"
+        );
+        Swarm::parse(&text, std::path::Path::new("q.toml")).unwrap()
+    }
+
+    #[test]
+    fn vehicles_start_hovering_at_their_agents_states_at_the_held_altitude() {
+        let f = Fleet::from_swarm(&swarm("")).unwrap().unwrap();
+        assert_eq!(f.states[1].p, Vector3::new(1.0, 0.5, 1.0));
+        let hover = f.spec.params.hover_rotor_speed();
+        assert_eq!(f.states[1].eta, V4::repeat(hover));
+        assert_eq!(f.phase, Phase::Formation);
+    }
+
+    #[test]
+    fn the_reference_setpoint_is_the_agents_state_and_input_and_the_held_height() {
+        let f = Fleet::from_swarm(&swarm("")).unwrap().unwrap();
+        let x = nalgebra::Vector4::new(0.3, -0.2, 0.1, 0.4);
+        let sp = f.setpoint(&x, &Vector2::new(0.5, -1.0));
+        assert_eq!(sp.p, [Some(0.3), Some(-0.2), Some(1.0)]);
+        assert_eq!(sp.v, [Some(0.1), Some(0.4), Some(0.0)]);
+        assert_eq!(sp.a, Vector3::new(0.5, -1.0, 0.0));
+    }
+
+    #[test]
+    fn the_measured_setpoint_is_the_acceleration_alone_on_the_formations_axes() {
+        let f = Fleet::from_swarm(&swarm("feedback = \"measured\""))
+            .unwrap()
+            .unwrap();
+        let x = nalgebra::Vector4::new(0.3, -0.2, 0.1, 0.4);
+        let sp = f.setpoint(&x, &Vector2::new(0.5, -1.0));
+        assert_eq!(sp.p, [None, None, Some(1.0)]);
+        assert_eq!(sp.v, [None, None, Some(0.0)]);
+        let mut xs = vec![nalgebra::Vector4::zeros(); 2];
+        f.measure(&mut xs);
+        assert_eq!(xs[1], nalgebra::Vector4::new(1.0, 0.5, 0.0, 0.0));
+    }
+
+    #[test]
+    fn take_off_climbs_to_the_start_and_landing_stops_the_rotors_on_the_ground() {
+        let mut f = Fleet::from_swarm(&swarm("takeoff_speed = 0.5"))
+            .unwrap()
+            .unwrap();
+        assert_eq!(f.states[1].p.z, 0.0);
+        let mut seen = 0;
+        let ticks = f.take_off(0.002, |_, _| seen += 1).unwrap();
+        assert_eq!(seen, ticks);
+        // at least the climb, 1 m at 0.5 m/s
+        assert!(ticks as f64 * 0.002 >= 2.0, "{ticks}");
+        for s in &f.states {
+            assert!((s.p - Vector3::new(s.p.x, s.p.y, 1.0)).norm() <= TAKEOFF_TOLERANCE);
+        }
+        assert!((f.states[1].p.xy() - nalgebra::Vector2::new(1.0, 0.5)).norm() < 0.05);
+        let landed = f.land(0.002, |_, _| {}).unwrap();
+        assert!(landed as f64 * 0.002 >= 2.0);
+        for s in &f.states {
+            assert_eq!(s.p.z, 0.0);
+            assert!(s.eta.amax() < 0.1 * f.spec.params.hover_rotor_speed());
+        }
+    }
+}
