@@ -433,6 +433,11 @@ const FIXED: &[Fixed] = &[
         changed: |o, n| named(o.mu1 != n.mu1 || o.rho != n.rho, "[observer] mu1 or rho"),
     },
     Fixed {
+        table: Some("vehicle"),
+        key: "",
+        changed: |o, n| named(o.vehicle != n.vehicle, "[vehicle]"),
+    },
+    Fixed {
         table: Some("faults"),
         key: "",
         changed: |o, n| named(o.faults != n.faults, "[faults]"),

@@ -252,6 +252,39 @@ fn fmt_matrix(m: &nalgebra::DMatrix<f64>, digits: usize) -> String {
     s
 }
 
+/// The vehicles of `model = "quadrotor"`: the parameter set, how they are fed, and what
+/// they can deliver (the bounds the file's checks compare with).
+fn print_vehicle(v: &topology::VehicleSpec) {
+    let p = &v.params;
+    let overrides = if v.overridden.is_empty() {
+        String::new()
+    } else {
+        format!(" with {} overridden", v.overridden.join(", "))
+    };
+    println!(
+        "  vehicle: {}{overrides}, feedback {}, {} RK4 substep(s) per tick, {}, {}",
+        v.params_name,
+        v.feedback,
+        v.substeps,
+        match v.altitude {
+            Some(h) => format!("held at {h} m"),
+            None => "all three axes free".to_string(),
+        },
+        match v.takeoff_speed {
+            Some(s) => format!("takes off and lands at {s} m/s"),
+            None => "starts and ends hovering".to_string(),
+        }
+    );
+    println!(
+        "    mass {} kg, hover rotor speed {:.1} rad/s of at most {}, thrust-to-weight {:.2}, largest level acceleration {:.2} m/s^2",
+        p.mass,
+        p.hover_rotor_speed(),
+        p.rotor_speed_max,
+        p.thrust_to_weight(),
+        p.max_level_acceleration()
+    );
+}
+
 /// `check`: the swarm, its assumptions, L1, mu2, P(epsilon) and the semi-global and
 /// real-time checks; status 1 when the Riccati equation has no solution.
 fn check(swarm: &Swarm) -> ExitCode {
@@ -279,6 +312,9 @@ fn check(swarm: &Swarm) -> ExitCode {
         .map(|e| format!("{}->{}", e.from, e.to))
         .collect();
     println!("  edges ({} directed): {}", edges.len(), edges.join(", "));
+    if let Some(v) = &swarm.vehicle {
+        print_vehicle(v);
+    }
     let f = &swarm.faults;
     println!(
         "  faults: dead_follower {}, neighbour_timeout {} s, silent_neighbour {}, command_timeout {} s",

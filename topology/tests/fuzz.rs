@@ -12,12 +12,14 @@ use proptest::test_runner::{Config, TestRunner};
 use topology::{ConfigError, Swarm};
 
 /// The files mutated: every shipped graph.
-const SEEDS: [&str; 5] = [
+const SEEDS: [&str; 7] = [
     "paper-static.toml",
     "paper-static-flight.toml",
     "paper-adaptive.toml",
     "paper-adaptive-flight.toml",
     "example-3d.toml",
+    "paper-static-flight-cf.toml",
+    "paper-adaptive-flight-cf.toml",
 ];
 
 /// Values a number, string or array may become.
@@ -88,6 +90,18 @@ const KEYS: &[&str] = &[
     "position_noise",
     "neighbour_timeout",
     "parent_wait",
+    "params",
+    "feedback",
+    "altitude",
+    "substeps",
+    "takeoff_speed",
+    "mass",
+    "Ixx",
+    "k_eta",
+    "tau_m",
+    "rotor_speed_max",
+    "kp_pos",
+    "arm_length",
     "nme",
     "edge",
     "offsets",
@@ -124,6 +138,11 @@ const INSERTS: &[&str] = &[
     "\n[static]\nmu2 = 0.0\n",
     "\n[faults]\ncommand_timeout = 0.1\n",
     "\n[realtime]\nparent_wait = 2.0\n",
+    "\n[vehicle]\naltitude = 1.0\n",
+    "\n[vehicle]\nmass = 1e9\n",
+    "\nmodel = \"quadrotor\"\n",
+    "\n[vehicle]\nrotor_speed_min = 3000\n",
+    "\n[vehicle]\nIxy = 1.0\n",
     "\"1 -> 1\", ",
     "\"0 -- 0\", ",
     "\"4 -> 0\", ",

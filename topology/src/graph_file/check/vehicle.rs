@@ -183,13 +183,15 @@ impl Validator<'_> {
         }
         if self.errors.len() == before {
             if let Err(vehicle::VehicleError::Param { name, why }) = params.validate() {
+                // the key named, else the override that made the set unflyable (the last)
                 let span = spans
                     .iter()
                     .find(|(n, _)| *n == name)
+                    .or(spans.last())
                     .map_or(table_span.clone(), |(_, s)| s.clone());
                 self.err(
                     span,
-                    format!("vehicle parameter {name} {why}: change the overrides of [vehicle] (built-in set {params_name:?})"),
+                    format!("[vehicle] cannot be flown: {why} ({name}); change the overrides (the built-in set {params_name:?} flies)"),
                 );
             }
         }
