@@ -244,3 +244,43 @@ fn the_telemetry_frames_carry_the_record() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `model = "quadrotor"` over the in-memory link: lockstep equals the in-process run byte
+/// for byte, the vehicles' record included, in both feedback modes; and real time flies
+/// the vehicles too.
+#[test]
+fn quadrotors_fly_every_mode_over_the_in_memory_link() {
+    for feedback in ["reference", "measured"] {
+        let mut swarm = shipped("paper-adaptive-flight-cf.toml", 3.0);
+        if feedback == "measured" {
+            let text = swarm
+                .source
+                .replace("feedback = \"reference\"", "feedback = \"measured\"");
+            swarm = Swarm::parse(&text, &swarm.path).unwrap();
+        }
+        let d = dir(&format!("quad-{feedback}"));
+        let reference = plant_sim::run_in_process(&swarm, &d.join("ip")).unwrap();
+        let flown = fly(&swarm, Mode::Lockstep, &d.join("mem"));
+        for file in ["trajectory.csv", "vehicles.csv"] {
+            let a = std::fs::read(d.join("ip").join(file)).unwrap();
+            let b = std::fs::read(d.join("mem").join(file)).unwrap();
+            assert!(a.len() > 10_000, "{feedback}: {file} is {} bytes", a.len());
+            assert!(a == b, "{feedback}: {file} differs from the in-process run");
+        }
+        let v = flown.vehicles.expect("a vehicles section");
+        assert_eq!(v.feedback, feedback);
+        assert_eq!(Some(v), reference.vehicles);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+    let swarm = shipped("paper-adaptive-flight-cf.toml", 0.5);
+    let d = dir("quad-rt");
+    let s = fly(&swarm, Mode::Realtime, &d);
+    let v = s.vehicles.expect("a vehicles section");
+    assert!(v.takeoff_seconds > 3.0 && v.landing_seconds > 3.0, "{v:?}");
+    for a in &v.per_agent {
+        // the take-off hands over within 5 cm; the formation flies at a few degrees
+        assert!(a.tracking_error_max < 0.06, "{a:?}");
+        assert!(a.max_tilt_deg < 20.0, "{a:?}");
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
