@@ -162,6 +162,39 @@ impl Summary {
     }
 }
 
+/// The vehicles' lines of [`describe`]: the table flown, take-off and landing, and the
+/// worst vehicle of each figure (the figures per vehicle are in `summary.json`).
+fn describe_vehicles(out: &mut String, v: &VehiclesReport) {
+    let phases = match v.takeoff_speed {
+        Some(s) => format!(
+            "; take-off {:.2} s, landing {:.2} s at {s} m/s",
+            v.takeoff_seconds, v.landing_seconds
+        ),
+        None => String::new(),
+    };
+    writeln!(
+        out,
+        "  vehicles: {} quadrotors, feedback {}, {} RK4 substep(s){phases}",
+        v.params, v.feedback, v.substeps
+    )
+    .ok();
+    let worst = |f: fn(&VehicleSummary) -> f64| {
+        v.per_agent
+            .iter()
+            .map(|a| (a.agent, f(a)))
+            .fold((0, f64::NEG_INFINITY), |w, x| if x.1 > w.1 { x } else { w })
+    };
+    let (te, tei) = worst(|a| a.tracking_error_max);
+    let (de, dei) = worst(|a| a.deviation_from_ideal_max);
+    let (ti, tii) = worst(|a| a.max_tilt_deg);
+    let clipped: u64 = v.per_agent.iter().map(|a| a.rotor_saturated_ticks).sum();
+    writeln!(
+        out,
+        "  vehicles: tracking error max {tei:.4} m (agent {te}), deviation from the ideal run max {dei:.4} m (agent {de}), tilt max {tii:.1} deg (agent {ti}), {clipped} clipped rotor command(s)"
+    )
+    .ok();
+}
+
 /// A short human summary of a run, as the scripts print it at the end.
 pub fn describe(s: &Summary) -> String {
     let t = |x: Option<f64>| x.map_or("never".to_string(), |t| format!("{t:.3} s"));
@@ -205,6 +238,9 @@ pub fn describe(s: &Summary) -> String {
                 .map_or(String::new(), |a| format!(", alpha {a:.4}"))
         )
         .ok();
+    }
+    if let Some(v) = &s.vehicles {
+        describe_vehicles(&mut out, v);
     }
     for e in &s.faults {
         writeln!(

@@ -23,6 +23,8 @@ fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
         ("paper-static.toml", ""),
         ("paper-adaptive.toml", ""),
         ("paper-adaptive.toml", beyond),
+        // the paper's flight architecture: Crazyflies tracking the law's references
+        ("paper-adaptive-flight-cf.toml", ""),
     ] {
         let name = unique_name(&g[..g.len() - 5]);
         let dir = TempDir::new(&name);
@@ -59,6 +61,11 @@ fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
             a == b,
             "{g}: lockstep trajectory differs from the in-process reference"
         );
+        if g.contains("-cf") {
+            let a = std::fs::read(ip.join("vehicles.csv")).unwrap();
+            let b = std::fs::read(ls.join("vehicles.csv")).unwrap();
+            assert!(a.len() > 100_000 && a == b, "{g}: vehicles.csv differs");
+        }
         let (sa, sb) = (summary(&ip), summary(&ls));
         assert_eq!(sa["mode"], "in-process");
         assert_eq!(sb["mode"], "lockstep");
@@ -68,6 +75,7 @@ fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
             "gamma_converged_at",
             "followers",
             "P",
+            "vehicles",
         ] {
             assert_eq!(sa[key], sb[key], "{g}: {key}");
         }
