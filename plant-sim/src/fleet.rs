@@ -263,12 +263,12 @@ impl Fleet {
             if self.at_start() {
                 return Ok(k);
             }
-            for i in 0..self.states.len() {
+            for (i, g) in ground.iter().enumerate() {
                 let h = self.start[i].z;
                 let z = (speed * t).min(h);
                 let vz = if speed * t < h { speed } else { 0.0 };
                 let sp = Setpoint::full(
-                    ground[i] + Vector3::new(0.0, 0.0, z),
+                    g + Vector3::new(0.0, 0.0, z),
                     Vector3::new(0.0, 0.0, vz),
                     Vector3::zeros(),
                 );
@@ -328,11 +328,11 @@ impl Fleet {
             if landed {
                 return Ok(k);
             }
-            for i in 0..self.states.len() {
-                let z = (top[i].z - speed * t).max(0.0);
+            for (i, p) in top.iter().enumerate() {
+                let z = (p.z - speed * t).max(0.0);
                 let vz = if z > 0.0 { -speed } else { 0.0 };
                 let sp = Setpoint::full(
-                    Vector3::new(top[i].x, top[i].y, z),
+                    Vector3::new(p.x, p.y, z),
                     Vector3::new(0.0, 0.0, vz),
                     Vector3::zeros(),
                 );

@@ -12,8 +12,11 @@ use super::super::{Feedback, Model, VehicleSpec};
 use super::top::Top;
 use super::Validator;
 
-/// The built-in parameter sets, by the name `[vehicle] params` gives them.
-const BUILT_IN: &[(&str, fn() -> vehicle::Params)] = &[("crazyflie", vehicle::Params::crazyflie)];
+/// A built-in parameter set: its name in `[vehicle] params`, and the set.
+type BuiltIn = (&'static str, fn() -> vehicle::Params);
+
+/// The built-in parameter sets.
+const BUILT_IN: &[BuiltIn] = &[("crazyflie", vehicle::Params::crazyflie)];
 
 /// The most RK4 steps a tick may ask for: more is a smaller `dt`'s job.
 const MAX_SUBSTEPS: i64 = 1000;
