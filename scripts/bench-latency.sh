@@ -1,13 +1,17 @@
 #!/usr/bin/env bash
-# Communication latency and swarm scaling, with baselines measured in the same run:
+# Communication latency, neighbour reads and swarm scaling, with baselines measured in the
+# same run:
 #
 #   scripts/bench-latency.sh [--quick] [--out FILE.json] [--markdown FILE.md] [more bench options]
 #
-# Writes the JSON (default bench.json). A full run also regenerates the generated part of
-# BENCHMARKS.md (the published figures); --quick (under two minutes) leaves BENCHMARKS.md
-# alone unless --markdown names a file. Then, as root, scripts/bench-multihost.sh: the hop
-# between hosts (one_hop.zenoh_veth) and the paper's case split over 2 and 3 hosts. Not
-# part of the test suite (a benchmark is not a test).
+# Writes the JSON (default bench.json). A full run (about 12 minutes on 2 cores) also
+# regenerates the generated part of BENCHMARKS.md (the published figures); --quick (a few
+# minutes: fewer samples, N = 1, 4, 16 for 2 s) leaves BENCHMARKS.md alone unless
+# --markdown names a file. More options go to target/release/bench (`bench --help`:
+# --samples, --sizes, --graphs, --swarm-seconds, ...). Then, as root,
+# scripts/bench-multihost.sh: the hop between hosts (one_hop.zenoh_veth) and the paper's
+# case split over 2 and 3 hosts. Not part of the test suite (a benchmark is not a test).
+case "${1:-}" in -h|--help) sed -n '2,13p' "$0"; exit 0 ;; esac
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 cd "$here"
 "$here/scripts/setup.sh" >&2

@@ -1,10 +1,13 @@
-//! The ends of a plain iceoryx2 ping-pong, to measure a tunnel between hosts that this
-//! project did not write: iceoryx2's own `iox2 tunnel zenoh`, driven by `zenoh-hop
-//! iox-ping` / `iox-pong` (scripts/bench-iox2-tunnel.sh). It lives here so that iceoryx2
-//! stays inside this crate; no swarm process uses it.
+//! What the benchmarks time of this crate; no swarm process uses it. It lives here so
+//! that iceoryx2 stays inside this crate.
 //!
-//! Unlike a swarm's services these use iceoryx2's default configuration, no swarm prefix:
-//! the tunnel, started by hand, must find them as they are.
+//! - [`PingEnd`]: the ends of a plain iceoryx2 ping-pong, to measure a tunnel between
+//!   hosts that this project did not write: iceoryx2's own `iox2 tunnel zenoh`, driven by
+//!   `zenoh-hop iox-ping` / `iox-pong` (scripts/bench-iox2-tunnel.sh). Unlike a swarm's
+//!   services these use iceoryx2's default configuration, no swarm prefix: the tunnel,
+//!   started by hand, must find them as they are.
+//! - [`neighbour`]: the neighbour channel `out/<j>` as the link opens it, for the
+//!   `neighbour_read.pubsub` row of `bench` (scripts/bench-latency.sh).
 
 use std::time::Instant;
 
@@ -89,6 +92,88 @@ impl PingEnd {
                 return Ok(None);
             }
             std::hint::spin_loop();
+        }
+    }
+}
+
+/// The neighbour channel `out/<j>` of a swarm of `n` followers, opened as the swarm's link
+/// opens it (the same service settings, the same send and receive code), for the bench's
+/// `neighbour_read.pubsub` rows (scripts/bench-latency.sh): what a neighbour read costs
+/// today, measured on the production path rather than on a copy of its settings. The
+/// latch's rings, which the link adds after a publish, are no part of it.
+pub mod neighbour {
+    use wire::msg::NeighbourMsg;
+
+    use crate::link::{send, Keep, Pub, Services, Sub, BUFFER};
+    use crate::node::{ice, IoxError, SwarmNode};
+
+    /// The services of swarm `swarm` (`n` followers) on `node`, as the link opens them.
+    fn services<'a>(node: &'a SwarmNode, swarm: &str, n: usize) -> Services<'a> {
+        Services {
+            node,
+            swarm: swarm.to_string(),
+            n,
+        }
+    }
+
+    /// Member `j`'s end of `out/<j>`: its one publisher.
+    pub struct Writer {
+        publ: Pub<NeighbourMsg>,
+        _svc: Keep,
+    }
+
+    impl Writer {
+        /// Opens (or creates) `out/<j>` of swarm `swarm` with `n` followers and its
+        /// publisher, as a member does when it starts.
+        pub fn open(node: &SwarmNode, swarm: &str, n: usize, j: usize) -> Result<Self, IoxError> {
+            let svc = services(node, swarm, n).out(j)?;
+            let publ = svc
+                .publisher_builder()
+                .create()
+                .map_err(ice(format!("publisher out/{j}")))?;
+            Ok(Self {
+                publ,
+                _svc: Box::new(svc),
+            })
+        }
+
+        /// Publishes `msg` to every child, as the link's `publish` does before it rings
+        /// the latch: loan, write in place, send.
+        pub fn publish(&self, msg: &NeighbourMsg) -> Result<(), wire::link::LinkError> {
+            send(&self.publ, msg, "publishing to children")
+        }
+    }
+
+    /// A child's end of `out/<j>`: one subscriber.
+    pub struct Reader {
+        sub: Sub<NeighbourMsg>,
+        _svc: Keep,
+    }
+
+    impl Reader {
+        /// Subscribes to `out/<j>` of swarm `swarm` with `n` followers, as a member does
+        /// when it gains parent `j`.
+        pub fn open(node: &SwarmNode, swarm: &str, n: usize, j: usize) -> Result<Self, IoxError> {
+            let svc = services(node, swarm, n).out(j)?;
+            let sub = svc
+                .subscriber_builder()
+                .buffer_size(BUFFER)
+                .create()
+                .map_err(ice(format!("subscriber out/{j}")))?;
+            Ok(Self {
+                sub,
+                _svc: Box::new(svc),
+            })
+        }
+
+        /// The next message, copied out of its sample, which goes back to the publisher
+        /// at once: what the link's `recv_parent` does per parent and tick.
+        pub fn receive(&self) -> Result<Option<NeighbourMsg>, wire::link::LinkError> {
+            Ok(self
+                .sub
+                .receive()
+                .map_err(crate::link::tx("receiving a neighbour"))?
+                .map(|s| s.payload().0))
         }
     }
 }

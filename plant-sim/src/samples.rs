@@ -66,8 +66,9 @@ mod tests {
     fn percentiles_agree_with_brute_force_to_three_digits() {
         let mut rng = ChaCha8Rng::seed_from_u64(29);
         // what the plant records: nanoseconds of a tick (us to s), microseconds of an age,
-        // narrow and wide spreads, with outliers
-        let spreads: [(f64, f64); 4] = [(3.0, 4.0), (4.0, 9.0), (0.0, 6.0), (5.5, 5.6)];
+        // narrow and wide spreads, with outliers; the last one set from 1 ns to 10 s
+        let spreads: [(f64, f64); 5] =
+            [(3.0, 4.0), (4.0, 9.0), (0.0, 6.0), (5.5, 5.6), (0.0, 10.0)];
         for (lo, hi) in spreads {
             let mut s = Samples::new();
             let mut all: Vec<u64> = (0..20_000)
@@ -90,6 +91,44 @@ mod tests {
                 (max - want).abs() <= want * 1e-3 + 1.0,
                 "max {max} against {want}"
             );
+            // the unit only scales: ns read as us are the same figures
+            let (p50_us, p99_us, max_us) = s.quantiles(1e3);
+            for (us, ns) in [(p50_us, p50), (p99_us, p99), (max_us, max)] {
+                assert!(
+                    (us * 1e3 - ns).abs() <= ns * 1e-12,
+                    "{us} us against {ns} ns"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn ascending_and_descending_runs_agree_with_brute_force() {
+        // a run whose every tick is slower than the last grows the range at each record;
+        // one that starts with its slowest starts with the whole range
+        let up: Vec<u64> = (0..=100)
+            .map(|i| 10f64.powf(i as f64 / 10.0) as u64)
+            .collect();
+        let down: Vec<u64> = up.iter().rev().copied().collect();
+        for values in [up, down] {
+            let mut s = Samples::new();
+            for v in &values {
+                s.record(*v);
+            }
+            let mut sorted = values.clone();
+            sorted.sort_unstable();
+            let (p50, p99, max) = s.quantiles(1.0);
+            for (got, want) in [
+                (p50, brute(&sorted, 0.5)),
+                (p99, brute(&sorted, 0.99)),
+                (max, *sorted.last().unwrap()),
+            ] {
+                let want = want as f64;
+                assert!(
+                    (got - want).abs() <= want * 1e-3 + 1.0,
+                    "{got} against {want} by brute force"
+                );
+            }
         }
     }
 

@@ -8,14 +8,17 @@
 //! (shared by all processes of the machine) into the payload's tick field.
 //!
 //! One module per measurement: [`shm`] (the floor), [`iox_hop`] (iceoryx2, the latch
-//! among its flavors), [`socket`] (UDS and UDP), [`fanout`], [`swarm`] (lockstep against
-//! in-process), [`realtime`] (the same graphs against the wall clock), [`control_period`];
+//! among its flavors), [`socket`] (UDS and UDP), [`neighbour`] (the read of a neighbour
+//! channel, one writer and 14 readers, over each channel that could carry it),
+//! [`fanout`], [`swarm`] (lockstep against in-process, over several random graphs per
+//! size), [`realtime`] (the same graphs against the wall clock), [`control_period`];
 //! [`report`] writes BENCHMARKS.md from their results, [`harness`] is what they share.
 
 mod control_period;
 mod fanout;
 mod harness;
 mod iox_hop;
+mod neighbour;
 mod realtime;
 mod report;
 mod shm;
@@ -32,6 +35,7 @@ use control_period::control_period;
 use fanout::{fanout, fanout_sub};
 use harness::{machine, pin_to, summary_of, unpin, Measure};
 use iox_hop::{iox_echo, iox_pingpong, Flavor};
+use neighbour::{neighbour_read, neighbour_writer, Channel};
 use report::{markdown, write_markdown};
 use shm::{shm_echo, shm_pingpong};
 use socket::{socket_echo, socket_pingpong};
@@ -57,6 +61,9 @@ struct Cli {
     /// simulated seconds per swarm run
     #[arg(long)]
     swarm_seconds: Option<f64>,
+    /// random graphs per swarm size (seeds 42 + N, 142 + N, ...); the published run uses 3
+    #[arg(long, default_value_t = 3)]
+    graphs: usize,
     /// write the results here (JSON)
     #[arg(long, default_value = "bench.json")]
     out: PathBuf,
@@ -93,6 +100,15 @@ enum Role {
         #[arg(long)]
         peer: Option<String>,
     },
+    /// (internal) the writer of a neighbour-read measurement
+    NeighbourWriter {
+        #[arg(long)]
+        channel: String,
+        #[arg(long)]
+        name: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// (internal) one subscriber of the fan-out benchmark
     FanoutSub {
         #[arg(long)]
@@ -120,6 +136,11 @@ fn main() -> Result<()> {
                 "udp" => socket_echo(true, name, peer.as_deref().context("--peer")?),
                 other => bail!("unknown transport {other}"),
             };
+        }
+        Some(Role::NeighbourWriter { channel, name, out }) => {
+            pin_to(1);
+            let c = Channel::of(channel).with_context(|| format!("unknown channel {channel}"))?;
+            return neighbour_writer(c, name, out);
         }
         Some(Role::FanoutSub { name, k, out }) => return fanout_sub(name, *k, out),
         Some(Role::ControlPeriod { n, seconds, period }) => {
@@ -149,7 +170,10 @@ fn main() -> Result<()> {
     let seconds = cli
         .swarm_seconds
         .unwrap_or(if cli.quick { 2.0 } else { 5.0 });
-    let mut results = json!({ "machine": machine(), "date": std::env::var("BENCH_DATE").unwrap_or_else(|_| "unknown".into()), "one_hop": {}, "fanout": [], "swarm": [] });
+    if cli.graphs == 0 {
+        bail!("--graphs 0: every swarm size needs a graph");
+    }
+    let mut results = json!({ "machine": machine(), "date": std::env::var("BENCH_DATE").unwrap_or_else(|_| "unknown".into()), "one_hop": {}, "neighbour_read": {}, "fanout": [], "swarm": [] });
     let hop = |f: Flavor| -> (&'static str, Measure) {
         (f.name(), Box::new(move || iox_pingpong(f, warmup, samples)))
     };
@@ -169,6 +193,18 @@ fn main() -> Result<()> {
         eprintln!("p50 {} ns", h.value_at_quantile(0.5));
         results["one_hop"][*name] = summary_of(&h);
     }
+    // readers on CPU 0 (this process), the writer on CPU 1, as the ping and the echo
+    for c in Channel::ALL {
+        eprint!("neighbour_read.{} ... ", c.name());
+        let fig = neighbour_read(c, warmup, samples)
+            .with_context(|| format!("neighbour_read.{}", c.name()))?;
+        let row = fig.to_json(c);
+        eprintln!(
+            "read p50 {} ns, write p50 {} ns",
+            row["read"]["p50_ns"], row["write"]["p50_ns"]
+        );
+        results["neighbour_read"][c.name()] = row;
+    }
     unpin();
     for k in [1, 4, 16, 64] {
         eprint!("fan-out K = {k} ... ");
@@ -181,12 +217,7 @@ fn main() -> Result<()> {
     let dir = std::env::temp_dir().join(format!("formation-bench-swarm-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     for &n in &sizes {
-        eprint!("swarm N = {n} ... ");
-        let row = run_swarm(n, seconds, &dir)?;
-        eprintln!(
-            "{:.0} ticks/s lockstep",
-            row["lockstep_ticks_per_s"].as_f64().unwrap_or(0.0)
-        );
+        let row = run_swarm(n, seconds, cli.graphs, &dir)?;
         results["swarm"].as_array_mut().expect("array").push(row);
     }
     let _ = std::fs::remove_dir_all(&dir);

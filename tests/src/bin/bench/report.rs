@@ -23,15 +23,46 @@ fn row(r: &Value, n: u64) -> Option<&Value> {
         .find(|w| w["n"].as_u64() == Some(n))
 }
 
+/// The graphs of a swarm row: its `graphs`, or the row itself (a run from before there
+/// were several graphs per size).
+fn graphs(w: &Value) -> Vec<&Value> {
+    match w["graphs"].as_array() {
+        Some(g) if !g.is_empty() => g.iter().collect(),
+        _ => vec![w],
+    }
+}
+
+/// A graph's seed as the report names it.
+fn seed(g: &Value) -> String {
+    g["seed"].as_u64().map_or("-".into(), |s| s.to_string())
+}
+
 /// The targets of issue "The tick at the limit", each met or missed as this run measured it.
 fn targets(r: &Value) -> String {
     let p50 = |t: &str| f(&r["one_hop"][t]["p50_ns"]);
     let verdict = |ok: bool| if ok { "met" } else { "missed" };
-    let mut s = String::from("\n## Targets\n\n| target | measured | |\n|---|---|---|\n");
+    let mut s = String::from("\n## Targets\n\nA swarm target is met when every graph of its size meets it; the measured column gives each\ngraph's figure by its seed.\n\n| target | measured | |\n|---|---|---|\n");
+    // a swarm target is met when every graph of the size meets it
     let mut line = |what: &str, n: u64, get: &dyn Fn(&Value) -> (String, bool)| match row(r, n) {
         Some(w) => {
-            let (m, ok) = get(w);
-            s.push_str(&format!("| {what} | {m} | {} |\n", verdict(ok)));
+            let gs = graphs(w);
+            let each: Vec<(String, bool)> = gs.iter().map(|g| get(g)).collect();
+            let missed = each.iter().filter(|(_, ok)| !ok).count();
+            let m = if gs.len() == 1 {
+                each[0].0.clone()
+            } else {
+                gs.iter()
+                    .zip(&each)
+                    .map(|(g, (m, _))| format!("seed {}: {m}", seed(g)))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            };
+            let v = match missed {
+                0 => "met".to_string(),
+                k if gs.len() > 1 => format!("missed ({k} of {} graphs)", gs.len()),
+                _ => "missed".to_string(),
+            };
+            s.push_str(&format!("| {what} | {m} | {v} |\n"));
         }
         None => s.push_str(&format!("| {what} | not run | |\n")),
     };
@@ -88,6 +119,108 @@ fn targets(r: &Value) -> String {
     s.push_str(&format!(
         "| iceoryx2 spin hop / iceoryx2_floor, p50, at most 1.1x | {ratio:.2}x | {} |\n",
         verdict(ratio <= 1.1)
+    ));
+    s
+}
+
+/// The range of each size's headline figures over its graphs.
+fn spread(r: &Value) -> String {
+    let mut s = String::from("\nThe spread over the graphs of each size (smallest, median, largest of the rows above; each\nfigure taken apart):\n\n| N | graphs (seeds) | x real time | tick p99 us | context switches per process per tick | 1 kHz missed % | 200 Hz missed % |\n|---|---|---|---|---|---|---|\n");
+    for w in r["swarm"].as_array().into_iter().flatten() {
+        let gs = graphs(w);
+        let range = |get: &dyn Fn(&Value) -> f64, digits: usize| {
+            let mut v: Vec<f64> = gs.iter().map(|g| get(g)).collect();
+            v.sort_by(f64::total_cmp);
+            let m = v[(v.len() - 1) / 2];
+            format!(
+                "{:.digits$} / {m:.digits$} / {:.digits$}",
+                v[0],
+                v[v.len() - 1]
+            )
+        };
+        fn pct(m: &'static str, t: &'static str) -> impl Fn(&Value) -> f64 {
+            move |g| 100.0 * f(&g[m]) / f(&g[t])
+        }
+        s.push_str(&format!(
+            "| {} | {} ({}) | {} | {} | {} | {} | {} |\n",
+            w["n"],
+            gs.len(),
+            gs.iter().map(|g| seed(g)).collect::<Vec<_>>().join(", "),
+            range(&|g| f(&g["realtime_factor"]), 2),
+            range(&|g| f(&g["tick_p99_us"]), 1),
+            range(
+                &|g| f(&g["lockstep_context_switches_per_process_per_tick"]),
+                2
+            ),
+            range(&pct("realtime_missed_ticks", "realtime_agent_ticks"), 2),
+            range(
+                &pct("realtime_200hz_missed_ticks", "realtime_200hz_agent_ticks"),
+                2
+            ),
+        ));
+    }
+    s
+}
+
+/// The neighbour-read section: the channel `out/J` read by 14 readers, each channel's
+/// row, next to the one-hop floor.
+fn neighbour_section(r: &Value, command: &str) -> String {
+    let nb = &r["neighbour_read"];
+    if !nb.is_object() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "## Neighbour read: the channel `out/J`, one writer and 14 readers (72-byte message)\n\n",
+    );
+    s.push_str(&format!(
+        "`{}`, {}: what it costs a child to read the newest message of a parent, one writer and 14\nreaders as at N = 128. The writer is a process on CPU 1; the 14 readers are ports of one\nprocess on CPU 0, reading in turn. Each round the writer writes message k (the write cost),\nthen every reader reads it once (the read cost: every read; the first: the round's first\nread, which takes the lines from the writer's core), and one reader polls once more and finds\nnothing new (the empty poll). In ns, each figure with the clock's own cost (row `clock`);\n`shm_pingpong` is the one-hop row above (one-way, half a round trip), for scale.\n\n",
+        command,
+        r["date"].as_str().unwrap_or("?"),
+    ));
+    s.push_str("| row | what it measures | read p50 | read p99 | first read p50 | first read p99 | empty poll p50 | write p50 | write p99 | reads |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    let ns = |v: &Value| v.as_u64().map_or("-".into(), |x| x.to_string());
+    let hop = &r["one_hop"]["shm_pingpong"];
+    s.push_str(&format!(
+        "| `shm_pingpong` | one hop over raw shared memory (above), one-way | {} | {} | | | | | | {} |\n",
+        ns(&hop["p50_ns"]),
+        ns(&hop["p99_ns"]),
+        hop["samples"]
+    ));
+    let rows = ["pubsub", "pubsub_newest", "blackboard", "seqlock", "clock"];
+    for (name, w) in rows
+        .iter()
+        .map(|k| (*k, &nb[*k]))
+        .filter(|(_, w)| w.is_object())
+    {
+        if name == "clock" {
+            s.push_str(&format!(
+                "| `neighbour_read.clock` | {} | {} | {} | | | | | | {} |\n",
+                w["what"].as_str().unwrap_or("?"),
+                ns(&w["read"]["p50_ns"]),
+                ns(&w["read"]["p99_ns"]),
+                w["read"]["samples"]
+            ));
+            continue;
+        }
+        s.push_str(&format!(
+            "| `neighbour_read.{name}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            w["what"].as_str().unwrap_or("?"),
+            ns(&w["read"]["p50_ns"]),
+            ns(&w["read"]["p99_ns"]),
+            ns(&w["first_read"]["p50_ns"]),
+            ns(&w["first_read"]["p99_ns"]),
+            ns(&w["empty_poll"]["p50_ns"]),
+            ns(&w["write"]["p50_ns"]),
+            ns(&w["write"]["p99_ns"]),
+            w["read"]["samples"]
+        ));
+    }
+    let p50 = |k: &str| f(&nb[k]["read"]["p50_ns"]);
+    s.push_str(&format!(
+        "\nRatios of the read p50: pubsub / blackboard = {:.2}, pubsub / seqlock = {:.2}, blackboard / seqlock = {:.2}.\n\n",
+        p50("pubsub") / p50("blackboard"),
+        p50("pubsub") / p50("seqlock"),
+        p50("blackboard") / p50("seqlock"),
     ));
     s
 }
@@ -154,6 +287,7 @@ pub fn markdown(r: &Value, command: &str) -> String {
         ratio("uds", "iceoryx2_blocking"),
         ratio("udp", "iceoryx2_blocking"),
     ));
+    s.push_str(&neighbour_section(r, command));
     s.push_str("## Fan-out: the leader's message to K subscribers (one-way, blocking, paced at 1 kHz)\n\n| K | p50 us | p99 us | samples |\n|---|---|---|---|\n");
     for w in r["fanout"].as_array().into_iter().flatten() {
         s.push_str(&format!(
@@ -166,48 +300,55 @@ pub fn markdown(r: &Value, command: &str) -> String {
     }
     s.push_str("\nWith K subscriber processes on 2 cores the later subscribers wait for a core: the tail grows with K/cores.\n\n");
     s.push_str("## The swarm's tick: lockstep processes vs the in-process reference (random directed graphs, adaptive protocol, dt = 1 ms)\n\n");
-    s.push_str("| N | placement | ticks | lockstep ticks/s | x real time | tick p50 us | tick p99 us | context switches / tick | per process | in-process ticks/s | in-process / lockstep | trajectory identical |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| N | seed | placement | ticks | lockstep ticks/s | x real time | tick p50 us | tick p99 us | context switches / tick | per process | in-process ticks/s | in-process / lockstep | trajectory identical |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for w in r["swarm"].as_array().into_iter().flatten() {
-        let l = f(&w["lockstep_ticks_per_s"]);
-        let i = f(&w["in_process_ticks_per_s"]);
-        s.push_str(&format!(
-            "| {} | {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {:.2} | {:.0} | {:.0} | {} |\n",
-            w["n"],
-            w["placement"].as_str().unwrap_or("?"),
-            w["ticks"],
-            l,
-            f(&w["realtime_factor"]),
-            f(&w["tick_p50_us"]),
-            f(&w["tick_p99_us"]),
-            f(&w["lockstep_context_switches_per_tick"]),
-            f(&w["lockstep_context_switches_per_process_per_tick"]),
-            i,
-            i / l,
-            w["trajectory_identical"]
-        ));
+        for g in graphs(w) {
+            let l = f(&g["lockstep_ticks_per_s"]);
+            let i = f(&g["in_process_ticks_per_s"]);
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {:.2} | {:.0} | {:.0} | {} |\n",
+                w["n"],
+                seed(g),
+                g["placement"].as_str().unwrap_or("?"),
+                g["ticks"],
+                l,
+                f(&g["realtime_factor"]),
+                f(&g["tick_p50_us"]),
+                f(&g["tick_p99_us"]),
+                f(&g["lockstep_context_switches_per_tick"]),
+                f(&g["lockstep_context_switches_per_process_per_tick"]),
+                i,
+                i / l,
+                g["trajectory_identical"]
+            ));
+        }
     }
+    s.push_str(&spread(r));
     s.push_str("\nN = 4 is the size of the paper's cases (a leader and four followers, 5 processes and the plant).\nPlacement is `swarm.sh`'s default (`--cpus auto`): one core up to 24 followers, every core above.\nContext switches are the machine's, from the moment every agent joined to the plant's exit.\n");
     s.push_str(&targets(r));
     s.push_str("\n## The same graphs in real time\n\n");
     s.push_str("A missed tick is an agent-tick whose command was not at the plant by the tick's deadline (the\nprevious command was held); the age is that of the oldest neighbour message behind a command, in\nms with microsecond resolution. At 1 kHz followers act on the freshest data (`[realtime]\nparent_wait = \"auto\"` waits only at periods of 2 ms and longer); at 200 Hz they wait up to half a\nperiod for their parents' messages of the tick, as lockstep does, and the final error is next to\nthe in-process run of the same graph at that period.\n\n");
-    s.push_str("| N | 1 kHz agent-ticks | missed | missed % | late | plant overruns | age p50 ms | age p99 ms | age max ms | 200 Hz missed % | 200 Hz age p50 ms | 200 Hz final error | in-process final error |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| N | seed | 1 kHz agent-ticks | missed | missed % | late | plant overruns | age p50 ms | age p99 ms | age max ms | 200 Hz missed % | 200 Hz age p50 ms | 200 Hz final error | in-process final error |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for w in r["swarm"].as_array().into_iter().flatten() {
-        s.push_str(&format!(
-            "| {} | {} | {} | {:.2} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.3} | {:.4} | {:.4} |\n",
-            w["n"],
-            w["realtime_agent_ticks"],
-            w["realtime_missed_ticks"],
-            100.0 * f(&w["realtime_missed_ticks"]) / f(&w["realtime_agent_ticks"]),
-            w["realtime_late_commands"],
-            w["realtime_plant_overruns"],
-            f(&w["realtime_age_ms_p50"]),
-            f(&w["realtime_age_ms_p99"]),
-            f(&w["realtime_age_ms_max"]),
-            100.0 * f(&w["realtime_200hz_missed_ticks"]) / f(&w["realtime_200hz_agent_ticks"]),
-            f(&w["realtime_200hz_age_ms_p50"]),
-            f(&w["realtime_200hz_final_max_error"]),
-            f(&w["in_process_200hz_final_max_error"]),
-        ));
+        for g in graphs(w) {
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {:.2} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {:.3} | {:.4} | {:.4} |\n",
+                w["n"],
+                seed(g),
+                g["realtime_agent_ticks"],
+                g["realtime_missed_ticks"],
+                100.0 * f(&g["realtime_missed_ticks"]) / f(&g["realtime_agent_ticks"]),
+                g["realtime_late_commands"],
+                g["realtime_plant_overruns"],
+                f(&g["realtime_age_ms_p50"]),
+                f(&g["realtime_age_ms_p99"]),
+                f(&g["realtime_age_ms_max"]),
+                100.0 * f(&g["realtime_200hz_missed_ticks"]) / f(&g["realtime_200hz_agent_ticks"]),
+                f(&g["realtime_200hz_age_ms_p50"]),
+                f(&g["realtime_200hz_final_max_error"]),
+                f(&g["in_process_200hz_final_max_error"]),
+            ));
+        }
     }
     s
 }

@@ -11,8 +11,9 @@ use crate::harness::{as_bytes, hist, msg, spawn_self, tick_of, Guard};
 
 #[repr(C, align(64))]
 /// A sequence number alone on its cache line, so that the two sides never share one.
-struct Line {
-    seq: AtomicU64,
+pub struct Line {
+    /// the number
+    pub seq: AtomicU64,
     _pad: [u8; 56],
 }
 
@@ -49,20 +50,33 @@ struct Shared {
 
 /// Maps the 4096-byte file at `path` shared (created by the ping side).
 fn map_shared(path: &Path, create: bool) -> Result<&'static Shared> {
+    // SAFETY: Shared is atomics and byte buffers, valid as zeros, and only accessed
+    // through atomics and byte copies ordered by them.
+    unsafe { map_zeroed(path, create) }
+}
+
+/// Maps the file at `path` (created when `create`) shared, sized to hold a `T` in whole
+/// pages, for the life of the process.
+///
+/// # Safety
+/// A `T` must be valid as all zero bytes (a fresh file) and safe to share between
+/// processes: only atomics and interior mutability ordered by them.
+pub unsafe fn map_zeroed<T>(path: &Path, create: bool) -> Result<&'static T> {
     use std::os::fd::AsRawFd;
+    let len = std::mem::size_of::<T>().next_multiple_of(4096);
     let f = std::fs::OpenOptions::new()
         .read(true)
         .write(true)
         .create(create)
         .truncate(false)
         .open(path)?;
-    f.set_len(4096)?;
-    // SAFETY: a fresh shared mapping of a 4096-byte file; Shared fits and is only accessed
-    // through atomics and byte copies; the mapping lives until the process exits.
+    f.set_len(len as u64)?;
+    // SAFETY: a fresh shared mapping of the whole file, page-aligned (so aligned for any
+    // T up to a page); a T fits; the mapping lives until the process exits.
     unsafe {
         let p = libc::mmap(
             std::ptr::null_mut(),
-            4096,
+            len,
             libc::PROT_READ | libc::PROT_WRITE,
             libc::MAP_SHARED,
             f.as_raw_fd(),
@@ -71,7 +85,7 @@ fn map_shared(path: &Path, create: bool) -> Result<&'static Shared> {
         if p == libc::MAP_FAILED {
             bail!("mmap failed");
         }
-        Ok(&*(p as *const Shared))
+        Ok(&*(p as *const T))
     }
 }
 

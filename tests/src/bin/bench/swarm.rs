@@ -1,30 +1,89 @@
-//! The swarm's tick: a random directed graph of N followers flown as processes in
+//! The swarm's tick: random directed graphs of N followers flown as processes in
 //! lockstep, against the in-process reference of the same graph (ticks per second,
-//! the tick's wall time, context switches, byte-identical trajectories). The same graph
-//! in real time is [`crate::realtime`]; its figures join the same row.
+//! the tick's wall time, context switches, byte-identical trajectories). The same graphs
+//! in real time are [`crate::realtime`]; their figures join the same row. Each size is
+//! flown on several graphs (seeds named in the row), so that the row is a range a user's
+//! own graph can land in, not one graph's luck.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Result};
-use serde_json::{json, Value};
+use serde_json::{json, Map, Value};
 use swarm_tests::{spawn_swarm_with, Procs};
 use topology::generate::RandomSwarm;
 use topology::Protocol;
 
-/// The row of swarm size `n` in the JSON contract (`swarm[]`): lockstep, then real time.
-pub fn run_swarm(n: usize, seconds: f64, dir: &Path) -> Result<Value> {
-    let name = format!("bench-{}-n{n}", std::process::id());
-    let mut g = RandomSwarm::new(&name, n, 42 + n as u64, Protocol::Adaptive);
+/// The seed of graph `g` (0, 1, ...) of size `n`: 42 + n is the graph of the runs before
+/// there were several.
+pub fn seed(n: usize, g: usize) -> u64 {
+    42 + n as u64 + 100 * g as u64
+}
+
+/// The row of swarm size `n` in the JSON contract (`swarm[]`), over `graphs` random
+/// graphs: each figure the median of the graphs' (taken figure by figure, so a median
+/// count is one graph's count), `seeds`, and every graph's own row under `graphs`.
+pub fn run_swarm(n: usize, seconds: f64, graphs: usize, dir: &Path) -> Result<Value> {
+    let mut rows = Vec::new();
+    for g in 0..graphs {
+        let seed = seed(n, g);
+        eprint!("swarm N = {n}, seed {seed} ... ");
+        let row = run_graph(n, seed, seconds, dir)?;
+        eprintln!(
+            "{:.0} ticks/s lockstep",
+            row["lockstep_ticks_per_s"].as_f64().unwrap_or(0.0)
+        );
+        rows.push(row);
+    }
+    Ok(median_row(rows))
+}
+
+/// The figures of `rows` (one per graph) as one row: numbers their median (the lower of
+/// the middle two for an even count, so that it is one graph's figure), booleans true
+/// when every graph's is, text the common one or "mixed"; with `seeds` and `graphs`.
+pub fn median_row(rows: Vec<Value>) -> Value {
+    let mut out = Map::new();
+    if let Some(Value::Object(first)) = rows.first() {
+        for key in first.keys().filter(|k| *k != "seed") {
+            let vals: Vec<&Value> = rows.iter().map(|r| &r[key]).collect();
+            let v = if vals.iter().all(|v| v.is_number()) {
+                let mut v = vals.clone();
+                v.sort_by(|a, b| crate::harness::f(a).total_cmp(&crate::harness::f(b)));
+                v[(v.len() - 1) / 2].clone()
+            } else if vals.iter().all(|v| v.is_boolean()) {
+                Value::Bool(vals.iter().all(|v| v.as_bool() == Some(true)))
+            } else if vals.iter().all(|v| *v == vals[0]) {
+                vals[0].clone()
+            } else {
+                Value::String("mixed".into())
+            };
+            out.insert(key.clone(), v);
+        }
+    }
+    out.insert(
+        "seeds".into(),
+        rows.iter().map(|r| r["seed"].clone()).collect(),
+    );
+    out.insert("graphs".into(), Value::Array(rows));
+    Value::Object(out)
+}
+
+/// One graph's row: `n` followers, `seed`, lockstep then real time.
+fn run_graph(n: usize, seed: u64, seconds: f64, dir: &Path) -> Result<Value> {
+    let name = format!("bench-{}-n{n}-s{seed}", std::process::id());
+    let mut g = RandomSwarm::new(&name, n, seed, Protocol::Adaptive);
     g.duration = seconds;
+    let dir = dir.join(format!("n{n}-s{seed}"));
+    std::fs::create_dir_all(&dir)?;
     let graph = dir.join(format!("{name}.toml"));
     std::fs::write(&graph, g.to_toml())?;
     let ip = dir.join(format!("ip-{n}"));
     let ip_s = in_process(&graph, &ip)?;
-    let mut row = lockstep(n, &graph, &ip, &ip_s, dir)?;
-    let rt = crate::realtime::realtime(n, &g, &name, &graph, &ip_s, dir)?;
+    let mut row = lockstep(n, &graph, &ip, &ip_s, &dir)?;
+    let rt = crate::realtime::realtime(n, &g, &name, &graph, &ip_s, &dir)?;
     if let (Some(row), Value::Object(rt)) = (row.as_object_mut(), rt) {
+        row.insert("seed".into(), json!(seed));
         row.extend(rt);
     }
     Ok(row)
