@@ -17,7 +17,9 @@
 //! t=1.200 max_error=1.234567e0 epoch=0
 //! ```
 //!
-//! with `max_error = max_i |e_i|` (eq. 25's consensus error, as the plant computed it), the
+//! with `max_error = max_i |e_i|` (eq. 25's consensus error, as the plant computed it), and
+//! under `model = "quadrotor"` ` max_tilt_deg=3.14` at the end, the largest angle between a
+//! vehicle's thrust axis and the vertical (from the attitudes the frame carries); the
 //! events (faults, live edits) as they come, and a last line `end: ...` when the run ends
 //! (its final frame, or its plant gone). It waits `--wait` seconds (30 by default) for a
 //! plant to appear; it exits non-zero when none came.
@@ -83,7 +85,11 @@ impl Watch {
                 .iter()
                 .map(|a| a.error)
                 .fold(0.0, f64::max);
-            println!("t={:.3} max_error={max_error:e} epoch={}", h.t, h.epoch);
+            let mut line = format!("t={:.3} max_error={max_error:e} epoch={}", h.t, h.epoch);
+            if let Some(tilt) = max_tilt_deg(&frame) {
+                line.push_str(&format!(" max_tilt_deg={tilt:.2}"));
+            }
+            println!("{line}");
             self.next_t = h.t + self.every;
         }
         Ok(final_frame.then(|| {
@@ -93,6 +99,17 @@ impl Watch {
             )
         }))
     }
+}
+
+/// The largest tilt of the swarm's vehicles (degrees), when quadrotors fly: body z in the
+/// world is the third column of `R(q)`, whose vertical part is `1 - 2 (qx^2 + qy^2)` for a
+/// unit `q = (qw, qx, qy, qz)`.
+fn max_tilt_deg(frame: &Frame) -> Option<f64> {
+    frame.vehicle(0)?;
+    let tilt = (0..frame.agents.len())
+        .filter_map(|i| frame.vehicle(i))
+        .map(|v| v.rotation()[2][2].clamp(-1.0, 1.0).acos().to_degrees());
+    Some(tilt.fold(0.0, f64::max))
 }
 
 /// Prints the stream until the run ends; says how it ended.

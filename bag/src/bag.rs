@@ -3,10 +3,15 @@
 //! frame `world`, stamped with simulated time from 0 (what a simulator's `/clock` gives):
 //!
 //! - `/clock` (`rosgraph_msgs/msg/Clock`)
-//! - `/formation/agents` (`geometry_msgs/msg/PoseArray`, index = agent id, 0 = leader)
+//! - `/formation/agents` (`geometry_msgs/msg/PoseArray`, index = agent id, 0 = leader:
+//!   the agents' positions with the identity orientation, or under `model = "quadrotor"`
+//!   their vehicles' positions and attitudes)
 //! - `/formation/markers` (`visualization_msgs/msg/MarkerArray`: agents, desired
 //!   positions, the graph's edges, labels)
-//! - `/formation/agent_<i>/odom` (`nav_msgs/msg/Odometry`: true position and velocity)
+//! - `/formation/agent_<i>/odom` (`nav_msgs/msg/Odometry`: the true state, of the agent
+//!   or of its quadrotor; the pose in `world`, the twist in the child frame `agent-<i>`,
+//!   the body: a vehicle's `R^T v` and body rates, a double integrator's velocity, whose
+//!   frame has the world's axes)
 //! - `/formation/agent_<i>/input` (`geometry_msgs/msg/Vector3Stamped`: `sat(u_i)`)
 //! - `/formation/agent_<i>/internal` (`std_msgs/msg/Float64MultiArray`, labelled
 //!   `error,gamma_hat,alpha,u_cmd_inf`; alpha NaN for the static protocol and the leader)
@@ -85,6 +90,55 @@ fn point(p: &[f64]) -> Point {
         x: p.first().copied().unwrap_or(0.0),
         y: p.get(1).copied().unwrap_or(0.0),
         z: p.get(2).copied().unwrap_or(0.0),
+    }
+}
+
+fn quaternion(q: &[f64; 4]) -> Quaternion {
+    // the frame's is scalar first, ROS's scalar last
+    Quaternion {
+        x: q[1],
+        y: q[2],
+        z: q[3],
+        w: q[0],
+    }
+}
+
+/// Agent `i`'s pose: its vehicle's position and attitude when quadrotors fly, else the
+/// agent's position with the identity (a point has no attitude).
+fn pose(f: &Frame, i: usize) -> Pose {
+    match f.vehicle(i) {
+        Some(v) => Pose {
+            position: point(&v.p),
+            orientation: quaternion(&v.q),
+        },
+        None => Pose {
+            position: point(f.position(i)),
+            orientation: Quaternion::default(),
+        },
+    }
+}
+
+/// Agent `i`'s twist in its own frame (`nav_msgs/Odometry`'s twist is in the child
+/// frame): a vehicle's body-frame velocity `R^T v` and body rates `w`; a double
+/// integrator's velocity (its frame has the world's axes) and no rotation; nothing for a
+/// single integrator.
+fn twist(f: &Frame, i: usize) -> Twist {
+    if let Some(v) = f.vehicle(i) {
+        return Twist {
+            linear: point(&v.body_velocity()),
+            angular: point(&v.w),
+        };
+    }
+    let dim = usize::from(f.header.dim);
+    let double = f.header.flags & wire::telemetry::FRAME_DOUBLE_INTEGRATOR != 0;
+    let v = if double {
+        &f.agents[i].x[dim..2 * dim]
+    } else {
+        &[][..]
+    };
+    Twist {
+        linear: point(v),
+        angular: Vector3::default(),
     }
 }
 
@@ -205,33 +259,20 @@ impl Bag {
         self.put(self.ch.clock, stamp, &Clock { clock: stamp })?;
         let poses = PoseArray {
             header: header.clone(),
-            poses: (0..n)
-                .map(|i| Pose {
-                    position: point(f.position(i)),
-                    orientation: Quaternion::default(),
-                })
-                .collect(),
+            poses: (0..n).map(|i| pose(f, i)).collect(),
         };
         self.put(self.ch.agents, stamp, &poses)?;
         self.put(self.ch.markers, stamp, &markers(f, &header))?;
         for (i, a) in f.agents.iter().enumerate() {
-            let double = f.header.flags & wire::telemetry::FRAME_DOUBLE_INTEGRATOR != 0;
-            let v = if double { &a.x[dim..2 * dim] } else { &[][..] };
             let odom = Odometry {
                 header: header.clone(),
                 child_frame_id: wire::member_name(i),
                 pose: PoseWithCovariance {
-                    pose: Pose {
-                        position: point(f.position(i)),
-                        orientation: Quaternion::default(),
-                    },
+                    pose: pose(f, i),
                     covariance: Covariance::default(),
                 },
                 twist: TwistWithCovariance {
-                    twist: Twist {
-                        linear: point(v),
-                        angular: Vector3::default(),
-                    },
+                    twist: twist(f, i),
                     covariance: Covariance::default(),
                 },
             };
@@ -341,4 +382,93 @@ fn markers(f: &Frame, header: &Header) -> MarkerArray {
         out.push(label);
     }
     MarkerArray { markers: out }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use wire::telemetry::{
+        AgentRecord, FrameHeader, VehicleRecord, FRAME_DOUBLE_INTEGRATOR, FRAME_VEHICLES, MAGIC,
+        TELEMETRY_LAYOUT,
+    };
+
+    fn frame(flags: u16) -> Frame {
+        let a = AgentRecord {
+            x: [1.0, 2.0, 0.5, -0.5, 0.0, 0.0],
+            u: [0.0; 3],
+            u_cmd: [0.0; 3],
+            gamma_hat: 1.0,
+            alpha: f64::NAN,
+            offset: [0.0; 3],
+            error: 0.0,
+            parents: [0; 4],
+            health: 0,
+            cut_off: 0,
+            reserved: [0; 6],
+            vehicle: VehicleRecord::ABSENT,
+        };
+        Frame {
+            header: FrameHeader {
+                magic: MAGIC,
+                layout: TELEMETRY_LAYOUT,
+                dim: 2,
+                n: 0,
+                flags,
+                epoch: 0,
+                seq: 0,
+                tick: 0,
+                t: 0.0,
+                gamma: 1.0,
+                delta: 3.0,
+                dropped: 0,
+                events_total: 0,
+                events: 0,
+            },
+            agents: vec![a],
+            events: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_point_agent_has_the_identity_and_its_world_velocity() {
+        let f = frame(FRAME_DOUBLE_INTEGRATOR);
+        let p = pose(&f, 0);
+        assert_eq!(p.orientation, Quaternion::default());
+        assert_eq!((p.position.x, p.position.y, p.position.z), (1.0, 2.0, 0.0));
+        let t = twist(&f, 0);
+        assert_eq!((t.linear.x, t.linear.y, t.linear.z), (0.5, -0.5, 0.0));
+        assert_eq!(t.angular, Vector3::default());
+    }
+
+    #[test]
+    fn a_vehicle_has_its_attitude_its_body_velocity_and_its_body_rates() {
+        let mut f = frame(FRAME_DOUBLE_INTEGRATOR | FRAME_VEHICLES);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        // yawed by +90 degrees, flying along world x: along body -y
+        f.agents[0].vehicle = VehicleRecord {
+            p: [1.1, 2.1, 1.0],
+            v: [2.0, 0.0, 0.0],
+            q: [h, 0.0, 0.0, h],
+            w: [0.1, 0.2, 0.3],
+            p_ref: [1.0, 2.0, 1.0],
+        };
+        let p = pose(&f, 0);
+        assert_eq!(
+            (p.position.x, p.position.y, p.position.z),
+            (1.1, 2.1, 1.0),
+            "the vehicle's position, not the agent's"
+        );
+        assert_eq!(
+            p.orientation,
+            Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: h,
+                w: h
+            }
+        );
+        let t = twist(&f, 0);
+        assert!(t.linear.x.abs() < 1e-15 && (t.linear.y + 2.0).abs() < 1e-15);
+        assert_eq!((t.angular.x, t.angular.y, t.angular.z), (0.1, 0.2, 0.3));
+    }
 }

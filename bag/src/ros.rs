@@ -80,7 +80,7 @@ pub struct Quaternion {
 }
 
 impl Default for Quaternion {
-    /// The identity: the agents are points, they have no attitude here.
+    /// The identity: what an agent without a vehicle carries (a point has no attitude).
     fn default() -> Self {
         Self {
             x: 0.0,
@@ -96,7 +96,7 @@ impl Default for Quaternion {
 pub struct Pose {
     /// where
     pub position: Point,
-    /// attitude (identity)
+    /// attitude (the identity for a point agent)
     pub orientation: Quaternion,
 }
 
@@ -144,7 +144,7 @@ pub struct PoseWithCovariance {
 pub struct Twist {
     /// velocity
     pub linear: Vector3,
-    /// zero
+    /// angular velocity (zero for a point agent)
     pub angular: Vector3,
 }
 
@@ -157,16 +157,18 @@ pub struct TwistWithCovariance {
     pub covariance: Covariance,
 }
 
-/// `nav_msgs/msg/Odometry`: an agent's true state (position, velocity).
+/// `nav_msgs/msg/Odometry`: an agent's true state, or its quadrotor's.
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct Odometry {
     /// stamp and frame (`world`)
     pub header: Header,
     /// the agent's own frame name (`agent-3`)
     pub child_frame_id: String,
-    /// position
+    /// position and attitude, in the header's frame (`world`)
     pub pose: PoseWithCovariance,
-    /// velocity (in the world frame)
+    /// velocity and body rates in the child frame, the body's (ROS's convention): a
+    /// vehicle's `R^T v` and `w`; a double integrator's world velocity (its frame has the
+    /// world's axes) and zero
     pub twist: TwistWithCovariance,
 }
 

@@ -1,6 +1,7 @@
 //! The plant's side of the telemetry stream ([`wire::telemetry`]): on every recorded tick
 //! one frame of what the record keeps (true states, inputs, `gamma_hat`, `alpha`, the
-//! epoch in force, health and the newest events), handed to a [`TelemetrySink`] that never
+//! epoch in force, health, under `model = "quadrotor"` each vehicle's state and position
+//! reference, and the newest events), handed to a [`TelemetrySink`] that never
 //! waits for its readers. With no observer attached, a tick costs a look at the observer
 //! count and the events' lengths: no frame is built.
 
@@ -11,13 +12,14 @@ use nalgebra::SVector;
 use topology::{Protocol, Swarm};
 use wire::faults::{FaultEvent, FaultKind, Health, Liveness};
 use wire::telemetry::{
-    AgentRecord, EventRecord, Frame, FrameHeader, TelemetrySink, EVENT_EDIT_REFUSED, EVENT_EPOCH,
-    EVENT_FAULT, FRAME_ADAPTIVE, FRAME_DOUBLE_INTEGRATOR, FRAME_FINAL, FRAME_UNDIRECTED,
-    HEALTH_ALIVE, HEALTH_DEAD, HEALTH_SILENT, LEVEL_INFO, LEVEL_WARN, MAGIC, RECENT_EVENTS,
-    TELEMETRY_LAYOUT,
+    AgentRecord, EventRecord, Frame, FrameHeader, TelemetrySink, VehicleRecord, EVENT_EDIT_REFUSED,
+    EVENT_EPOCH, EVENT_FAULT, FRAME_ADAPTIVE, FRAME_DOUBLE_INTEGRATOR, FRAME_FINAL,
+    FRAME_UNDIRECTED, FRAME_VEHICLES, HEALTH_ALIVE, HEALTH_DEAD, HEALTH_SILENT, LEVEL_INFO,
+    LEVEL_WARN, MAGIC, RECENT_EVENTS, TELEMETRY_LAYOUT,
 };
 use wire::EpochInfo;
 
+use crate::fleet::Fleet;
 use crate::record::TickState;
 use crate::summary::{EpochRecord, RejectedEdit, TelemetryReport};
 
@@ -65,6 +67,9 @@ pub struct TickView<'a, const D: usize, const N: usize> {
     pub errors: &'a [f64],
     /// where the events come from
     pub events: EventSources<'a>,
+    /// the vehicles, when `model = "quadrotor"`: each one's state and the setpoint its
+    /// controller used at this tick
+    pub fleet: Option<&'a crate::fleet::Fleet>,
 }
 
 /// Builds and publishes the frames of one run.
@@ -116,6 +121,20 @@ fn epoch_text(e: &EpochRecord) -> String {
         s.push_str(", leader input");
     }
     s
+}
+
+/// Agent `i`'s vehicle as the frame carries it: its state at the tick and the position
+/// reference of the setpoint its controller used (NaN on an axis without one).
+fn vehicle_record(f: &Fleet, i: usize) -> VehicleRecord {
+    let s = &f.states[i];
+    let arr3 = |v: &nalgebra::Vector3<f64>| [v.x, v.y, v.z];
+    VehicleRecord {
+        p: arr3(&s.p),
+        v: arr3(&s.v),
+        q: [s.q[0], s.q[1], s.q[2], s.q[3]],
+        w: arr3(&s.w),
+        p_ref: f.setpoints[i].p.map(|c| c.unwrap_or(f64::NAN)),
+    }
 }
 
 impl<'s> Telemetry<'s> {
@@ -253,6 +272,7 @@ impl<'s> Telemetry<'s> {
             epoch,
             health,
             errors,
+            fleet,
             ..
         } = *v;
         if self.infos_epoch != Some(epoch) {
@@ -285,6 +305,7 @@ impl<'s> Telemetry<'s> {
                 Health::Silent => HEALTH_SILENT,
             };
             a.cut_off = u8::from(cut.contains(&i));
+            a.vehicle = fleet.map_or(VehicleRecord::ABSENT, |f| vehicle_record(f, i));
         }
         let h = &mut self.header;
         h.tick = k;
@@ -292,7 +313,13 @@ impl<'s> Telemetry<'s> {
         h.epoch = epoch;
         h.dropped = self.report.dropped;
         h.events = self.recent.len() as u32;
-        h.flags = (h.flags & !FRAME_FINAL) | if last { FRAME_FINAL } else { 0 };
+        h.flags &= !(FRAME_FINAL | FRAME_VEHICLES);
+        if last {
+            h.flags |= FRAME_FINAL;
+        }
+        if fleet.is_some() {
+            h.flags |= FRAME_VEHICLES;
+        }
         self.frame.header = *h;
         self.frame.events.clear();
         self.frame.events.extend(self.recent.iter().copied());
@@ -302,5 +329,47 @@ impl<'s> Telemetry<'s> {
         self.report.frames += 1;
         self.report.dropped += missed;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Vector2, Vector4};
+
+    fn fleet(feedback: &str) -> Fleet {
+        let text = format!(
+            "name = \"q\"\nprotocol = \"adaptive\"\nmodel = \"quadrotor\"\ndim = 2\nepsilon = 0.01\ndt = 0.002\nduration = 1.0\n[vehicle]\naltitude = 1.0\nfeedback = \"{feedback}\"\n[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\n[followers]\ninput_bound = 3.0\n[[follower]]\nid = 1\np = [1.0, 0.5]\n[graph]\nedges = [\"0 -> 1\"]\n"
+        );
+        let swarm = Swarm::parse(&text, std::path::Path::new("q.toml")).unwrap();
+        let mut f = Fleet::from_swarm(&swarm).unwrap().unwrap();
+        let x = vec![
+            Vector4::new(0.0, 0.0, 0.0, 0.0),
+            Vector4::new(1.0, 0.5, 0.1, 0.2),
+        ];
+        f.command(&x, &[Vector2::zeros(), Vector2::new(0.3, 0.0)]);
+        f
+    }
+
+    #[test]
+    fn a_vehicle_record_is_the_vehicles_state_and_its_position_reference() {
+        let f = fleet("reference");
+        let r = vehicle_record(&f, 1);
+        let s = &f.states[1];
+        assert_eq!(r.p, [s.p.x, s.p.y, s.p.z]);
+        assert_eq!(
+            r.p,
+            [1.0, 0.5, 1.0],
+            "a 2-D swarm's vehicle at the altitude"
+        );
+        assert_eq!(r.v, [s.v.x, s.v.y, s.v.z]);
+        assert_eq!(r.q, [s.q[0], s.q[1], s.q[2], s.q[3]]);
+        assert_eq!(r.w, [s.w.x, s.w.y, s.w.z]);
+        assert_eq!(r.reference(), Some([1.0, 0.5, 1.0]));
+        // measured: no position reference on the formation's axes
+        let r = vehicle_record(&fleet("measured"), 1);
+        assert!(r.p_ref[0].is_nan() && r.p_ref[1].is_nan());
+        assert_eq!(r.p_ref[2], 1.0);
+        assert_eq!(r.reference(), None);
     }
 }

@@ -1,7 +1,7 @@
 //! The plant's telemetry and what observers make of it: `run.rrd` and `run.mcap` of a run
-//! in which a follower is killed and rejoins, checked with the field's own readers (the
-//! Python rerun-sdk, rosbags, mcap; `tests/readers/check_run.py`), and a stalled observer
-//! that the plant flies past. Every swarm has its own name; every process is reaped.
+//! in which a follower is killed and rejoins, and of a quadrotor flight, checked with the
+//! field's own readers (the Python rerun-sdk, rosbags, mcap; `tests/readers/check_run.py`),
+//! and a stalled observer that the plant flies past. Every swarm has its own name; every process is reaped.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -90,8 +90,71 @@ fn a_recorded_run_with_a_killed_follower_opens_in_the_fields_readers() {
     let found = check_run(&out, &["agent-2 dead", "agent-2 rejoined"]);
     assert_eq!(found["rrd_frames"], 3001);
     assert_eq!(found["mcap_frames_compared"], 3001);
+    // point agents: their poses are trajectory.csv's with the identity orientation (the
+    // readers refuse anything else), and no vehicle is drawn
+    assert_eq!(found["mcap_poses_of"], "trajectory.csv");
+    assert_eq!(found["mcap_largest_rotation"], 0.0);
+    assert!(found.get("rrd_vehicle_poses").is_none(), "{found}");
     let view = std::fs::read_to_string(out.join("swarm-view.out")).unwrap();
     assert!(view.contains("missed 0 frames and 0 events"), "{view}");
+    drop(procs);
+    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+}
+
+/// A user's story: `scripts/swarm.sh --record` of the paper's adaptive flight flown by
+/// Crazyflies (`model = "quadrotor"`). The recordings carry each vehicle's pose: in
+/// run.rrd as a Transform3D per vehicle per recorded tick, its position and attitude those
+/// of vehicles.csv to float32; in run.mcap the PoseArray and each Odometry its position
+/// and attitude, the Odometry's twist its body-frame velocity and body rates, to 1e-12,
+/// at the same ticks.
+#[test]
+fn a_recorded_quadrotor_flight_carries_each_vehicles_pose() {
+    let name = unique_name("rec-quad");
+    let dir = TempDir::new(&name);
+    let g = write_graph(
+        &dir,
+        &shipped("paper-adaptive-flight-cf.toml"),
+        &name,
+        Some(6.0),
+    );
+    let out = dir.join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut procs = Procs::new(&g);
+    let err = std::fs::File::create(dir.join("swarm.err")).unwrap();
+    procs.spawn(
+        "swarm.sh",
+        Command::new(root().join("scripts/swarm.sh"))
+            .args(["--record", "--no-plots"])
+            .arg(&g)
+            .arg("--out")
+            .arg(&out)
+            .env("SWARM_NO_BUILD", "1")
+            .stdout(Stdio::piped())
+            .stderr(err),
+    );
+    let status = procs.wait("swarm.sh", LIMIT);
+    assert!(
+        status.success(),
+        "swarm.sh: {status}: {}",
+        std::fs::read_to_string(dir.join("swarm.err")).unwrap_or_default()
+    );
+    let s = summary(&out);
+    assert_eq!(s["complete"], true);
+    assert_eq!(s["telemetry"]["dropped"], 0);
+    let frames = s["telemetry"]["frames"].as_u64().unwrap();
+    assert_eq!(frames, 601, "every 10th tick of 6 s and the last");
+    let found = check_run(&out, &[]);
+    assert_eq!(found["rrd_frames"], frames);
+    assert_eq!(
+        found["rrd_vehicle_poses"],
+        serde_json::Value::from(vec![frames; 5])
+    );
+    assert_eq!(found["mcap_poses_of"], "vehicles.csv");
+    assert_eq!(found["mcap_frames_compared"], frames);
+    assert_eq!(found["mcap_odometry_compared"], 5 * frames);
+    // the vehicles tilt to accelerate: the attitudes compared are not the identity
+    let turned = found["mcap_largest_rotation"].as_f64().unwrap();
+    assert!(turned > 0.01, "largest |(qx, qy, qz)| {turned}");
     drop(procs);
     assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
 }

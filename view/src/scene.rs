@@ -7,7 +7,14 @@
 //! - `world/errors`: a segment from each follower to its desired position
 //! - `world/edges`: the graph's edges, parent to child (arrows for directed graphs)
 //! - `world/trails`: each agent's last [`TRAIL_SECONDS`], fading
-//! - `relative/...`: the same five, positions minus the leader's: the formation itself,
+//! - under `model = "quadrotor"` (frames with [`FRAME_VEHICLES`]):
+//!   `world/vehicles/agent-<i>`, each vehicle's pose as a `Transform3D` (its position and
+//!   attitude `q`, body to world), with its body drawn in that frame
+//!   (`world/vehicles/agent-<i>/body`: the four arms and a nose along body x, enlarged to
+//!   [`ARM`]; `.../thrust`: an arrow along body z, the thrust axis), grey while dead or
+//!   silent; and `world/references`, each vehicle's position reference as a translucent
+//!   ghost point (where it has one on every axis)
+//! - `relative/...`: the same, positions minus the leader's: the formation itself,
 //!   which stands still once it holds (the world view travels with the leader's drift)
 //! - `error_log10/agent-<i>`: `log10 |e_i|` (the viewer's plots are linear; this is the
 //!   log scale the paper's figures use)
@@ -20,7 +27,8 @@ use std::collections::VecDeque;
 
 use rerun::{RecordingStream, RecordingStreamError};
 use wire::telemetry::{
-    EventRecord, Frame, FRAME_ADAPTIVE, FRAME_UNDIRECTED, HEALTH_ALIVE, LEVEL_ERROR, LEVEL_WARN,
+    EventRecord, Frame, FRAME_ADAPTIVE, FRAME_UNDIRECTED, FRAME_VEHICLES, HEALTH_ALIVE,
+    LEVEL_ERROR, LEVEL_WARN,
 };
 
 use bag::color;
@@ -32,6 +40,11 @@ const TRAIL_SEGMENTS: usize = 6;
 /// Trails are redrawn every this many frames (a trail of a few hundred points every frame
 /// would make the recording ten times larger for no visible gain).
 const TRAIL_EVERY: u64 = 5;
+/// Length of a drawn vehicle's arm, centre to rotor (m): about twice a Crazyflie's 43 mm,
+/// so that its attitude shows at the scale of a formation metres across.
+pub const ARM: f32 = 0.1;
+/// Length of the thrust axis drawn along body z (m).
+const THRUST_AXIS: f32 = 0.15;
 
 /// What is logged of a run.
 pub struct Scene {
@@ -41,6 +54,8 @@ pub struct Scene {
     trail_len: usize,
     frames: u64,
     statics_done: bool,
+    /// per space, per agent: the health its vehicle's body was last drawn with
+    bodies: [Vec<Option<u8>>; 2],
 }
 
 fn p3(p: &[f64]) -> [f32; 3] {
@@ -72,6 +87,7 @@ impl Scene {
             trail_len: trail_len.max(2),
             frames: 0,
             statics_done: false,
+            bodies: [Vec::new(), Vec::new()],
         }
     }
 
@@ -181,12 +197,16 @@ impl Scene {
         let pos: Vec<[f32; 3]> = (0..n).map(|i| p3(f.position(i))).collect();
         let desired: Vec<[f32; 3]> = (1..n).map(|i| p3(&f.desired(i))).collect();
         self.space(f, "world", &pos, &desired, 0)?;
+        self.vehicles(f, "world", [0.0; 3], 0)?;
         // the same seen from the leader: the formation itself, still while it holds
         let l = pos[0];
         let rel = |p: &[f32; 3]| [p[0] - l[0], p[1] - l[1], p[2] - l[2]];
         let pos_rel: Vec<[f32; 3]> = pos.iter().map(rel).collect();
         let desired_rel: Vec<[f32; 3]> = desired.iter().map(rel).collect();
         self.space(f, "relative", &pos_rel, &desired_rel, 1)?;
+        let leader = f.position(0);
+        let shift = std::array::from_fn(|r| leader.get(r).copied().unwrap_or(0.0));
+        self.vehicles(f, "relative", shift, 1)?;
         let rec = &self.rec;
         for (i, a) in f.agents.iter().enumerate().skip(1) {
             let name = wire::member_name(i);
@@ -301,6 +321,81 @@ impl Scene {
             )?;
         }
         self.trail(root, pos, which)
+    }
+
+    /// The vehicles of a quadrotor frame under `root`, their positions minus `shift`:
+    /// each one's pose, its body when its health changed (and at first), and the
+    /// references as ghosts. Nothing for frames without vehicles.
+    fn vehicles(
+        &mut self,
+        f: &Frame,
+        root: &str,
+        shift: [f64; 3],
+        which: usize,
+    ) -> Result<(), RecordingStreamError> {
+        if f.header.flags & FRAME_VEHICLES == 0 {
+            return Ok(());
+        }
+        let n = f.agents.len();
+        if self.bodies[which].len() != n {
+            self.bodies[which] = vec![None; n];
+        }
+        let at = |p: &[f64; 3]| -> [f32; 3] { std::array::from_fn(|r| (p[r] - shift[r]) as f32) };
+        let mut ghosts = Vec::new();
+        let mut ghost_colors = Vec::new();
+        for (i, a) in f.agents.iter().enumerate() {
+            let Some(v) = f.vehicle(i) else { continue };
+            let path = format!("{root}/vehicles/{}", wire::member_name(i));
+            let [qw, qx, qy, qz] = v.q.map(|c| c as f32);
+            self.rec.log(
+                path.as_str(),
+                &rerun::Transform3D::from_translation_rotation(
+                    at(&v.p),
+                    rerun::Quaternion::from_xyzw([qx, qy, qz, qw]),
+                ),
+            )?;
+            if self.bodies[which][i] != Some(a.health) {
+                self.bodies[which][i] = Some(a.health);
+                let c = if a.health == HEALTH_ALIVE {
+                    color(i)
+                } else {
+                    [160, 160, 160]
+                };
+                self.body(&path, rgb(c, 255))?;
+            }
+            if let Some(r) = v.reference() {
+                ghosts.push(at(&r));
+                ghost_colors.push(rgb(color(i), 90));
+            }
+        }
+        self.rec.log(
+            format!("{root}/references"),
+            &rerun::Points3D::new(ghosts)
+                .with_colors(ghost_colors)
+                .with_radii([ui(6.0)]),
+        )
+    }
+
+    /// A vehicle's body in its own frame (x forward, z up): the four arms to the rotors
+    /// at 45 degrees (as the Crazyflie's), a nose along x, the thrust axis along z.
+    fn body(&self, path: &str, c: rerun::Color) -> Result<(), RecordingStreamError> {
+        let d = ARM * std::f32::consts::FRAC_1_SQRT_2;
+        self.rec.log(
+            format!("{path}/body"),
+            &rerun::LineStrips3D::new([
+                vec![[d, d, 0.0], [-d, -d, 0.0]],
+                vec![[d, -d, 0.0], [-d, d, 0.0]],
+                vec![[0.0, 0.0, 0.0], [0.6 * ARM, 0.0, 0.0]],
+            ])
+            .with_colors([c])
+            .with_radii([ui(1.5)]),
+        )?;
+        self.rec.log(
+            format!("{path}/thrust"),
+            &rerun::Arrows3D::from_vectors([[0.0, 0.0, THRUST_AXIS]])
+                .with_colors([c])
+                .with_radii([ui(1.0)]),
+        )
     }
 
     fn trail(

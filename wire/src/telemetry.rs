@@ -13,6 +13,11 @@
 //! 0 = the leader), then `events` [`EventRecord`]s, oldest first, with no padding
 //! anywhere. The header starts with [`MAGIC`] and [`TELEMETRY_LAYOUT`], so that a reader
 //! of another build refuses a frame by name instead of misreading it.
+//!
+//! Every agent record ends with its vehicle ([`VehicleRecord`]: pose, velocity, body
+//! rates, position reference) whatever the model, so that a frame's size depends on `n`
+//! and its events alone ([`frame_len`]); under `model = "quadrotor"` the header says
+//! [`FRAME_VEHICLES`] and the fields hold the vehicles, otherwise they are NaN.
 
 use bytemuck::{Pod, Zeroable};
 use thiserror::Error;
@@ -22,7 +27,10 @@ use crate::msg::{ID_WORDS, MAX_INPUT, MAX_STATE};
 /// The first four bytes of every frame.
 pub const MAGIC: [u8; 4] = *b"FTLM";
 /// Version of the frame layout. Bump it on any change of a field, its order or meaning.
-pub const TELEMETRY_LAYOUT: u16 = 1;
+///
+/// 1: the first layout. 2: every agent record ends with a [`VehicleRecord`] (flag
+/// [`FRAME_VEHICLES`]).
+pub const TELEMETRY_LAYOUT: u16 = 2;
 /// Events every frame repeats (the newest ones), so that an observer that misses a few
 /// frames still sees every fault.
 pub const RECENT_EVENTS: usize = 8;
@@ -37,6 +45,9 @@ pub const FRAME_FINAL: u16 = 2;
 pub const FRAME_DOUBLE_INTEGRATOR: u16 = 4;
 /// [`FrameHeader::flags`]: the follower graph is undirected (every edge both ways).
 pub const FRAME_UNDIRECTED: u16 = 8;
+/// [`FrameHeader::flags`]: quadrotors fly (`model = "quadrotor"`): each agent record's
+/// [`VehicleRecord`] holds its vehicle. Without it every vehicle field is NaN.
+pub const FRAME_VEHICLES: u16 = 16;
 
 /// [`AgentRecord::health`]: commands arrive.
 pub const HEALTH_ALIVE: u8 = 0;
@@ -121,6 +132,75 @@ pub struct AgentRecord {
     pub cut_off: u8,
     /// zero
     pub reserved: [u8; 6],
+    /// the agent's vehicle under [`FRAME_VEHICLES`], NaN otherwise
+    pub vehicle: VehicleRecord,
+}
+
+/// An agent's quadrotor at the frame's tick (`model = "quadrotor"`, docs/spec.md "The
+/// quadrotor model"): its true state and the position its onboard controller tracked.
+/// World frame ENU, z up, in metres; a 2-D swarm's vehicles fly at the `[vehicle]`
+/// altitude, so `p[2]` is their height while the agent's own state has no z.
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+#[repr(C)]
+pub struct VehicleRecord {
+    /// position `p`, world frame
+    pub p: [f64; 3],
+    /// velocity `v`, world frame
+    pub v: [f64; 3],
+    /// attitude `q`, a unit quaternion from body to world, scalar first: `(qw, qx, qy, qz)`
+    pub q: [f64; 4],
+    /// body rates `w`, rad/s, body frame
+    pub w: [f64; 3],
+    /// the controller's position reference per world axis, NaN where it has none (under
+    /// `feedback = "measured"` the formation's axes track the acceleration alone)
+    pub p_ref: [f64; 3],
+}
+
+impl VehicleRecord {
+    /// Every field NaN: what a record of a model without vehicles carries.
+    pub const ABSENT: Self = Self {
+        p: [f64::NAN; 3],
+        v: [f64::NAN; 3],
+        q: [f64::NAN; 4],
+        w: [f64::NAN; 3],
+        p_ref: [f64::NAN; 3],
+    };
+
+    /// The rotation matrix body to world of `q`, normalised first (as the vehicle model
+    /// takes it, `vehicle::quadrotor::rotation`), row-major.
+    pub fn rotation(&self) -> [[f64; 3]; 3] {
+        let n = self.q.iter().map(|c| c * c).sum::<f64>().sqrt();
+        let [w, x, y, z] = self.q.map(|c| c / n);
+        [
+            [
+                1.0 - 2.0 * (y * y + z * z),
+                2.0 * (x * y - z * w),
+                2.0 * (x * z + y * w),
+            ],
+            [
+                2.0 * (x * y + z * w),
+                1.0 - 2.0 * (x * x + z * z),
+                2.0 * (y * z - x * w),
+            ],
+            [
+                2.0 * (x * z - y * w),
+                2.0 * (y * z + x * w),
+                1.0 - 2.0 * (x * x + y * y),
+            ],
+        ]
+    }
+
+    /// The velocity in the body frame, `R^T v` (what ROS `nav_msgs/Odometry` puts in its
+    /// twist, which is in the child frame).
+    pub fn body_velocity(&self) -> [f64; 3] {
+        let r = self.rotation();
+        std::array::from_fn(|j| (0..3).map(|i| r[i][j] * self.v[i]).sum())
+    }
+
+    /// The position reference, when it has one on every axis.
+    pub fn reference(&self) -> Option<[f64; 3]> {
+        self.p_ref.iter().all(|c| !c.is_nan()).then_some(self.p_ref)
+    }
 }
 
 impl AgentRecord {
@@ -301,6 +381,11 @@ impl Frame {
         &self.agents[i].x[..usize::from(self.header.dim)]
     }
 
+    /// Agent `i`'s vehicle, when quadrotors fly ([`FRAME_VEHICLES`]).
+    pub fn vehicle(&self, i: usize) -> Option<&VehicleRecord> {
+        (self.header.flags & FRAME_VEHICLES != 0).then(|| &self.agents[i].vehicle)
+    }
+
     /// Where follower `i` should be: the leader's position plus its offset.
     pub fn desired(&self, i: usize) -> Vec<f64> {
         let d = usize::from(self.header.dim);
@@ -398,6 +483,7 @@ mod tests {
         for (i, a) in agents.iter_mut().enumerate() {
             a.x[0] = i as f64;
             a.alpha = f64::NAN;
+            a.vehicle = VehicleRecord::ABSENT;
         }
         agents[n.min(2)].parents[0] = 0b11;
         Frame {
@@ -436,9 +522,83 @@ mod tests {
 
     #[test]
     fn sizes_are_the_documented_ones() {
-        // docs/recording.md "The telemetry stream": 72 + 184 (n + 1) + 128 events bytes
-        assert_eq!((HEADER, AGENT, EVENT), (72, 184, 128));
-        assert_eq!(frame_len(4, 1), 72 + 5 * 184 + 128);
+        // docs/recording.md "The telemetry stream": 72 + 312 (n + 1) + 128 events bytes
+        assert_eq!((HEADER, AGENT, EVENT), (72, 312, 128));
+        assert_eq!(std::mem::size_of::<VehicleRecord>(), 128);
+        assert_eq!(frame_len(4, 1), 72 + 5 * 312 + 128);
+        // the vehicle fields, after the 184 bytes of layout 1's record
+        use std::mem::offset_of;
+        assert_eq!(offset_of!(AgentRecord, health), 176);
+        assert_eq!(offset_of!(AgentRecord, vehicle), 184);
+        let v = |o: usize| 184 + o;
+        assert_eq!(
+            [
+                v(offset_of!(VehicleRecord, p)),
+                v(offset_of!(VehicleRecord, v)),
+                v(offset_of!(VehicleRecord, q)),
+                v(offset_of!(VehicleRecord, w)),
+                v(offset_of!(VehicleRecord, p_ref)),
+            ],
+            [184, 208, 232, 264, 288]
+        );
+    }
+
+    #[test]
+    fn the_largest_frame_is_bounded_by_the_largest_swarm() {
+        // 255 followers and every recent event: what the plant's publisher allocates a
+        // frame for (link_iceoryx2::telemetry, `frame_len(n, RECENT_EVENTS)`)
+        let n = topology::MAX_AGENTS - 1;
+        assert_eq!(frame_len(n, RECENT_EVENTS), 80_968);
+        let mut b = Vec::new();
+        frame(n, RECENT_EVENTS).write(&mut b);
+        assert_eq!(b.len(), frame_len(n, RECENT_EVENTS));
+        assert_eq!(Frame::parse(&b).unwrap().agents.len(), 256);
+    }
+
+    #[test]
+    fn vehicles_are_there_under_their_flag_only() {
+        let mut f = frame(2, 0);
+        assert_eq!(f.vehicle(1), None, "no vehicles without FRAME_VEHICLES");
+        assert!(f.agents[1].vehicle.q.iter().all(|c| c.is_nan()));
+        // a quarter turn about z, then a tilt: v = (1, 0, 0) in the world is (0, -1, 0)
+        // in a body yawed by +90 degrees
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        f.header.flags |= FRAME_VEHICLES;
+        f.agents[1].vehicle = VehicleRecord {
+            p: [1.0, 2.0, 1.5],
+            v: [1.0, 0.0, 0.0],
+            q: [h, 0.0, 0.0, h],
+            w: [0.1, -0.2, 0.3],
+            p_ref: [f64::NAN, f64::NAN, 1.0],
+        };
+        let mut b = Vec::new();
+        f.write(&mut b);
+        let g = Frame::parse(&b).unwrap();
+        let v = g.vehicle(1).unwrap();
+        assert_eq!(
+            (v.p, v.q, v.w),
+            ([1.0, 2.0, 1.5], [h, 0.0, 0.0, h], [0.1, -0.2, 0.3])
+        );
+        assert_eq!(v.reference(), None, "absent on two axes");
+        let bv = v.body_velocity();
+        assert!(
+            (bv[0]).abs() < 1e-15 && (bv[1] + 1.0).abs() < 1e-15 && bv[2].abs() < 1e-15,
+            "{bv:?}"
+        );
+        let r = v.rotation();
+        assert!(
+            (r[1][0] - 1.0).abs() < 1e-15,
+            "body x points along world y: {r:?}"
+        );
+        // a quaternion off unit length is normalised, as the vehicle model does
+        let mut scaled = *v;
+        scaled.q = [2.0 * h, 0.0, 0.0, 2.0 * h];
+        assert_eq!(scaled.rotation(), r);
+        let full = VehicleRecord {
+            p_ref: [0.0, 1.0, 2.0],
+            ..*v
+        };
+        assert_eq!(full.reference(), Some([0.0, 1.0, 2.0]));
     }
 
     #[test]
@@ -467,9 +627,10 @@ mod tests {
         let mut b = Vec::new();
         frame(1, 0).write(&mut b);
         let mut other = b.clone();
-        other[4] = 2;
+        // a frame of layout 1, the build before the vehicles
+        other[4] = 1;
         let e = Frame::parse(&other).unwrap_err();
-        assert_eq!(e, FrameError::Layout { got: 2 });
+        assert_eq!(e, FrameError::Layout { got: 1 });
         assert!(e.to_string().contains("another build"), "{e}");
         other = b.clone();
         other[0] = b'X';
