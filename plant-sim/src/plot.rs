@@ -2,7 +2,12 @@
 //! the formation in the plane (the paper's trajectory plots), the consensus errors on a log
 //! axis (Fig. 6, 11), gamma_hat (Fig. 4), the inputs with their bounds (Fig. 5, 10), alpha
 //! (Fig. 12) and the graph. Everything comes from `trajectory.csv` and `summary.json`, so
-//! any mode's run can be drawn, and re-drawn later.
+//! any mode's run can be drawn, and re-drawn later. A quadrotor run (`vehicles.csv`) adds
+//! the flown paths against their references (Fig. 7b, 13b) and each vehicle's tracking
+//! error over time (Fig. 8, 14); under `feedback = "measured"`, where the vehicles have
+//! no horizontal position reference, the paths are drawn against the ideal
+//! double-integrator run, recomputed from the run's `graph.toml` as the plant computed it
+//! beside the flight, and the deviation from it is a figure of its own.
 
 use std::path::{Path, PathBuf};
 
@@ -72,6 +77,212 @@ struct Run {
     /// events to mark on the time axes: (t, label, is a fault)
     events: Vec<(f64, String, bool)>,
     agents: Vec<Series>,
+    /// the vehicles of a quadrotor run (`vehicles.csv`), `None` for the other models
+    flight: Option<Flight>,
+}
+
+/// A phase of `vehicles.csv`'s rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    Takeoff,
+    Formation,
+    Land,
+}
+
+/// One vehicle's rows of `vehicles.csv`.
+#[derive(Debug, Default, Clone)]
+struct Track {
+    t: Vec<f64>,
+    phase: Vec<Phase>,
+    /// the flown position
+    p: Vec<[f64; 3]>,
+    /// the position its controller was given, per axis (`None`: no position on that axis)
+    r: Vec<[Option<f64>; 3]>,
+}
+
+/// What the vehicle figures are drawn from.
+struct Flight {
+    /// index = agent id
+    tracks: Vec<Track>,
+    /// the ideal double-integrator run's position of every agent at every tick (index =
+    /// agent id, then tick), lifted to the held height: computed only when the formation
+    /// rows have no horizontal position reference to compare with, `None` when the run's
+    /// `graph.toml` could not be flown again
+    ideal: Option<Vec<Vec<[f64; 3]>>>,
+    /// the control period, to find a row's tick in `ideal`
+    dt: f64,
+}
+
+impl Flight {
+    /// Whether the vehicles' formation rows have a horizontal position reference: the
+    /// agents' states under `feedback = "reference"`, none under `"measured"`.
+    fn has_xy_reference(&self) -> bool {
+        self.tracks.iter().any(|tr| {
+            tr.phase
+                .iter()
+                .zip(&tr.r)
+                .any(|(ph, r)| *ph == Phase::Formation && r[0].is_some() && r[1].is_some())
+        })
+    }
+
+    /// The axes (0 = x, 1 = y, 2 = z) that have a position reference in some formation row.
+    fn reference_axes(&self) -> Vec<usize> {
+        (0..3)
+            .filter(|&a| {
+                self.tracks.iter().any(|tr| {
+                    tr.phase
+                        .iter()
+                        .zip(&tr.r)
+                        .any(|(ph, r)| *ph == Phase::Formation && r[a].is_some())
+                })
+            })
+            .collect()
+    }
+
+    /// Per vehicle, `(t, |p - p_ref|)` over the axes with a position reference, at every
+    /// formation row: what the summary's `tracking_error_*` fold over every tick.
+    fn tracking(&self) -> Vec<Vec<(f64, f64)>> {
+        self.tracks
+            .iter()
+            .map(|tr| {
+                (0..tr.t.len())
+                    .filter(|&k| tr.phase[k] == Phase::Formation)
+                    .map(|k| {
+                        let e2: f64 = (0..3)
+                            .filter_map(|a| tr.r[k][a].map(|r| (tr.p[k][a] - r).powi(2)))
+                            .sum();
+                        (tr.t[k], e2.sqrt())
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The ideal run's position of agent `i` at the tick of time `t`, when there is one.
+    fn ideal_at(&self, i: usize, t: f64) -> Option<[f64; 3]> {
+        let k = (t / self.dt).round();
+        if k < 0.0 {
+            return None;
+        }
+        self.ideal.as_ref()?.get(i)?.get(k as usize).copied()
+    }
+
+    /// Per vehicle, `(t, |p - p_ideal|)` at every formation row: what the summary's
+    /// `deviation_from_ideal_max` folds over every tick. Empty without the ideal run.
+    fn deviation(&self) -> Vec<Vec<(f64, f64)>> {
+        self.tracks
+            .iter()
+            .enumerate()
+            .map(|(i, tr)| {
+                (0..tr.t.len())
+                    .filter(|&k| tr.phase[k] == Phase::Formation)
+                    .filter_map(|k| {
+                        let q = self.ideal_at(i, tr.t[k])?;
+                        let d2: f64 = (0..3).map(|a| (tr.p[k][a] - q[a]).powi(2)).sum();
+                        Some((tr.t[k], d2.sqrt()))
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
+
+/// Reads `dir/vehicles.csv`, `None` when the run has none (not a quadrotor run). A file
+/// cut mid-write is read to its last whole tick.
+fn load_flight(dir: &Path, n: usize, dt: f64) -> Result<Option<Flight>, PlotError> {
+    let path = dir.join("vehicles.csv");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(input_err(&path, e)),
+    };
+    let text = text.rfind('\n').map_or("", |end| &text[..end]);
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .ok_or_else(|| input_err(&path, format!("header lacks {name}")))
+    };
+    let (tc, ac, phc) = (col("t")?, col("agent")?, col("phase")?);
+    let pc = [col("px")?, col("py")?, col("pz")?];
+    let rc = [col("ref_px")?, col("ref_py")?, col("ref_pz")?];
+    let mut tracks = vec![Track::default(); n + 1];
+    for (k, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        let bad = || input_err(&path, format!("line {}: not a vehicles row", k + 2));
+        let f = |i: usize| cells.get(i).and_then(|c| c.parse::<f64>().ok());
+        let agent = cells
+            .get(ac)
+            .and_then(|c| c.parse::<usize>().ok())
+            .ok_or_else(bad)?;
+        let tr = tracks.get_mut(agent).ok_or_else(bad)?;
+        tr.t.push(f(tc).ok_or_else(bad)?);
+        tr.phase.push(match cells.get(phc).copied() {
+            Some("takeoff") => Phase::Takeoff,
+            Some("formation") => Phase::Formation,
+            Some("land") => Phase::Land,
+            _ => return Err(bad()),
+        });
+        let mut p = [0.0; 3];
+        for (a, &c) in pc.iter().enumerate() {
+            p[a] = f(c).ok_or_else(bad)?;
+        }
+        tr.p.push(p);
+        // an empty field is an absent setpoint term
+        tr.r.push(rc.map(f));
+    }
+    let whole = tracks.iter().map(|tr| tr.t.len()).min().unwrap_or(0);
+    for tr in &mut tracks {
+        tr.t.truncate(whole);
+        tr.phase.truncate(whole);
+        tr.p.truncate(whole);
+        tr.r.truncate(whole);
+    }
+    let mut flight = Flight {
+        tracks,
+        ideal: None,
+        dt,
+    };
+    if !flight.has_xy_reference() {
+        flight.ideal = ideal_run(dir);
+    }
+    Ok(Some(flight))
+}
+
+/// The ideal run the plant compares the vehicles with (crate::vehicles): the run's
+/// `graph.toml` flown again as the double integrator, every agent's position at every
+/// tick, at the held height for `dim = 2`. `None` when the file cannot be read or flown.
+fn ideal_run(dir: &Path) -> Option<Vec<Vec<[f64; 3]>>> {
+    let swarm = topology::Swarm::load(dir.join(crate::record::GRAPH_COPY)).ok()?;
+    let altitude = swarm.vehicle.as_ref()?.altitude;
+    let mut ideal = swarm;
+    ideal.model = topology::Model::DoubleIntegrator;
+    ideal.vehicle = None;
+    topology::with_dims!(ideal.model, ideal.dim, |D, N| ideal_positions::<D, N>(
+        &ideal, altitude
+    ))
+}
+
+fn ideal_positions<const D: usize, const N: usize>(
+    swarm: &topology::Swarm,
+    altitude: Option<f64>,
+) -> Option<Vec<Vec<[f64; 3]>>> {
+    let mut run = crate::reference::InProcess::<D, N>::new(swarm).ok()?;
+    let ticks = swarm.ticks();
+    let mut out = vec![Vec::with_capacity(ticks as usize + 1); swarm.n() + 1];
+    for k in 0..=ticks {
+        run.compute(k);
+        for (o, x) in out.iter_mut().zip(&run.plant.x) {
+            let z = if D > 2 { x[2] } else { altitude.unwrap_or(0.0) };
+            o.push([x[0], x[1], z]);
+        }
+        if k < ticks {
+            run.advance(k).ok()?;
+        }
+    }
+    Some(out)
 }
 
 fn input_err(path: &Path, msg: impl ToString) -> PlotError {
@@ -154,6 +365,7 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
         a.alpha.truncate(whole);
         a.epoch.truncate(whole);
     }
+    let flight = load_flight(dir, n, s.dt)?;
     Ok(Run {
         name: s.name,
         protocol: s.protocol,
@@ -164,6 +376,7 @@ fn load(dir: &Path) -> Result<Run, PlotError> {
         epoch_offsets,
         events,
         agents,
+        flight,
     })
 }
 
@@ -559,6 +772,318 @@ fn time_series<DB: DrawingBackend>(
     Ok(())
 }
 
+/// What a line of the vehicle figures' legend strip shows.
+#[derive(Clone, Copy)]
+enum Key {
+    /// an agent's colour
+    Agent(RGBColor),
+    /// the flown path: a wide pale line
+    Flown,
+    /// the reference or the ideal run: a dashed line
+    Dashed,
+    /// where a vehicle took off
+    Takeoff,
+    /// where it landed
+    Landing,
+}
+
+/// A legend strip below a vehicle figure's plot, then `note` on a line of its own.
+fn key_strip<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    items: &[(String, Key)],
+    note: &str,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let (mut x, mut y) = (20, 6);
+    let grey = RGBColor(110, 110, 110);
+    for (text, key) in items {
+        let w = 34 + 8 * text.len() as i32;
+        if x + w > WIDTH as i32 - 10 {
+            x = 20;
+            y += 18;
+        }
+        let (a, b, m) = ((x, y + 7), (x + 22, y + 7), (x + 11, y + 7));
+        match key {
+            Key::Agent(c) => area.draw(&PathElement::new(vec![a, b], c.stroke_width(3)))?,
+            Key::Flown => area.draw(&PathElement::new(
+                vec![a, b],
+                grey.mix(0.45).stroke_width(5),
+            ))?,
+            Key::Dashed => area.draw(&plotters::element::DashedPathElement::new(
+                vec![a, b],
+                5,
+                3,
+                grey.stroke_width(2),
+            ))?,
+            Key::Takeoff => area.draw(&TriangleMarker::new(m, 6, grey.filled()))?,
+            Key::Landing => area.draw(&Rectangle::new(
+                [(m.0 - 5, m.1 - 5), (m.0 + 5, m.1 + 5)],
+                grey.stroke_width(2),
+            ))?,
+        }
+        area.draw(&Text::new(
+            text.clone(),
+            (x + 28, y),
+            (FONT, 13).into_font(),
+        ))?;
+        x += w;
+    }
+    if !note.is_empty() {
+        area.draw(&Text::new(
+            note.to_string(),
+            (20, y + 20),
+            (FONT, 13).into_font(),
+        ))?;
+    }
+    Ok(())
+}
+
+/// The rows a legend strip of `items` and a note take, in pixels.
+fn strip_height(items: &[(String, Key)], note: &str) -> u32 {
+    let mut lines = 1;
+    let mut x = 20;
+    for (text, _) in items {
+        let w = 34 + 8 * text.len() as i32;
+        if x + w > WIDTH as i32 - 10 {
+            x = 20;
+            lines += 1;
+        }
+        x += w;
+    }
+    18 * (lines + u32::from(!note.is_empty())) + 12
+}
+
+/// The agents' entries of a legend strip.
+fn agent_keys(n: usize) -> Vec<(String, Key)> {
+    (0..=n).map(|i| (label(i), Key::Agent(color(i)))).collect()
+}
+
+// The flown paths in the plane against what the vehicles were to fly (the paper's Fig. 7b
+// and 13b): under feedback = "reference" the position references they were given, under
+// "measured" (no horizontal reference) the ideal double-integrator run.
+plot_fn!(flight_paths, |run: &Run, root: &DrawingArea<DB, Shift>| {
+    let Some(fl) = &run.flight else {
+        return Ok(());
+    };
+    let by_ref = fl.has_xy_reference();
+    let dashed: Vec<Vec<(f64, f64)>> = fl
+        .tracks
+        .iter()
+        .enumerate()
+        .map(|(i, tr)| {
+            (0..tr.t.len())
+                .filter(|&k| tr.phase[k] == Phase::Formation)
+                .filter_map(|k| {
+                    if by_ref {
+                        Some((tr.r[k][0]?, tr.r[k][1]?))
+                    } else {
+                        fl.ideal_at(i, tr.t[k]).map(|q| (q[0], q[1]))
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let (title, dashed_key, note) = if by_ref {
+        (
+            format!("{}: flown x-y paths and their references", run.name),
+            "reference x_i (= the ideal run)",
+            "",
+        )
+    } else if fl.ideal.is_some() {
+        (
+            format!("{}: flown x-y paths and the ideal run", run.name),
+            "ideal double-integrator run",
+            "feedback = measured: no x-y position reference; dashed: graph.toml flown as the \
+             double integrator",
+        )
+    } else {
+        (
+            format!("{}: flown x-y paths", run.name),
+            "",
+            "feedback = measured and no ideal run to compare with (graph.toml missing or not \
+             flyable)",
+        )
+    };
+    let mut items = agent_keys(fl.tracks.len() - 1);
+    items.push(("flown".into(), Key::Flown));
+    if !dashed_key.is_empty() {
+        items.push((dashed_key.into(), Key::Dashed));
+    }
+    items.push(("take-off".into(), Key::Takeoff));
+    items.push(("landing".into(), Key::Landing));
+    let (plot, strip) = root.split_vertically(HEIGHT - strip_height(&items, note));
+    let xs = fl.tracks.iter().flat_map(|tr| tr.p.iter().map(|p| p[0]));
+    let ys = fl.tracks.iter().flat_map(|tr| tr.p.iter().map(|p| p[1]));
+    let xr = range(xs.chain(dashed.iter().flatten().map(|p| p.0)));
+    let yr = range(ys.chain(dashed.iter().flatten().map(|p| p.1)));
+    let mut chart = ChartBuilder::on(&plot)
+        .caption(title, (FONT, 18))
+        .margin(10)
+        .margin_right(20)
+        .x_label_area_size(40)
+        .y_label_area_size(55)
+        .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)?;
+    chart
+        .configure_mesh()
+        .x_desc("px (m)")
+        .y_desc("py (m)")
+        .label_style((FONT, 14))
+        .draw()?;
+    // followers first, the leader last so that its path stays visible on top
+    let order = (1..fl.tracks.len()).chain(std::iter::once(0));
+    for i in order {
+        let (tr, c) = (&fl.tracks[i], color(i));
+        chart.draw_series(LineSeries::new(
+            tr.p.iter().map(|p| (p[0], p[1])),
+            c.mix(0.45).stroke_width(5),
+        ))?;
+        chart.draw_series(DashedLineSeries::new(
+            dashed[i].iter().copied(),
+            6,
+            4,
+            c.stroke_width(2),
+        ))?;
+        if let (Some(first), Some(last)) = (tr.p.first(), tr.p.last()) {
+            chart.draw_series(std::iter::once(TriangleMarker::new(
+                (first[0], first[1]),
+                7,
+                c.filled(),
+            )))?;
+            chart.draw_series(std::iter::once(
+                EmptyElement::at((last[0], last[1]))
+                    + Rectangle::new([(-6, -6), (6, 6)], c.stroke_width(2)),
+            ))?;
+        }
+    }
+    key_strip(&strip, &items, note)
+});
+
+/// A per-vehicle error over the protocol's time, on a linear axis from 0, with `note`
+/// below the plot.
+fn vehicle_errors<DB: DrawingBackend>(
+    run: &Run,
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    y_desc: &str,
+    per: &[Vec<(f64, f64)>],
+    note: &str,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let rows = 1 + u32::from(!note.is_empty());
+    let (plot, strip) = root.split_vertically(HEIGHT - 18 * rows - 6);
+    let t_end = per
+        .iter()
+        .flatten()
+        .map(|p| p.0)
+        .fold(0.0, f64::max)
+        .max(1e-9);
+    let hi = per
+        .iter()
+        .flatten()
+        .map(|p| p.1)
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max)
+        .max(1e-9)
+        * 1.1;
+    let mut chart = ChartBuilder::on(&plot)
+        .caption(title, (FONT, 18))
+        .margin(10)
+        .margin_right(28)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_end, 0.0..hi)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc(y_desc)
+        .label_style((FONT, 14))
+        .draw()?;
+    mark_events(&mut chart, run, (0.0, hi))?;
+    // followers first, the leader last (on top, black)
+    let order = (1..per.len()).chain(std::iter::once(0));
+    for i in order {
+        let c = color(i);
+        chart
+            .draw_series(LineSeries::new(per[i].iter().copied(), c.stroke_width(2)))?
+            .label(label(i))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 13))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    if !note.is_empty() {
+        strip.draw(&Text::new(
+            note.to_string(),
+            (20, 4),
+            (FONT, 13).into_font(),
+        ))?;
+    }
+    Ok(())
+}
+
+/// The title, y-axis label and note of the tracking-error figure: what `|p - p_ref|` is
+/// taken over, and what it then means.
+fn tracking_labels(run: &Run, fl: &Flight) -> (String, String, String) {
+    let names = ["x", "y", "z"];
+    let axes: Vec<&str> = fl.reference_axes().iter().map(|&a| names[a]).collect();
+    let over = axes.join(", ");
+    if fl.has_xy_reference() {
+        return (
+            format!("{}: tracking error |p - p_ref| over {over}", run.name),
+            "|p - p_ref| (m)".into(),
+            "feedback = reference: p_ref is the agent's state, the ideal double-integrator \
+             run, so this is also the deviation from it"
+                .into(),
+        );
+    }
+    let what = if axes == ["z"] {
+        "height error |z - z_ref|".to_string()
+    } else {
+        format!("tracking error |p - p_ref| over {over} only")
+    };
+    (
+        format!("{}: {what}", run.name),
+        format!("|p - p_ref| over {over} (m)"),
+        "feedback = measured: no horizontal position reference (the setpoint is the \
+         acceleration); see deviation_from_ideal"
+            .into(),
+    )
+}
+
+// |p - p_ref| per vehicle over the protocol's time (the paper's Fig. 8 and 14), over the
+// axes that have a position reference: under feedback = "reference" that is also the
+// deviation from the ideal run; under "measured" the height alone.
+plot_fn!(
+    tracking_error,
+    |run: &Run, root: &DrawingArea<DB, Shift>| {
+        let Some(fl) = &run.flight else {
+            return Ok(());
+        };
+        let (title, y_desc, note) = tracking_labels(run, fl);
+        vehicle_errors(run, root, &title, &y_desc, &fl.tracking(), &note)
+    }
+);
+
+/// What the deviation figure's `p_ideal` is.
+const IDEAL_NOTE: &str = "p_ideal: graph.toml flown as the double integrator (the summary's \
+    deviation_from_ideal), at the held height";
+
+// The deviation from the ideal double-integrator run per vehicle, when the vehicles had no
+// horizontal position reference (feedback = "measured"; under "reference" it is the
+// tracking error).
+plot_fn!(
+    deviation_from_ideal,
+    |run: &Run, root: &DrawingArea<DB, Shift>| {
+        let Some(fl) = &run.flight else {
+            return Ok(());
+        };
+        let title = format!("{}: deviation |p - p_ideal| from the ideal run", run.name);
+        let y_desc = "|p - p_ideal| (m)";
+        vehicle_errors(run, root, &title, y_desc, &fl.deviation(), IDEAL_NOTE)
+    }
+);
+
 plot_fn!(gamma_hat, |run: &Run, root: &DrawingArea<DB, Shift>| {
     time_series(
         run,
@@ -882,6 +1407,35 @@ const FIGURES: &[Figure] = &[
         drawn_for: |_| true,
         painter: painter!(graph),
     },
+    // a quadrotor run: the flown paths against their references or the ideal run, Fig.
+    // 7b and 13b
+    Figure {
+        stem: "flight_paths",
+        drawn_for: |run| run.flight.is_some(),
+        painter: painter!(flight_paths),
+    },
+    // |p - p_ref| per vehicle over time, Fig. 8 and 14, over the axes with a position
+    // reference (none under feedback = "measured" in 3-D)
+    Figure {
+        stem: "tracking_error",
+        drawn_for: |run| {
+            run.flight
+                .as_ref()
+                .is_some_and(|f| !f.reference_axes().is_empty())
+        },
+        painter: painter!(tracking_error),
+    },
+    // |p - p_ideal| per vehicle over time, where it is not the tracking error: feedback =
+    // "measured", with the ideal run recomputed
+    Figure {
+        stem: "deviation_from_ideal",
+        drawn_for: |run| {
+            run.flight
+                .as_ref()
+                .is_some_and(|f| !f.has_xy_reference() && f.ideal.is_some())
+        },
+        painter: painter!(deviation_from_ideal),
+    },
 ];
 
 /// Draws every figure of `run_dir` into `run_dir/figures/` and returns the files written.
@@ -1023,6 +1577,7 @@ mod tests {
                 at_rest(vec![0.0, 0.0], vec![0, 1, 1]),
                 at_rest(vec![1.0, 0.0], vec![0, 1, 1]),
             ],
+            flight: None,
         };
         let e = errors_of(&run);
         assert_eq!(e[0][0], (0.0, 1e-12), "in formation under epoch 0");
@@ -1031,6 +1586,68 @@ mod tests {
             "off the new shape by sqrt 2"
         );
         assert!((e[0][2].1 - 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    /// The vehicle figures draw what the summary folds: at every tick recorded, the
+    /// largest tracking error and deviation drawn are the summary's, under both feedback
+    /// modes (the ideal run recomputed from graph.toml is the plant's to the last bit).
+    #[test]
+    fn the_vehicle_figures_draw_the_summarys_errors() {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs/paper-static-flight-cf.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        for feedback in ["reference", "measured"] {
+            let text = text
+                .replace("duration = 60.0", "duration = 4.0")
+                .replace("record_every = 10", "record_every = 1")
+                .replace(
+                    "feedback = \"reference\"",
+                    &format!("feedback = \"{feedback}\""),
+                );
+            let swarm = topology::Swarm::parse(&text, &path).unwrap();
+            let dir =
+                std::env::temp_dir().join(format!("plot-unit-{}-{feedback}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&dir);
+            let summary = crate::run_in_process(&swarm, &dir).unwrap();
+            let per = summary.vehicles.unwrap().per_agent;
+            let fl = load_flight(&dir, swarm.n(), swarm.dt).unwrap().unwrap();
+            let by_ref = feedback == "reference";
+            assert_eq!(fl.has_xy_reference(), by_ref);
+            assert_eq!(
+                fl.ideal.is_some(),
+                !by_ref,
+                "the ideal run only where it is needed"
+            );
+            assert_eq!(
+                fl.reference_axes(),
+                if by_ref { vec![0, 1, 2] } else { vec![2] }
+            );
+            let max = |s: &[(f64, f64)]| s.iter().map(|p| p.1).fold(0.0, f64::max);
+            let tracking = fl.tracking();
+            for (i, v) in per.iter().enumerate() {
+                assert_eq!(tracking[i].len() as u64, swarm.ticks() + 1);
+                assert!(
+                    (max(&tracking[i]) - v.tracking_error_max).abs() < 1e-12,
+                    "{feedback} {i}"
+                );
+            }
+            if by_ref {
+                for (i, v) in per.iter().enumerate() {
+                    assert_eq!(v.tracking_error_max, v.deviation_from_ideal_max, "{i}");
+                }
+            } else {
+                let deviation = fl.deviation();
+                for (i, v) in per.iter().enumerate() {
+                    assert_eq!(deviation[i].len() as u64, swarm.ticks() + 1);
+                    let d = max(&deviation[i]);
+                    assert!(
+                        (d - v.deviation_from_ideal_max).abs() < 1e-12,
+                        "{i}: {d} {v:?}"
+                    );
+                }
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+        }
     }
 
     #[test]

@@ -124,3 +124,39 @@ fn a_trajectory_cut_mid_tick_is_summarised_and_drawn() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A quadrotor run draws its vehicles beside the usual figures: the flown paths and the
+/// tracking error, and under feedback = "measured" the deviation from the ideal run as well
+/// (under "reference" it is the tracking error); a double-integrator run draws none of
+/// them (every_figure_is_written_for_both_protocols_and_3d counts its figures).
+#[test]
+fn a_quadrotor_run_draws_its_vehicles() {
+    let usual = ["trajectories", "errors", "gamma_hat", "inputs", "graph"];
+    for feedback in ["reference", "measured"] {
+        let dir = run("paper-static-flight-cf.toml", feedback, |t| {
+            t.replace("duration = 60.0", "duration = 5.0").replace(
+                "feedback = \"reference\"",
+                &format!("feedback = \"{feedback}\""),
+            )
+        });
+        let mut expect = usual.to_vec();
+        expect.extend(["flight_paths", "tracking_error"]);
+        if feedback == "measured" {
+            expect.push("deviation_from_ideal");
+        }
+        check_figures(&dir, &expect);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let dir = run("paper-static-flight.toml", "di-flight", |t| {
+        t.replace("duration = 60.0", "duration = 5.0")
+    });
+    assert!(!dir.join("vehicles.csv").exists());
+    check_figures(&dir, &usual);
+    for stem in ["flight_paths", "tracking_error", "deviation_from_ideal"] {
+        assert!(
+            !dir.join(format!("figures/{stem}.svg")).exists(),
+            "no {stem} without vehicles"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
