@@ -433,8 +433,17 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             if let Some(c) = cmd {
                 self.ts.take(i, c);
             }
-            if self.side.input(i) == Input::Zero {
-                self.ts.commanded[i] = SVector::zeros();
+            match self.side.input(i) {
+                Input::Zero => self.ts.commanded[i] = SVector::zeros(),
+                // from its state now, at its own bound: to rest, then held there
+                Input::Brake => {
+                    self.ts.commanded[i] = topology::math::dynamics::brake(
+                        &self.plant.x[i],
+                        self.plant.bounds[i],
+                        self.swarm.dt,
+                    )
+                }
+                Input::Commanded | Input::HoldLast => {}
             }
         }
         Ok(())
@@ -461,6 +470,14 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             match (cmd, self.side.input(i)) {
                 (Some(c), _) => self.ts.take(i, c),
                 (None, Input::Zero) => self.ts.commanded[i] = SVector::zeros(),
+                // from its state now, at its own bound: to rest, then held there
+                (None, Input::Brake) => {
+                    self.ts.commanded[i] = topology::math::dynamics::brake(
+                        &self.plant.x[i],
+                        self.plant.bounds[i],
+                        self.swarm.dt,
+                    )
+                }
                 // held: the last command (and the last gamma_hat, alpha it reported)
                 (None, _) => {}
             }

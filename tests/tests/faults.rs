@@ -160,8 +160,9 @@ fn lockstep_flies_on_past_a_killed_follower_and_leader_and_takes_them_back() {
 }
 
 /// The same against the wall clock at 1 kHz, with the default policies: a killed follower
-/// is held at its last command by the plant and dropped by its neighbours, the supervisor
-/// restarts it, and the formation is back below 0.1 within the bound.
+/// is braked to rest by the plant (`dead_follower = "brake"`) and dropped by its
+/// neighbours, the supervisor restarts it, and the formation is back below 0.1 within the
+/// bound.
 #[test]
 fn real_time_flies_on_past_a_killed_follower_and_takes_it_back() {
     const BOUND: f64 = 25.0;
@@ -180,7 +181,7 @@ fn real_time_flies_on_past_a_killed_follower_and_takes_it_back() {
     rejoined_within(&s, BOUND);
     assert!(s["realtime"]["agents"][2]["missed_ticks"].as_u64().unwrap() > 0);
     assert!(log(&out, "agent-4").contains("dropping it from zeta"));
-    assert_eq!(s["fault_policy"]["dead_follower"], "hold_last");
+    assert_eq!(s["fault_policy"]["dead_follower"], "brake");
     drop(procs);
     assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
 }

@@ -2,7 +2,8 @@
 //! `/dev/shm` and its own iceoryx2 records (scripts/netns-hosts.sh, as root), joined by
 //! veth pairs and a Linux bridge, so that the Zenoh bridges are the only path between
 //! hosts. The paper's adaptive case split over three hosts flies the single-host
-//! trajectory byte for byte; a cut link is reported, survived and repaired; a host with a
+//! trajectory byte for byte; a cut link is reported, survived and repaired; a host cut
+//! off for 3 s has its followers braked and the formation recovers; a host with a
 //! certificate of another authority is refused. The namespaces are removed even when a
 //! test fails. The tests of this file run one at a time: a real-time swarm must not share
 //! the two cores with another.
@@ -656,4 +657,145 @@ fn a_dead_bridge_loses_its_host_and_its_members_give_up() {
         let e = std::fs::read_to_string(out.join(format!("air2/agent-{a}.err"))).unwrap();
         assert!(e.contains("nothing from the plant"), "agent {a}: {e}");
     }
+}
+
+/// Sets the link `dev` of namespace `ns` `up` or `down` (`ip -n NS link set DEV STATE`).
+fn set_link(ns: &str, dev: &str, state: &str) {
+    let out = Command::new("ip")
+        .args(["-n", ns, "link", "set", dev, state])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "ip -n {ns} link set {dev} {state}: {}",
+        text(&out.stderr)
+    );
+}
+
+/// The largest formation error `|xbar_i - x_0|` of `graph`'s followers in `dir`'s
+/// trajectory.csv between simulated times `from` and `to`, and when (as `summary.json`
+/// measures it: position off its offset and velocity, every follower).
+fn peak_error(dir: &Path, graph: &Path, from: f64, to: f64) -> (f64, f64) {
+    let swarm = topology::Swarm::load(graph).expect("valid graph");
+    let d = swarm.dim;
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let rows = csv.lines().skip(1).map(|l| {
+        let f: Vec<&str> = l.split(',').collect();
+        let agent: usize = f[1].parse().unwrap();
+        let x: Vec<f64> = f[2..2 + 2 * d].iter().map(|v| v.parse().unwrap()).collect();
+        (f[0].parse::<f64>().unwrap(), agent, x)
+    });
+    let (mut peak, mut when) = (0.0f64, f64::NAN);
+    let mut leader = vec![0.0; 2 * d];
+    for (t, agent, x) in rows {
+        if t < from || t > to {
+            continue;
+        }
+        if agent == 0 {
+            leader = x;
+            continue;
+        }
+        let off = &swarm.followers[agent - 1].offset;
+        let e = (0..2 * d)
+            .map(|k| x[k] - off.get(k).copied().unwrap_or(0.0) - leader[k])
+            .map(|c| c * c)
+            .sum::<f64>()
+            .sqrt();
+        if e > peak {
+            (peak, when) = (e, t);
+        }
+    }
+    (peak, when)
+}
+
+/// air2 (followers 3 and 4) cut off for 3 s in a real-time run once the formation has
+/// settled: the plant holds its followers' last commands as it does any late command until
+/// it gives them up (`command_timeout`, 2 s), then brakes them to rest under the default
+/// `dead_follower = "brake"`; when the cable is back they rejoin and the formation is back
+/// below 0.1. Under `"hold_last"` the same cut took them some 10 m off and the formation
+/// was still 0.14 off at the end. The cut is netns-hosts.sh's own (the bridge's side of
+/// air2's veth down), acted on at the plant's simulated time; the test prints how long
+/// after air2's return (`host_back`) the formation took.
+#[test]
+fn a_host_cut_off_for_3_s_is_braked_and_the_formation_recovers() {
+    const RECOVERY: f64 = 25.0;
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let name = unique_name("mhbrake");
+    let dir = TempDir::new(&name);
+    let graph = three_hosts(&dir, &name, Some(45.0));
+    let out = dir.join("hosts");
+    let plant_log = out.join("ground/plant-sim.log");
+    let mut cut_for = Duration::ZERO;
+    let run = netns_hosts_with(
+        &graph,
+        &out,
+        &["--", "--realtime"],
+        Duration::from_secs(300),
+        |_, pid| {
+            // the formation is below 0.1 from about 12 s; netns-hosts.sh names the
+            // bridge's side of host i's veth v<pid>s<i>, and air2 is the third host
+            await_text(&plant_log, "sim time 15 s", Duration::from_secs(120));
+            let (sw, dev) = (format!("fs{pid}-sw"), format!("v{pid}s2"));
+            let cut = std::time::Instant::now();
+            set_link(&sw, &dev, "down");
+            // the length of the cut, not a wait for anything
+            std::thread::sleep(Duration::from_secs(3));
+            set_link(&sw, &dev, "up");
+            cut_for = cut.elapsed();
+        },
+    );
+    assert!(
+        run.status.success(),
+        "the run with air2 cut off failed:\n{}\n{}",
+        text(&run.stdout),
+        text(&run.stderr)
+    );
+    let ground = out.join("ground");
+    let s = summary(&ground);
+    assert_eq!(s["complete"], true, "{s}");
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["fault_policy"]["dead_follower"], "brake");
+    let faults = s["faults"].as_array().unwrap();
+    let at = |event: &str, who: &dyn Fn(&serde_json::Value) -> bool| {
+        faults
+            .iter()
+            .find(|f| f["event"] == event && who(f))
+            .and_then(|f| f["t"].as_f64())
+    };
+    let air2 = |f: &serde_json::Value| f["host"] == "air2" && f["agent"].is_null();
+    let lost = at("host_lost", &air2).unwrap_or_else(|| panic!("no host_lost of air2: {faults:?}"));
+    let back = at("host_back", &air2).unwrap_or_else(|| panic!("no host_back of air2: {faults:?}"));
+    assert!(15.0 <= lost && lost < back, "{faults:?}");
+    let mut rejoined = Vec::new();
+    for agent in [3, 4] {
+        let me = |f: &serde_json::Value| f["agent"] == agent;
+        let dead = at("dead", &me).unwrap_or_else(|| panic!("agent {agent} not dead: {faults:?}"));
+        let r = at("rejoined", &me)
+            .unwrap_or_else(|| panic!("agent {agent} never rejoined: {faults:?}"));
+        assert!(dead < r, "{faults:?}");
+        rejoined.push(r);
+    }
+    let end = s["duration"].as_f64().unwrap();
+    let (peak, peak_at) = peak_error(&ground, &graph, 15.0, end);
+    let settled = s["settled_0_1_at"].as_f64().unwrap_or_else(|| {
+        panic!(
+            "the formation never came back below 0.1 (final max error {}, peak {peak:.3} at {peak_at} s; air2 lost at {lost} s, back at {back} s)",
+            s["final_max_error"]
+        )
+    });
+    let recovery = (settled - back).max(0.0);
+    eprintln!(
+        "air2 cut for {:.3} s from sim time 15 s: lost at {lost} s, back at {back} s, followers 3 and 4 rejoined at {rejoined:?} s; peak error {peak:.3} at {peak_at} s; max error < 0.1 from {settled} s: {recovery:.3} s after the return (final max error {:.3e})",
+        cut_for.as_secs_f64(),
+        s["final_max_error"].as_f64().unwrap()
+    );
+    assert!(
+        settled > lost,
+        "the cut never took the formation above 0.1 (peak {peak:.3}): it tested nothing"
+    );
+    // the bound of a rejoin in real time (docs/faults.md "Rejoining"); the target is 10 s
+    assert!(
+        recovery <= RECOVERY,
+        "the formation took {recovery:.3} s after air2's return to be back below 0.1, more than {RECOVERY} s"
+    );
 }

@@ -28,7 +28,7 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "faults-policy",
         "13:17",
-        "unknown variant `freeze`, expected `hold_last` or `zero`",
+        "unknown variant `freeze`, expected one of `brake`, `hold_last`, `zero`",
     ),
     (
         "followers-typo",

@@ -90,6 +90,9 @@ pub enum Input {
     HoldLast,
     /// zero
     Zero,
+    /// the input that brings it to rest at its own bound and holds it there
+    /// (`topology::math::dynamics::brake`), from the plant's state of it
+    Brake,
 }
 
 /// The plant's record of who is alive.
@@ -136,6 +139,7 @@ impl Liveness {
             (Health::Alive, _) => Input::Commanded,
             (_, 0) => Input::Zero,
             _ => match self.dead_follower {
+                DeadFollower::Brake => Input::Brake,
                 DeadFollower::HoldLast => Input::HoldLast,
                 DeadFollower::Zero => Input::Zero,
             },
@@ -307,14 +311,56 @@ mod tests {
         let mut l = Liveness::new(&s);
         l.lose(4, 5, false);
         assert_eq!(l.health(4), Health::Silent);
-        assert_eq!(l.input(4), Input::HoldLast);
+        // the default: brake it to rest
+        assert_eq!(l.input(4), Input::Brake);
         assert_eq!(l.input(1), Input::Commanded);
         l.heard(4, 6);
         assert_eq!(events(&l), vec![(4, "silent"), (4, "back")]);
-        s.faults.dead_follower = DeadFollower::Zero;
-        let mut l = Liveness::new(&s);
-        l.lose(4, 5, true);
-        assert_eq!(l.input(4), Input::Zero);
+        assert_eq!(l.input(4), Input::Commanded);
+        for (policy, input) in [
+            (DeadFollower::Zero, Input::Zero),
+            (DeadFollower::HoldLast, Input::HoldLast),
+            (DeadFollower::Brake, Input::Brake),
+        ] {
+            s.faults.dead_follower = policy;
+            let mut l = Liveness::new(&s);
+            l.lose(4, 5, true);
+            assert_eq!(l.input(4), input, "{policy}");
+            // a follower cut off behind a dead one is alive: its commands are applied
+            l.lose(2, 6, true);
+            assert_eq!(l.cut_off(), vec![3]);
+            assert_eq!(l.input(3), Input::Commanded);
+        }
+    }
+
+    #[test]
+    fn the_default_policy_is_brake_for_every_model() {
+        let base = chain().source;
+        let files = [
+            base.clone(),
+            // no velocity state
+            base.replace(
+                "model = \"double-integrator\"",
+                "model = \"single-integrator\"",
+            )
+            .lines()
+            .filter(|l| !l.starts_with("v = "))
+            .collect::<Vec<_>>()
+            .join("\n"),
+            base.replace("model = \"double-integrator\"", "model = \"quadrotor\"")
+                + "\n[vehicle]\naltitude = 1.0\n",
+        ];
+        for text in files {
+            let s = Swarm::parse(&text, std::path::Path::new("chain.toml"))
+                .unwrap_or_else(|e| panic!("{e:?}"));
+            assert_eq!(s.faults.dead_follower, DeadFollower::Brake, "{}", s.model);
+            let mut l = Liveness::new(&s);
+            l.lose(4, 1, true);
+            assert_eq!(l.input(4), Input::Brake, "{}", s.model);
+            // a dead leader is never braked: its followers predict it with zero input
+            l.lose(0, 2, true);
+            assert_eq!(l.input(0), Input::Zero);
+        }
     }
 
     #[test]

@@ -309,6 +309,10 @@ pub struct FollowerSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DeadFollower {
+    /// Decelerate at the follower's own input bound along its velocity until it is at
+    /// rest, then hold it there (`math::dynamics::brake`): what an autopilot's failsafe
+    /// does, hover where it was last told. A single integrator stops at once.
+    Brake,
     /// Keep applying its last command: the zero-order hold the real-time plant applies
     /// to any late command anyway, so one rule covers a slow agent and a dead one.
     HoldLast,
@@ -329,6 +333,7 @@ pub enum SilentNeighbour {
 impl fmt::Display for DeadFollower {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
+            DeadFollower::Brake => "brake",
             DeadFollower::HoldLast => "hold_last",
             DeadFollower::Zero => "zero",
         })
@@ -364,7 +369,7 @@ pub struct FaultPolicy {
 impl Default for FaultPolicy {
     fn default() -> Self {
         Self {
-            dead_follower: DeadFollower::HoldLast,
+            dead_follower: DeadFollower::Brake,
             neighbour_timeout: 0.5,
             silent_neighbour: SilentNeighbour::Drop,
             command_timeout: 2.0,
