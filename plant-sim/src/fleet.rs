@@ -97,6 +97,9 @@ pub struct Fleet {
     start: Vec<Vector3<f64>>,
     /// the phase of the current tick
     pub phase: Phase,
+    /// per vehicle, where its failsafe holds it (`[faults] dead_follower = "brake"` under
+    /// `feedback = "measured"`: the point where its agent was given up)
+    hold: Vec<Option<Vector3<f64>>>,
 }
 
 impl Fleet {
@@ -140,6 +143,7 @@ impl Fleet {
             dim,
             setpoints: vec![hold; n + 1],
             eta_c: vec![Vector4::zeros(); n + 1],
+            hold: vec![None; n + 1],
             states,
             start,
             phase: if spec.takeoff_speed.is_some() {
@@ -188,8 +192,28 @@ impl Fleet {
     ) {
         self.phase = Phase::Formation;
         for i in 0..self.states.len() {
-            let sp = self.setpoint(&x[i], &applied[i]);
+            let sp = match self.hold[i] {
+                Some(p) => Setpoint::full(p, Vector3::zeros(), Vector3::zeros()),
+                None => self.setpoint(&x[i], &applied[i]),
+            };
             self.set(i, sp);
+        }
+    }
+
+    /// Agent `i` is given up (`on`) or back. Under `feedback = "reference"` nothing
+    /// changes here: the plant brakes the agent's reference, and the vehicle tracking it
+    /// comes to hover where it stops. Under `"measured"` the setpoint has no position to
+    /// hold, and a braking acceleration computed from the vehicle's own velocity would
+    /// chatter through its lag; so the vehicle does what an autopilot's failsafe does: it
+    /// holds the position where it was when its agent was given up, and hovers there.
+    pub fn failsafe(&mut self, i: usize, on: bool) {
+        if self.spec.feedback != Feedback::Measured {
+            return;
+        }
+        match (on, self.hold[i]) {
+            (true, None) => self.hold[i] = Some(self.states[i].p),
+            (false, Some(_)) => self.hold[i] = None,
+            _ => {}
         }
     }
 
@@ -392,6 +416,26 @@ mod tests {
         let mut xs = vec![nalgebra::Vector4::zeros(); 2];
         f.measure(&mut xs);
         assert_eq!(xs[1], nalgebra::Vector4::new(1.0, 0.5, 0.0, 0.0));
+    }
+
+    #[test]
+    fn a_given_up_vehicle_under_measured_feedback_holds_where_it_was() {
+        let mut f = Fleet::from_swarm(&swarm("feedback = \"measured\""))
+            .unwrap()
+            .unwrap();
+        let xs = vec![nalgebra::Vector4::zeros(); 2];
+        let us = vec![Vector2::new(3.0, 3.0); 2];
+        f.failsafe(1, true);
+        for _ in 0..3000 {
+            f.command(&xs, &us);
+            f.step(0.002, 0.0).unwrap();
+        }
+        // agent 0 flew its acceleration away; agent 1 hovers where it was given up
+        assert!((f.states[1].p - Vector3::new(1.0, 0.5, 1.0)).norm() < 1e-3);
+        assert!(f.states[0].p.x > 10.0);
+        f.failsafe(1, false);
+        f.command(&xs, &us);
+        assert_eq!(f.setpoints[1].p[0], None);
     }
 
     #[test]

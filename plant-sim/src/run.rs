@@ -319,6 +319,10 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
                 out.display()
             )
         })?;
+        let mut rec = rec;
+        let mut plant = Plant::from_swarm(swarm)?;
+        // the vehicles take off while the members join: the protocol starts at rest
+        rec.take_off(&mut plant)?;
         let mut side = PlantSide::new(link, swarm);
         let started = join(&mut side, n, opts)?;
         let tele = Telemetry::new(telemetry, swarm);
@@ -332,7 +336,7 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             side,
             tele,
             tele_failed: false,
-            plant: Plant::from_swarm(swarm),
+            plant,
             ts: TickState::new(swarm),
             cmds: vec![None; n + 1],
             timing: Timing::new(n),
@@ -371,7 +375,13 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             if k == ticks {
                 break;
             }
-            self.plant.step(&self.ts.applied, self.swarm.dt);
+            if let Err(e) = self
+                .plant
+                .step(&self.ts.applied, self.swarm.dt, self.swarm.time_of(k))
+            {
+                stopped = Some(e.into());
+                break;
+            }
         }
         self.finish(stopped)
     }
@@ -488,8 +498,15 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
     /// Tick `k`'s inputs saturated, the tick recorded and published, its faults told.
     fn record(&mut self, k: u64, tick_start: Instant) -> anyhow::Result<()> {
         self.ts.saturate(&self.plant);
+        if let Some(f) = &mut self.plant.fleet {
+            for i in 0..self.cmds.len() {
+                f.failsafe(i, self.side.input(i) == Input::Brake);
+            }
+        }
+        self.plant.command(&self.ts.applied);
         self.rec
             .tick(k, &self.plant.x, &self.ts, self.live.epoch())?;
+        self.rec.vehicles(k, self.plant.fleet.as_ref())?;
         let view = tick_view(k, &self.plant, &self.ts, &self.live, &self.side, &self.rec);
         observer_trouble(self.tele.tick(&view), &mut self.tele_failed);
         self.flown = Some(k);
@@ -551,6 +568,8 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
         let telemetry_report = self.tele.report;
         if stopped.is_none() {
             self.side.stop(ticks + 1, self.live.infos())?;
+            // the agents are done; the vehicles come down
+            self.rec.land(&mut self.plant)?;
         }
         let swarm = self.swarm;
         let parent_wait_ms = swarm.realtime.parent_wait_seconds(swarm.dt) * 1e3;
@@ -590,7 +609,12 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             last_tick: stopped.as_ref().map(|_| flown.unwrap_or(0)),
         };
         // whatever stopped the run, what was flown is written, marked incomplete
-        let summary = self.rec.finish(&self.live.current, self.opts.mode, facts)?;
+        let summary = self.rec.finish(
+            &self.live.current,
+            self.opts.mode,
+            facts,
+            self.plant.fleet.as_ref(),
+        )?;
         match stopped {
             Some(e) => Err(e.context(format!(
                 "stopped after tick {} of {ticks}; the run directory has what was flown, marked \"complete\": false",
@@ -649,6 +673,7 @@ fn tick_view<'a, const D: usize, const N: usize, L: PlantLink>(
             epochs: &live.epochs,
             refused: &live.rejected,
         },
+        fleet: plant.fleet.as_ref(),
     }
 }
 

@@ -799,3 +799,58 @@ fn a_host_cut_off_for_3_s_is_braked_and_the_formation_recovers() {
         "the formation took {recovery:.3} s after air2's return to be back below 0.1, more than {RECOVERY} s"
     );
 }
+
+/// The paper's adaptive case with its agents' vehicles Crazyflies at 1 m (`model =
+/// "quadrotor"`, `[vehicle]` with the defaults), as text: `file` is the one-host or the
+/// three-host graph.
+fn as_quadrotors(file: &str) -> String {
+    shipped(file)
+        .replace("model = \"double-integrator\"", "model = \"quadrotor\"")
+        .replace("[leader]", "[vehicle]\naltitude = 1.0\n\n[leader]")
+}
+
+#[test]
+fn three_hosts_fly_quadrotors_as_one_host_does() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let name = unique_name("mhq3");
+    let dir = TempDir::new(&name);
+    let graph = write_graph(
+        &dir,
+        &as_quadrotors("paper-adaptive-3hosts.toml"),
+        &name,
+        Some(6.0),
+    );
+    let out = dir.join("hosts");
+    let run = netns_hosts(&graph, &out, &[], Duration::from_secs(300));
+    assert!(
+        run.status.success(),
+        "the three-host quadrotor run failed:\n{}\n{}",
+        text(&run.stdout),
+        text(&run.stderr)
+    );
+    let single_name = unique_name("mhq1");
+    let single = write_graph(
+        &dir,
+        &as_quadrotors("paper-adaptive.toml"),
+        &single_name,
+        Some(6.0),
+    );
+    let single_out = dir.join("single");
+    let mut procs = Procs::new(&single);
+    spawn_swarm(&mut procs, &single, &single_out);
+    for (label, s) in procs.wait_all(Duration::from_secs(300)) {
+        assert!(s.success(), "{label} of the single-host run: {s}");
+    }
+    for file in ["trajectory.csv", "vehicles.csv"] {
+        let a = std::fs::read(single_out.join(file)).unwrap();
+        let b = std::fs::read(out.join("ground").join(file)).unwrap();
+        assert!(a.len() > 10_000, "{file}: {} bytes", a.len());
+        assert!(
+            a == b,
+            "the three-host {file} differs from the single-host one"
+        );
+    }
+    let (s1, s3) = (summary(&single_out), summary(&out.join("ground")));
+    assert_eq!(s1["vehicles"], s3["vehicles"]);
+    assert!(s3["vehicles"]["per_agent"].as_array().unwrap().len() == 5);
+}

@@ -73,6 +73,33 @@ const CASES: &[(&str, &str, &str)] = &[
         "add an edge into 4, such as \"1 -- 4\"",
     ),
     ("wrong-input-kind", "26:18", "unknown variant `square`"),
+    ("vehicle-altitude-dim3", "18:12", "is for dim = 2 only"),
+    (
+        "vehicle-altitude-missing",
+        "21:1",
+        "add altitude = 1.0 (m) to [vehicle]",
+    ),
+    (
+        "vehicle-cannot-hover",
+        "26:8",
+        "the rotors cannot carry the vehicle's weight",
+    ),
+    (
+        "vehicle-mass-negative",
+        "26:8",
+        "vehicle.mass = -0.03 must be a finite number greater than 0",
+    ),
+    (
+        "vehicle-takeoff-moving",
+        "64:5",
+        "set v to zeros or remove it",
+    ),
+    ("vehicle-unknown-param", "26:1", "unknown field `mas`"),
+    (
+        "vehicle-wrong-model",
+        "21:1",
+        "remove the table or set model = \"quadrotor\"",
+    ),
 ];
 
 #[test]
@@ -187,4 +214,46 @@ fn a_missing_file_is_a_clear_error() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr)
         .contains("no/such/file.toml: cannot read the graph file"));
+}
+
+#[test]
+fn a_quadrotor_file_prints_what_its_vehicles_can_deliver() {
+    let file =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs/paper-adaptive-flight-cf.toml");
+    let out = Command::new(env!("CARGO_BIN_EXE_topology"))
+        .arg("check")
+        .arg(&file)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    // rotorpy's Crazyflie: sqrt(m g / (4 k_eta)), 4 k_eta eta_max^2 / (m g), g sqrt(TW^2 - 1)
+    for fragment in [
+        "hover rotor speed 1788.6 rad/s of at most 2500",
+        "thrust-to-weight 1.95",
+        "largest level acceleration 16.47 m/s^2",
+        "feedback reference",
+        "held at 1 m",
+    ] {
+        assert!(stdout.contains(fragment), "{fragment:?} not in:\n{stdout}");
+    }
+}
+
+#[test]
+fn a_bound_the_vehicle_cannot_fly_is_a_warning_that_names_what_it_can() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs/paper-adaptive-flight-cf.toml"),
+    )
+    .unwrap()
+    .replace(
+        "[followers]\ninput_bound = 3.0",
+        "[followers]\ninput_bound = 20.0",
+    );
+    let swarm = topology::Swarm::parse(&text, Path::new("heavy.toml")).unwrap();
+    let w: Vec<&str> = swarm.warnings.iter().map(|d| d.message.as_str()).collect();
+    assert!(
+        w.iter()
+            .any(|m| m.contains("followers.input_bound (Delta) = 20") && m.contains("16.47 m/s^2")),
+        "{w:?}"
+    );
 }
