@@ -25,6 +25,16 @@ fn bench_reports_every_key_positive() {
                 "1,4",
                 "--swarm-seconds",
                 "0.05",
+                "--vehicle-steps",
+                "2000",
+                "--vehicle-seconds",
+                "0.05",
+                "--vehicle-rounds",
+                "1",
+                "--flight-seconds",
+                "0.05",
+                "--flight-rounds",
+                "1",
             ])
             .arg("--out")
             .arg(&out)
@@ -32,7 +42,7 @@ fn bench_reports_every_key_positive() {
             .arg(&md)
             .stdout(Stdio::null()),
     );
-    assert!(procs.wait("bench", Duration::from_secs(240)).success());
+    assert!(procs.wait("bench", Duration::from_secs(300)).success());
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     let positive = |x: &serde_json::Value, what: &str| {
@@ -51,6 +61,67 @@ fn bench_reports_every_key_positive() {
             positive(&v["one_hop"][t][k], &format!("one_hop.{t}.{k}"));
         }
     }
+    for c in ["pubsub", "pubsub_newest", "blackboard", "seqlock", "clock"] {
+        let row = &v["neighbour_read"][c];
+        positive(&row["readers"], &format!("neighbour_read.{c}.readers"));
+        assert!(
+            row["what"].is_string(),
+            "neighbour_read.{c}.what = {}",
+            row["what"]
+        );
+        for part in ["read", "first_read", "empty_poll", "write"] {
+            for k in ["p50_ns", "p90_ns", "p99_ns", "p999_ns", "max_ns", "samples"] {
+                positive(&row[part][k], &format!("neighbour_read.{c}.{part}.{k}"));
+            }
+        }
+    }
+    for row in ["vehicle_step_us", "zoh_step_us"] {
+        for k in ["p50", "p99", "mean", "mean_all", "steps"] {
+            positive(&v[row][k], &format!("{row}.{k}"));
+        }
+    }
+    positive(
+        &v["vehicle_step_us"]["trace_pairs"],
+        "vehicle_step_us.trace_pairs",
+    );
+    positive(&v["clock_ns"]["p50"], "clock_ns.p50");
+    for k in ["n", "vehicles", "ticks", "p50", "p99", "mean", "mean_all"] {
+        positive(&v["fleet_step_us"][k], &format!("fleet_step_us.{k}"));
+    }
+    assert_eq!(v["fleet_step_us"]["n"], 128);
+    for (row, keys) in [
+        (
+            "in_process_128",
+            &[
+                "quadrotor_ticks_per_s",
+                "double_integrator_ticks_per_s",
+                "quadrotor_x_real_time",
+                "double_integrator_x_real_time",
+                "quadrotor_stepper_ticks_per_s",
+                "double_integrator_stepper_ticks_per_s",
+                "ticks",
+                "dt",
+            ][..],
+        ),
+        (
+            "flight_lockstep",
+            &[
+                "quadrotor_ticks_per_s",
+                "double_integrator_ticks_per_s",
+                "quadrotor_x_real_time",
+                "double_integrator_x_real_time",
+                "ticks",
+                "rounds",
+                "dt",
+            ][..],
+        ),
+    ] {
+        for k in keys {
+            positive(&v[row][k], &format!("{row}.{k}"));
+        }
+    }
+    // under feedback = "reference" the agents fly the double integrator's law exactly
+    assert_eq!(v["flight_lockstep"]["trajectory_identical"], true);
     let fan = v["fanout"].as_array().unwrap();
     assert_eq!(
         fan.iter()
@@ -100,6 +171,13 @@ fn bench_reports_every_key_positive() {
         "iceoryx2_spin",
         "iceoryx2_floor",
         "## Targets",
+        "## Neighbour read",
+        "neighbour_read.blackboard",
+        "## The plant's cost of a quadrotor",
+        "vehicle_step_us",
+        "fleet_step_us",
+        "128 Crazyflies in process",
+        "Crazyflies / double integrators",
     ] {
         assert!(text.contains(section), "BENCHMARKS.md lacks {section}");
     }

@@ -11,8 +11,10 @@
 //! among its flavors), [`socket`] (UDS and UDP), [`neighbour`] (the read of a neighbour
 //! channel, one writer and 14 readers, over each channel that could carry it),
 //! [`fanout`], [`swarm`] (lockstep against in-process, over several random graphs per
-//! size), [`realtime`] (the same graphs against the wall clock), [`control_period`];
-//! [`report`] writes BENCHMARKS.md from their results, [`harness`] is what they share.
+//! size), [`realtime`] (the same graphs against the wall clock), [`vehicle`] (what a
+//! quadrotor costs the plant per tick, and the paper's flight on Crazyflies in lockstep,
+//! next to double integrators), [`control_period`]; [`report`] writes BENCHMARKS.md from
+//! their results, [`harness`] is what they share. `--only` runs a selection of them.
 
 mod control_period;
 mod fanout;
@@ -24,6 +26,7 @@ mod report;
 mod shm;
 mod socket;
 mod swarm;
+mod vehicle;
 
 use std::path::PathBuf;
 
@@ -33,10 +36,10 @@ use serde_json::{json, Value};
 
 use control_period::control_period;
 use fanout::{fanout, fanout_sub};
-use harness::{machine, pin_to, summary_of, unpin, Measure};
+use harness::{f, machine, pin_to, summary_of, unpin, Measure};
 use iox_hop::{iox_echo, iox_pingpong, Flavor};
 use neighbour::{neighbour_read, neighbour_writer, Channel};
-use report::{markdown, write_markdown};
+use report::{markdown, vehicle_markdown, write_markdown, write_vehicle_markdown};
 use shm::{shm_echo, shm_pingpong};
 use socket::{socket_echo, socket_pingpong};
 use swarm::run_swarm;
@@ -73,7 +76,34 @@ struct Cli {
     /// measure nothing: write the markdown report from the results of an earlier run
     #[arg(long)]
     from: Option<PathBuf>,
+    /// run only these parts, comma separated: hop, neighbour, fanout, swarm, vehicle,
+    /// flight (default all). BENCHMARKS.md's main block is regenerated only when hop,
+    /// neighbour, fanout and swarm all ran; the vehicle block when vehicle or flight did
+    #[arg(long, value_delimiter = ',', value_parser = clap::builder::PossibleValuesParser::new(PARTS))]
+    only: Option<Vec<String>>,
+    /// vehicle_step_us: timed steps of each model (after a tenth as warm-up)
+    #[arg(long)]
+    vehicle_steps: Option<usize>,
+    /// fleet_step_us and in_process_128: simulated seconds of the 128-follower swarm
+    #[arg(long)]
+    vehicle_seconds: Option<f64>,
+    /// in_process_128: runs of each model, alternating
+    #[arg(long)]
+    vehicle_rounds: Option<usize>,
+    /// flight_lockstep and vehicle_step_us: the quadrotor flight (default
+    /// graphs/paper-adaptive-flight-cf.toml)
+    #[arg(long)]
+    flight_graph: Option<PathBuf>,
+    /// flight_lockstep: simulated seconds of each run (default the file's duration)
+    #[arg(long)]
+    flight_seconds: Option<f64>,
+    /// flight_lockstep: runs of each model, alternating
+    #[arg(long)]
+    flight_rounds: Option<usize>,
 }
+
+/// The parts `--only` selects from, in the order they run.
+const PARTS: [&str; 6] = ["hop", "neighbour", "fanout", "swarm", "vehicle", "flight"];
 
 #[derive(Subcommand)]
 enum Role {
@@ -152,9 +182,14 @@ fn main() -> Result<()> {
         let results: Value = serde_json::from_str(&std::fs::read_to_string(from)?)?;
         let command =
             std::env::var("BENCH_COMMAND").unwrap_or_else(|_| "scripts/bench-latency.sh".into());
-        write_markdown(md, &markdown(&results, &command))?;
+        write_report(md, &results, &command)?;
         return Ok(());
     }
+    let runs = |part: &str| {
+        cli.only
+            .as_ref()
+            .is_none_or(|o| o.iter().any(|p| p == part))
+    };
     let samples = cli
         .samples
         .unwrap_or(if cli.quick { 20_000 } else { 100_000 });
@@ -173,7 +208,17 @@ fn main() -> Result<()> {
     if cli.graphs == 0 {
         bail!("--graphs 0: every swarm size needs a graph");
     }
-    let mut results = json!({ "machine": machine(), "date": std::env::var("BENCH_DATE").unwrap_or_else(|_| "unknown".into()), "one_hop": {}, "neighbour_read": {}, "fanout": [], "swarm": [] });
+    let mut results = json!({ "machine": machine(), "date": std::env::var("BENCH_DATE").unwrap_or_else(|_| "unknown".into()) });
+    for (part, key, empty) in [
+        ("hop", "one_hop", json!({})),
+        ("neighbour", "neighbour_read", json!({})),
+        ("fanout", "fanout", json!([])),
+        ("swarm", "swarm", json!([])),
+    ] {
+        if runs(part) {
+            results[key] = empty;
+        }
+    }
     let hop = |f: Flavor| -> (&'static str, Measure) {
         (f.name(), Box::new(move || iox_pingpong(f, warmup, samples)))
     };
@@ -187,14 +232,14 @@ fn main() -> Result<()> {
         ("udp", Box::new(|| socket_pingpong(true, warmup, samples))),
     ];
     pin_to(0);
-    for (name, f) in transports.iter() {
+    for (name, f) in transports.iter().filter(|_| runs("hop")) {
         eprint!("one hop {name} ... ");
         let h = f().with_context(|| format!("one hop over {name}"))?;
         eprintln!("p50 {} ns", h.value_at_quantile(0.5));
         results["one_hop"][*name] = summary_of(&h);
     }
     // readers on CPU 0 (this process), the writer on CPU 1, as the ping and the echo
-    for c in Channel::ALL {
+    for c in Channel::ALL.into_iter().filter(|_| runs("neighbour")) {
         eprint!("neighbour_read.{} ... ", c.name());
         let fig = neighbour_read(c, warmup, samples)
             .with_context(|| format!("neighbour_read.{}", c.name()))?;
@@ -206,7 +251,7 @@ fn main() -> Result<()> {
         results["neighbour_read"][c.name()] = row;
     }
     unpin();
-    for k in [1, 4, 16, 64] {
+    for k in [1, 4, 16, 64].into_iter().filter(|_| runs("fanout")) {
         eprint!("fan-out K = {k} ... ");
         let h = fanout(k, fan_samples).with_context(|| format!("fan-out to {k}"))?;
         eprintln!("p50 {} ns", h.value_at_quantile(0.5));
@@ -216,9 +261,56 @@ fn main() -> Result<()> {
     }
     let dir = std::env::temp_dir().join(format!("formation-bench-swarm-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    for &n in &sizes {
+    for &n in sizes.iter().filter(|_| runs("swarm")) {
         let row = run_swarm(n, seconds, cli.graphs, &dir)?;
         results["swarm"].as_array_mut().expect("array").push(row);
+    }
+    let flight = cli
+        .flight_graph
+        .clone()
+        .unwrap_or_else(vehicle::default_flight);
+    if runs("vehicle") {
+        let steps = cli
+            .vehicle_steps
+            .unwrap_or(if cli.quick { 20_000 } else { 200_000 });
+        let vs = cli
+            .vehicle_seconds
+            .unwrap_or(if cli.quick { 1.0 } else { 5.0 });
+        let rounds = cli.vehicle_rounds.unwrap_or(if cli.quick { 1 } else { 3 });
+        // one thread: on CPU 0, as the ping of the hops (the lockstep flights below run
+        // unpinned, their processes placed by the plant)
+        pin_to(0);
+        eprint!("vehicle_step_us ... ");
+        let v = vehicle::vehicle_step(&flight, steps).context("vehicle_step_us")?;
+        eprintln!(
+            "p50 {} us, mean {:.3} us; zoh_step mean {:.4} us",
+            v["vehicle_step_us"]["p50"],
+            f(&v["vehicle_step_us"]["mean"]),
+            f(&v["zoh_step_us"]["mean"])
+        );
+        if let (Value::Object(r), Value::Object(v)) = (&mut results, v) {
+            r.extend(v);
+        }
+        eprint!("fleet_step_us (N = {}) ... ", vehicle::FLEET_N);
+        let fl = vehicle::fleet_step(vs).context("fleet_step_us")?;
+        eprintln!("mean {:.3} us per vehicle", f(&fl["mean"]));
+        results["fleet_step_us"] = fl;
+        eprint!("in_process_128 ... ");
+        let ip = vehicle::in_process_128(vs, rounds, &dir).context("in_process_128")?;
+        eprintln!(
+            "quadrotors {:.2}x real time, double integrators {:.2}x",
+            f(&ip["quadrotor_x_real_time"]),
+            f(&ip["double_integrator_x_real_time"])
+        );
+        results["in_process_128"] = ip;
+        unpin();
+    }
+    if runs("flight") {
+        let rounds = cli.flight_rounds.unwrap_or(if cli.quick { 2 } else { 3 });
+        let secs = cli.flight_seconds.or(cli.quick.then_some(20.0));
+        let fl =
+            vehicle::flight_lockstep(&flight, secs, rounds, &dir).context("flight_lockstep")?;
+        results["flight_lockstep"] = fl;
     }
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::write(&cli.out, serde_json::to_string_pretty(&results)? + "\n")?;
@@ -226,8 +318,25 @@ fn main() -> Result<()> {
     if let Some(md) = &cli.markdown {
         let command =
             std::env::var("BENCH_COMMAND").unwrap_or_else(|_| "scripts/bench-latency.sh".into());
-        write_markdown(md, &markdown(&results, &command))?;
+        write_report(md, &results, &command)?;
         eprintln!("wrote {}", md.display());
+    }
+    Ok(())
+}
+
+/// Writes into `md` the blocks of BENCHMARKS.md that `results` has every figure of: the
+/// main block when the hops, neighbour reads, fan-out and swarm rows are all there (a run
+/// of a selection leaves the published one alone), the vehicles' block when its rows are.
+fn write_report(md: &std::path::Path, results: &Value, command: &str) -> Result<()> {
+    let has = |k: &str| !results[k].is_null();
+    if ["one_hop", "neighbour_read", "fanout", "swarm"]
+        .iter()
+        .all(|k| has(k))
+    {
+        write_markdown(md, &markdown(results, command))?;
+    }
+    if has("vehicle_step_us") || has("flight_lockstep") {
+        write_vehicle_markdown(md, &vehicle_markdown(results, command))?;
     }
     Ok(())
 }
