@@ -8,11 +8,14 @@
 //! is unit-tested; this file only wires both to a Zenoh session and carries the
 //! decisions out.
 
+mod ages;
+
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::{Duration, Instant, SystemTime};
 
+use ages::Ages;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use link_iceoryx2::latch::{VIEW_ALIVE, VIEW_GONE, VIEW_UNKNOWN};
@@ -189,26 +192,13 @@ fn age_us(sample: &zenoh::sample::Sample) -> Option<u64> {
         .map(|d| d.as_micros() as u64)
 }
 
-/// Percentiles of a histogram, ms.
-fn percentiles(h: &hdrhistogram::Histogram<u64>) -> serde_json::Value {
-    if h.is_empty() {
-        return serde_json::Value::Null;
-    }
-    let ms = |us: u64| us as f64 / 1000.0;
-    serde_json::json!({
-        "p50": ms(h.value_at_quantile(0.5)),
-        "p99": ms(h.value_at_quantile(0.99)),
-        "max": ms(h.max()),
-    })
-}
-
 /// What the bridge counts.
 struct Figures {
     sent: HashMap<String, u64>,
     received: HashMap<String, u64>,
     refused: HashMap<String, u64>,
     /// by source host: age of its data on arrival here, µs
-    age: Vec<hdrhistogram::Histogram<u64>>,
+    age: Vec<Ages>,
 }
 
 /// The latch's value for a view (`link_iceoryx2::latch`).
@@ -368,9 +358,7 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         sent: HashMap::new(),
         received: HashMap::new(),
         refused: HashMap::new(),
-        age: (0..hosts.hosts.len())
-            .map(|_| hdrhistogram::Histogram::new(3).expect("3 significant figures"))
-            .collect(),
+        age: (0..hosts.hosts.len()).map(|_| Ages::new()).collect(),
     };
     let export_names: Vec<String> = relay.exports().map(Route::service).collect();
     let mut over = RunOver::new(plant_here);
@@ -430,7 +418,7 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
                         Ok(_) => {
                             *figures.received.entry(service).or_default() += 1;
                             if let Some(a) = age {
-                                let _ = figures.age[from].record(a.max(1));
+                                figures.age[from].record(a);
                             }
                         }
                         Err(why) => {
@@ -486,17 +474,9 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
                 .put(remote::status_to_bytes(&local.members, local.plant))
                 .wait();
             next_status = now + STATUS_EVERY;
-            for (x, hist) in figures.age.iter().enumerate() {
-                if x != h && !hist.is_empty() {
-                    let us = |v: u64| v.min(u64::from(u32::MAX)) as u32;
-                    relay.set_host_age(
-                        x,
-                        [
-                            us(hist.value_at_quantile(0.5)),
-                            us(hist.value_at_quantile(0.99)),
-                            us(hist.max()),
-                        ],
-                    );
+            for (x, ages) in figures.age.iter().enumerate() {
+                if x != h && !ages.is_empty() {
+                    relay.set_host_age(x, ages.latch());
                 }
             }
             // this host's processes' last messages were drained above
@@ -515,7 +495,7 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
             serde_json::json!({
                 "name": o.name,
                 "members": hosts.members_of(x),
-                "remote_age_ms": percentiles(&figures.age[x]),
+                "remote_age_ms": figures.age[x].percentiles_ms(),
                 "lost": others.host(x).lost,
                 "refused_hello": others.host(x).refused_hello,
             })
@@ -529,6 +509,15 @@ fn run(cli: &Cli, swarm: &Swarm, hosts: &Deployment, h: usize) -> Result<()> {
         "early": others.early(),
         "from": hosts_json,
     });
+    for (x, ages) in figures.age.iter().enumerate() {
+        if ages.clamped() > 0 {
+            tracing::warn!(
+                "{} age(s) of host {}'s data were past the histogram's range and count as its largest value",
+                ages.clamped(),
+                hosts.hosts[x].name
+            );
+        }
+    }
     tracing::info!("bridge figures: {report}");
     if let Some(path) = &cli.report {
         std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")
