@@ -28,7 +28,11 @@ fn refused(log: &str, reason: &str) -> u64 {
 fn a_forger_cannot_publish_and_its_garbage_moves_no_vehicle() {
     let name = unique_name("hostile");
     let dir = TempDir::new(&name);
-    let graph = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(8.0));
+    // follower 2 is never started: the plant gives it up, and under `"zero"` it applies
+    // no input of its own to it (the default `"brake"` would), so that any input on
+    // follower 2 could only be a forged one
+    let text = shipped("paper-adaptive.toml") + "\n[faults]\ndead_follower = \"zero\"\n";
+    let graph = write_graph(&dir, &text, &name, Some(8.0));
     let out = dir.join("run");
     std::fs::create_dir_all(&out).unwrap();
     let log = |n: &str| out.join(format!("{n}.log"));
