@@ -166,28 +166,11 @@ impl VehicleRecord {
         p_ref: [f64::NAN; 3],
     };
 
-    /// The rotation matrix body to world of `q`, normalised first (as the vehicle model
-    /// takes it, `vehicle::quadrotor::rotation`), row-major.
+    /// The rotation matrix body to world of `q`, normalised first, as the vehicle model
+    /// takes it (`vehicle::quadrotor::rotation`), row-major.
     pub fn rotation(&self) -> [[f64; 3]; 3] {
-        let n = self.q.iter().map(|c| c * c).sum::<f64>().sqrt();
-        let [w, x, y, z] = self.q.map(|c| c / n);
-        [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - z * w),
-                2.0 * (x * z + y * w),
-            ],
-            [
-                2.0 * (x * y + z * w),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - x * w),
-            ],
-            [
-                2.0 * (x * z - y * w),
-                2.0 * (y * z + x * w),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
-        ]
+        let r = vehicle::quadrotor::rotation(&self.q.into());
+        std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)]))
     }
 
     /// The velocity in the body frame, `R^T v` (what ROS `nav_msgs/Odometry` puts in its
