@@ -128,6 +128,7 @@ fn fly_custom(swarm: &Swarm, kp: f64, kv: f64, out: &Path) -> Result<plant_sim::
         placement: None,
         pace: None,
         observers: 0,
+        remote: None,
     };
     let summary = plant_sim::run::run_plant(swarm, hub.plant(), out, &opts);
     for (id, t) in members.into_iter().enumerate() {

@@ -10,11 +10,87 @@
 //! [`Fleet::measure`]). Take-off and landing ([`Fleet::take_off`], [`Fleet::land`]) are
 //! flown by the plant alone, before the protocol's first tick and after its last.
 //!
-//! Pure code: no process, no I/O.
+//! The vehicles may also be flown elsewhere, by a [`Remote`] (real vehicles over MAVLink:
+//! the `link-mavlink` crate): the fleet computes their setpoints exactly as for its own
+//! and the remote side sends them and reports back what the vehicles do.
+//!
+//! Pure code: no process, no I/O (a [`Remote`] does its own).
+
+use std::sync::{Arc, Mutex};
 
 use nalgebra::{SVector, Vector3, Vector4};
 use topology::{Feedback, Swarm, VehicleSpec};
 use vehicle::{Quadrotor, Se3Control, Setpoint, State, VehicleError};
+
+use crate::summary::VehicleEvent;
+
+/// What a [`Remote`] fails with: its own error, whose message names the vehicle and the
+/// step (the run stops with it).
+pub type RemoteError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Vehicles flown outside this process in place of the simulated ones, index = agent id.
+/// The fleet keeps their states (the newest telemetry, world frame) and setpoints as it
+/// does its own, so that the record, the telemetry and the summary are the same for both.
+/// A remote paces its take-off and landing on the wall clock (they are its flight
+/// sequence); during the formation the plant keeps the clock.
+pub trait Remote: Send {
+    /// Take-off tick `k` (from 0; the call returns at most once per `dt` of the wall
+    /// clock): drives each vehicle's flight sequence towards `start[i]`, writes the newest
+    /// telemetry into `states` and what each vehicle is sent into `setpoints`. `Ok(true)`
+    /// once every vehicle is at its start; an error stops the whole start.
+    fn take_off(
+        &mut self,
+        k: u64,
+        start: &[Vector3<f64>],
+        states: &mut [State],
+        setpoints: &mut [Setpoint],
+    ) -> Result<bool, RemoteError>;
+    /// A formation tick at protocol time `t`: each vehicle is to fly `setpoints[i]`, or,
+    /// where `hold[i]`, to hold the position of its setpoint (its agent was given up);
+    /// the newest telemetry goes into `states`. Must not wait: the plant keeps real time.
+    fn fly(
+        &mut self,
+        t: f64,
+        setpoints: &[Setpoint],
+        hold: &[bool],
+        states: &mut [State],
+    ) -> Result<(), RemoteError>;
+    /// Landing tick `k` (from 0, paced as in [`take_off`](Self::take_off)): every vehicle
+    /// lands where it is and disarms; `Ok(true)` once all are down and disarmed.
+    fn land(
+        &mut self,
+        k: u64,
+        states: &mut [State],
+        setpoints: &mut [Setpoint],
+    ) -> Result<bool, RemoteError>;
+    /// Each vehicle's flight events so far (index = agent id), for `summary.json`.
+    fn events(&self) -> Vec<Vec<VehicleEvent>>;
+}
+
+/// A fleet's [`Remote`], shared by the clones of the fleet that the record keeps of the
+/// take-off and landing ticks.
+#[derive(Clone)]
+pub struct RemoteHandle(pub Arc<Mutex<dyn Remote>>);
+
+impl std::fmt::Debug for RemoteHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("RemoteHandle")
+    }
+}
+
+impl RemoteHandle {
+    /// Shares `remote`.
+    pub fn new(remote: impl Remote + 'static) -> Self {
+        Self(Arc::new(Mutex::new(remote)))
+    }
+
+    fn with<T>(&self, f: impl FnOnce(&mut dyn Remote) -> T) -> T {
+        // a remote that panicked mid-call poisons nothing a later call relies on: its
+        // state is its own flight sequence, which its own code keeps consistent
+        let mut g = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        f(&mut *g)
+    }
+}
 
 /// The flight's phase, as `vehicles.csv` writes it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -67,6 +143,9 @@ pub enum FleetError {
         /// its speed
         speed: f64,
     },
+    /// the vehicles flown by a [`Remote`] failed (the message names the vehicle and step)
+    #[error("{0}")]
+    Remote(RemoteError),
     /// a vehicle's state stopped being finite
     #[error("vehicle {agent} diverged at t = {t:.3} s (a non-finite state): the parameters or the setpoint ask for more than the model can integrate at this dt; try [vehicle] substeps")]
     Diverged {
@@ -100,6 +179,8 @@ pub struct Fleet {
     /// per vehicle, where its failsafe holds it (`[faults] dead_follower = "brake"` under
     /// `feedback = "measured"`: the point where its agent was given up)
     hold: Vec<Option<Vector3<f64>>>,
+    /// the vehicles are flown elsewhere (see [`Remote`]); `None`: simulated here
+    remote: Option<RemoteHandle>,
 }
 
 impl Fleet {
@@ -144,6 +225,7 @@ impl Fleet {
             setpoints: vec![hold; n + 1],
             eta_c: vec![Vector4::zeros(); n + 1],
             hold: vec![None; n + 1],
+            remote: None,
             states,
             start,
             phase: if spec.takeoff_speed.is_some() {
@@ -152,6 +234,25 @@ impl Fleet {
                 Phase::Formation
             },
         }))
+    }
+
+    /// Flies these vehicles by `remote` instead of simulating them (before the take-off).
+    pub fn set_remote(&mut self, remote: RemoteHandle) {
+        self.remote = Some(remote);
+    }
+
+    /// The remote flying the vehicles, if they are flown elsewhere.
+    pub fn remote(&self) -> Option<&RemoteHandle> {
+        self.remote.as_ref()
+    }
+
+    /// Each vehicle's flight events (index = agent id): a remote's sequence, none for
+    /// simulated vehicles.
+    pub fn events(&self) -> Vec<Vec<VehicleEvent>> {
+        match &self.remote {
+            Some(r) => r.with(|r| r.events()),
+            None => vec![Vec::new(); self.states.len()],
+        }
     }
 
     /// The vehicle model, for its parameters and its ground.
@@ -206,8 +307,10 @@ impl Fleet {
     /// hold, and a braking acceleration computed from the vehicle's own velocity would
     /// chatter through its lag; so the vehicle does what an autopilot's failsafe does: it
     /// holds the position where it was when its agent was given up, and hovers there.
+    /// A remote vehicle holds in either mode: a real vehicle is not left tracking a
+    /// reference it cannot see the end of.
     pub fn failsafe(&mut self, i: usize, on: bool) {
-        if self.spec.feedback != Feedback::Measured {
+        if self.spec.feedback != Feedback::Measured && self.remote.is_none() {
             return;
         }
         match (on, self.hold[i]) {
@@ -220,12 +323,23 @@ impl Fleet {
     /// Agent `i`'s vehicle is to track `sp` this tick.
     fn set(&mut self, i: usize, sp: Setpoint) {
         self.setpoints[i] = sp;
+        if self.remote.is_some() {
+            return;
+        }
         self.eta_c[i] = self.control.update(&self.states[i], &sp).eta_c;
     }
 
     /// Every vehicle over `dt`, its rotor command held; an error when one diverges (`t`
     /// names the tick for the message).
+    /// A remote fleet hands the setpoints on instead and reads the newest telemetry.
     pub fn step(&mut self, dt: f64, t: f64) -> Result<(), FleetError> {
+        if let Some(r) = &self.remote {
+            let hold: Vec<bool> = self.hold.iter().map(Option::is_some).collect();
+            let (sps, states) = (&self.setpoints, &mut self.states);
+            return r
+                .with(|r| r.fly(t, sps, &hold, states))
+                .map_err(FleetError::Remote);
+        }
         let substeps = self.spec.substeps;
         for (i, s) in self.states.iter_mut().enumerate() {
             *s = self.model.step(s, &self.eta_c[i], dt, substeps);
@@ -254,6 +368,10 @@ impl Fleet {
     /// Whether any rotor command of the current tick lies outside the rotor range (the
     /// motors clip it): agent `i`'s vehicle asks for more than it has.
     pub fn rotor_saturated(&self, i: usize) -> bool {
+        if self.remote.is_some() {
+            // a remote vehicle's rotors are its autopilot's: not seen here
+            return false;
+        }
         let p = self.model.params();
         self.eta_c[i]
             .iter()
@@ -271,10 +389,22 @@ impl Fleet {
         dt: f64,
         mut each: impl FnMut(u64, &Fleet),
     ) -> Result<u64, FleetError> {
+        self.phase = Phase::Takeoff;
+        if let Some(r) = self.remote.clone() {
+            for k in 0.. {
+                let (start, states, sps) = (&self.start, &mut self.states, &mut self.setpoints);
+                let done = r
+                    .with(|r| r.take_off(k, start, states, sps))
+                    .map_err(FleetError::Remote)?;
+                if done {
+                    return Ok(k);
+                }
+                each(k, self);
+            }
+        }
         let Some(speed) = self.spec.takeoff_speed else {
             return Ok(0);
         };
-        self.phase = Phase::Takeoff;
         let ground: Vec<Vector3<f64>> = self
             .start
             .iter()
@@ -335,10 +465,22 @@ impl Fleet {
     /// than a tenth of hover. `each` sees every landing tick (from 0) before it is
     /// flown. Returns the ticks flown; 0 without a take-off (the vehicles then hover on).
     pub fn land(&mut self, dt: f64, mut each: impl FnMut(u64, &Fleet)) -> Result<u64, FleetError> {
+        self.phase = Phase::Land;
+        if let Some(r) = self.remote.clone() {
+            for k in 0.. {
+                let (states, sps) = (&mut self.states, &mut self.setpoints);
+                let done = r
+                    .with(|r| r.land(k, states, sps))
+                    .map_err(FleetError::Remote)?;
+                if done {
+                    return Ok(k);
+                }
+                each(k, self);
+            }
+        }
         let Some(speed) = self.spec.takeoff_speed else {
             return Ok(0);
         };
-        self.phase = Phase::Land;
         let top: Vec<Vector3<f64>> = self.states.iter().map(|s| s.p).collect();
         let descent = top.iter().map(|p| p.z).fold(0.0, f64::max) / speed;
         let limit = ((descent + PHASE_MARGIN) / dt).ceil() as u64;

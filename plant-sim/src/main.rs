@@ -250,6 +250,7 @@ fn run(args: &RunArgs) -> anyhow::Result<()> {
         progress: !args.no_progress,
         pace: args.pace,
         observers: args.observers,
+        remote: None,
     };
     let wait = if args.spin {
         WaitMode::Spin

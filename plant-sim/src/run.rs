@@ -51,6 +51,9 @@ pub struct RunOptions {
     /// so that a recording (`--record`) starts at t = 0; observers attaching later are
     /// served from their first frame on
     pub observers: usize,
+    /// the vehicles of `model = "quadrotor"` are flown by this remote (real vehicles over
+    /// MAVLink) instead of simulated; `None` for the plant's own
+    pub remote: Option<crate::fleet::RemoteHandle>,
 }
 
 /// Runs the plant of `swarm` on `link` and writes the run directory `out`.
@@ -321,6 +324,14 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
         })?;
         let mut rec = rec;
         let mut plant = Plant::from_swarm(swarm)?;
+        match (&mut plant.fleet, &opts.remote) {
+            (Some(f), Some(r)) => f.set_remote(r.clone()),
+            (None, Some(_)) => anyhow::bail!(
+                "{}: vehicles flown elsewhere need model = \"quadrotor\" and a [vehicle] table",
+                swarm.path.display()
+            ),
+            _ => {}
+        }
         // the vehicles take off while the members join: the protocol starts at rest
         rec.take_off(&mut plant)?;
         let mut side = PlantSide::new(link, swarm);

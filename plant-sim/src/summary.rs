@@ -145,6 +145,23 @@ pub struct VehicleSummary {
     pub max_tilt_deg: f64,
     /// ticks at which a rotor command lay outside the rotor range (clipped)
     pub rotor_saturated_ticks: u64,
+    /// a real (or MAVLink-simulated) vehicle's flight sequence as it went: connect, arm,
+    /// take-off, holds, landing, a pilot's takeover (none for the plant's own vehicles)
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<VehicleEvent>,
+}
+
+/// One step of a vehicle's flight sequence, or a safety action, as it happened.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleEvent {
+    /// protocol time, s (negative before `t = 0`: connect, arm, take-off)
+    pub t: f64,
+    /// what happened, one word of a fixed set (docs/real-vehicles.md): `connected`,
+    /// `streaming`, `armed`, `offboard`, `guided`, `takeoff`, `at_start`, `hold`,
+    /// `fence_hold`, `link_silent`, `pilot_took_over`, `land`, `landed`, `disarmed`, ...
+    pub event: String,
+    /// what the vehicle said or why, for the reader
+    pub detail: String,
 }
 
 impl Summary {

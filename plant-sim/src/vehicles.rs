@@ -197,6 +197,7 @@ impl<const D: usize, const N: usize> VehicleRecord<D, N> {
         self.csv.flush()?;
         let spec = &fleet.spec;
         let n = self.ticks.max(1) as f64;
+        let mut events = fleet.events();
         Ok(VehiclesReport {
             params: spec.params_name.clone(),
             overridden: spec.overridden.clone(),
@@ -217,6 +218,10 @@ impl<const D: usize, const N: usize> VehicleRecord<D, N> {
                     deviation_from_ideal_max: b.deviation_max,
                     max_tilt_deg: b.max_tilt,
                     rotor_saturated_ticks: b.rotor_saturated,
+                    events: events
+                        .get_mut(agent)
+                        .map(std::mem::take)
+                        .unwrap_or_default(),
                 })
                 .collect(),
         })

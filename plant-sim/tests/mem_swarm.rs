@@ -95,6 +95,7 @@ fn fly_observed(
         placement: None,
         pace: None,
         observers: 0,
+        remote: None,
     };
     let summary = plant_sim::run::run_plant_observed(swarm, hub.plant(), sink, out, &opts).unwrap();
     let sent: Vec<u64> = threads.into_iter().map(|t| t.join().unwrap()).collect();
