@@ -437,6 +437,13 @@ const FIXED: &[Fixed] = &[
         key: "",
         changed: |o, n| named(o.vehicle != n.vehicle, "[vehicle]"),
     },
+    // which vehicle flies which agent, and the fence, are fixed while they fly: a vehicle
+    // is never handed to another agent or given a new box mid-flight
+    Fixed {
+        table: Some("mavlink"),
+        key: "",
+        changed: |o, n| named(o.mavlink != n.mavlink, "[mavlink] or an agent's vehicle"),
+    },
     Fixed {
         table: Some("faults"),
         key: "",

@@ -285,6 +285,24 @@ fn print_vehicle(v: &topology::VehicleSpec) {
     );
 }
 
+/// The MAVLink vehicles: who flies which agent, how fast the setpoints go, and the fence.
+fn print_mavlink(m: &topology::MavlinkSpec) {
+    println!(
+        "  MAVLink vehicles: {}, setpoints at {} Hz from system id {}, fence {:?} to {:?} m",
+        m.vehicles.len(),
+        m.setpoint_rate,
+        m.system_id,
+        m.fence.min,
+        m.fence.max
+    );
+    for (i, v) in m.vehicles.iter().enumerate() {
+        println!(
+            "    agent {i}: {} at {}, local NED origin at {:?}",
+            v.autopilot, v.address, v.origin
+        );
+    }
+}
+
 /// `check`: the swarm, its assumptions, L1, mu2, P(epsilon) and the semi-global and
 /// real-time checks; status 1 when the Riccati equation has no solution.
 fn check(swarm: &Swarm) -> ExitCode {
@@ -314,6 +332,9 @@ fn check(swarm: &Swarm) -> ExitCode {
     println!("  edges ({} directed): {}", edges.len(), edges.join(", "));
     if let Some(v) = &swarm.vehicle {
         print_vehicle(v);
+    }
+    if let Some(m) = &swarm.mavlink {
+        print_mavlink(m);
     }
     let f = &swarm.faults;
     println!(

@@ -12,6 +12,18 @@ const CASES: &[(&str, &str, &str)] = &[
         "alpha0 = 0 must be a finite number greater than 0",
     ),
     ("bad-name", "3:8", "[a-z0-9-]"),
+    ("mavlink-address", "57:23", "use \"udpin:IP:PORT\""),
+    (
+        "mavlink-fence",
+        "49:5",
+        "outside mavlink.fence: widen the fence",
+    ),
+    ("mavlink-lockstep", "10:8", "set mode = \"realtime\""),
+    (
+        "mavlink-partial",
+        "65:6",
+        "a file gives every agent a vehicle",
+    ),
     ("dim-mismatch", "51:5", "give exactly 2 numbers"),
     ("dim-unsupported", "6:7", "use 2 (planar) or 3"),
     ("duplicate-edge", "57:50", "remove one of them"),

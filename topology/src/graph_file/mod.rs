@@ -517,6 +517,86 @@ pub struct VehicleSpec {
     pub takeoff_speed: Option<f64>,
 }
 
+/// The autopilot a MAVLink vehicle runs: its modes, its take-off and what it accepts
+/// differ (docs/real-vehicles.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Autopilot {
+    /// PX4: take-off by setpoints in OFFBOARD
+    Px4,
+    /// ArduPilot Copter: take-off by `MAV_CMD_NAV_TAKEOFF` in GUIDED
+    Ardupilot,
+}
+
+impl Autopilot {
+    /// The name in the graph file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Autopilot::Px4 => "px4",
+            Autopilot::Ardupilot => "ardupilot",
+        }
+    }
+}
+
+impl fmt::Display for Autopilot {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// An agent's MAVLink vehicle: how to reach it and where its local frame sits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MavVehicle {
+    /// the connection, as written: `udpin:IP:PORT` (listen; the vehicle sends here) or
+    /// `udpout:IP:PORT` (send to the vehicle there)
+    pub address: String,
+    /// its autopilot
+    pub autopilot: Autopilot,
+    /// where the vehicle's local NED origin sits in the swarm's world frame (ENU, m), so
+    /// that vehicles with different home points share one frame
+    pub origin: [f64; 3],
+}
+
+/// The box (world frame, ENU, m) that no setpoint sent to a vehicle leaves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fence {
+    /// the lower corner
+    pub min: [f64; 3],
+    /// the upper corner
+    pub max: [f64; 3],
+}
+
+impl Fence {
+    /// Whether `p` lies in the box, its faces included.
+    pub fn contains(&self, p: &[f64; 3]) -> bool {
+        (0..3).all(|r| self.min[r] <= p[r] && p[r] <= self.max[r])
+    }
+}
+
+/// `[mavlink]` with every agent's `vehicle`: the swarm flies real (or MAVLink-simulated)
+/// vehicles through a stand-in of the plant (`mavlink-plant`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MavlinkSpec {
+    /// the ground side's MAVLink system id
+    pub system_id: u8,
+    /// the ground side's component id: `MAV_COMP_ID_MISSIONPLANNER`
+    pub component_id: u8,
+    /// setpoints per second to every vehicle (PX4 leaves OFFBOARD below 2 Hz)
+    pub setpoint_rate: f64,
+    /// no setpoint outside this box is ever sent (the vehicle holds instead)
+    pub fence: Fence,
+    /// index = agent id (0 = the leader)
+    pub vehicles: Vec<MavVehicle>,
+}
+
+/// `[mavlink] system_id` unless given: the usual ground control station's.
+pub const DEFAULT_SYSTEM_ID: u8 = 255;
+/// `[mavlink] setpoint_rate` unless given, Hz.
+pub const DEFAULT_SETPOINT_RATE: f64 = 50.0;
+/// The slowest `setpoint_rate` accepted, Hz: well above PX4's 2 Hz OFFBOARD floor, fast
+/// enough for a reference that moves at formation speeds.
+pub const MIN_SETPOINT_RATE: f64 = 20.0;
+
 /// A validated swarm description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Swarm {
@@ -577,6 +657,8 @@ pub struct Swarm {
     pub hosts: Option<Deployment>,
     /// the quadrotors, when `model = "quadrotor"` (and only then)
     pub vehicle: Option<VehicleSpec>,
+    /// the MAVLink vehicles that fly the agents, when every agent has a `vehicle`
+    pub mavlink: Option<MavlinkSpec>,
 }
 
 impl Swarm {

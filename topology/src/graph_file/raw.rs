@@ -38,6 +38,34 @@ pub(super) struct RawFile {
     pub(super) plant: Option<Spanned<RawPlant>>,
     pub(super) tls: Option<Spanned<RawTls>>,
     pub(super) vehicle: Option<Spanned<RawVehicle>>,
+    pub(super) mavlink: Option<Spanned<RawMavlink>>,
+}
+
+/// `vehicle = { mavlink = "...", autopilot = "...", origin = [...] }` of an agent: the
+/// real (or MAVLink-simulated) vehicle that flies it.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawMavVehicle {
+    pub(super) mavlink: Spanned<String>,
+    pub(super) autopilot: Spanned<String>,
+    pub(super) origin: Option<Spanned<Vec<f64>>>,
+}
+
+/// `[mavlink]`: the ground side of a swarm of MAVLink vehicles.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawMavlink {
+    pub(super) system_id: Option<Spanned<i64>>,
+    pub(super) setpoint_rate: Option<Spanned<f64>>,
+    pub(super) fence: Option<Spanned<RawFence>>,
+}
+
+/// `fence = { min = [...], max = [...] }`: the box no setpoint leaves.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFence {
+    pub(super) min: Spanned<Vec<f64>>,
+    pub(super) max: Spanned<Vec<f64>>,
 }
 
 /// `[vehicle]`: the quadrotors of `model = "quadrotor"`. Every parameter of the built-in
@@ -175,6 +203,7 @@ pub(super) struct RawLeader {
     pub(super) v: Option<Spanned<Vec<f64>>>,
     pub(super) input: Option<Spanned<RawInput>>,
     pub(super) host: Option<Spanned<String>>,
+    pub(super) vehicle: Option<Spanned<RawMavVehicle>>,
 }
 
 #[derive(Deserialize)]
@@ -216,6 +245,7 @@ pub(super) struct RawFollower {
     pub(super) gamma0: Option<Spanned<f64>>,
     pub(super) alpha0: Option<Spanned<f64>>,
     pub(super) host: Option<Spanned<String>>,
+    pub(super) vehicle: Option<Spanned<RawMavVehicle>>,
 }
 
 #[derive(Deserialize)]

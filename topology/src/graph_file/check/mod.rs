@@ -10,6 +10,7 @@ mod followers;
 mod hosts;
 mod laws;
 mod leader;
+mod mavlink;
 mod mu2;
 mod observer;
 mod top;
@@ -140,6 +141,11 @@ impl<'a> Validator<'a> {
         } else {
             None
         };
+        let mavlink = if followers.len() == n {
+            self.mavlink(&raw, &top, &followers)
+        } else {
+            None
+        };
         if !self.errors.is_empty() || followers.len() != n {
             return None;
         }
@@ -172,6 +178,7 @@ impl<'a> Validator<'a> {
             warnings: Vec::new(),
             hosts,
             vehicle,
+            mavlink,
         })
     }
 }
