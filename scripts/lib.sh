@@ -11,6 +11,7 @@ bin="$here/target/release"
 # The binaries of each part, by the name a script asks for.
 declare -A SWARM_BINS=(
   [swarm]="plant-sim agent leader topology"
+  [vehicles]="mavlink-plant"
   [view]="swarm-view"
   [bridge]="swarm-bridge"
   [hop]="zenoh-hop"

@@ -27,6 +27,10 @@
 # host, in any order, with the same file): that host's members, the plant if it is the
 # plant's host, and its bridge (swarm-bridge), which relays the edges that cross hosts
 # over Zenoh. The plant's host writes the run directory; the others their logs.
+# A graph file whose agents have MAVLink vehicles (`vehicle = { mavlink = ... }`, a
+# `[mavlink]` table) flies them in real time: mavlink-plant stands in for the plant toward
+# the agents, takes the vehicles off, streams their setpoints and lands them
+# (docs/real-vehicles.md; scripts/sitl.sh GRAPH serves simulated ones).
 # --startup-timeout S: how long the plant waits for every member to join (default 30 s);
 #   the members wait twice as long for the plant's first state (default 60 s), so that
 #   they may start first, on their host or on another.
@@ -74,6 +78,10 @@ fi
 # Validate first: a bad file is reported with file:line:col before anything starts.
 "$bin/topology" check "$graph" > /dev/null
 name=$("$bin/topology" name "$graph")
+# MAVLink vehicles: the vehicle link in the plant's place, in real time
+vehicles=$("$bin/topology" vehicles "$graph")
+plant_bin=plant-sim
+[ -z "$vehicles" ] || plant_bin=mavlink-plant
 # Which part of the swarm runs here: all of it, or host $host's part.
 hosts=$("$bin/topology" hosts "$graph" | cut -d' ' -f1)
 plant_here=1 members=""
@@ -128,6 +136,7 @@ fi
 parts=()
 if [ ${#observe[@]} -gt 0 ] && [ "$plant_here" = 1 ]; then parts+=(view); fi
 if [ -n "$host" ]; then parts+=(bridge); fi
+if [ -n "$vehicles" ] && [ "$in_process" = 0 ]; then parts+=(vehicles); fi
 if [ ${#parts[@]} -gt 0 ]; then build "${parts[@]}"; fi
 
 plot() {
@@ -179,7 +188,12 @@ if [ ${#observe[@]} -gt 0 ]; then
   pids+=("$viewer_pid")
   observers=(--observers 1)
 fi
-if [ "$plant_here" = 1 ]; then
+if [ "$plant_here" = 1 ] && [ -n "$vehicles" ]; then
+  echo "swarm.sh: flying $(wc -l <<< "$vehicles") MAVLink vehicle(s) in real time; Ctrl-C makes every vehicle hold, then land" >&2
+  "$bin/mavlink-plant" "$graph" --out "$out" --log "$out/mavlink-plant.log" "${progress[@]}" ${observers[@]+"${observers[@]}"} ${startup[@]+"${startup[@]}"} > "$out/mavlink-plant.out" &
+  plant=$!
+  pids+=("$plant")
+elif [ "$plant_here" = 1 ]; then
   "$bin/plant-sim" run "$graph" --out "$out" --log "$out/plant-sim.log" --cpus "$cpus" "${progress[@]}" ${rt[@]+"${rt[@]}"} ${pace[@]+"${pace[@]}"} ${observers[@]+"${observers[@]}"} ${startup[@]+"${startup[@]}"} > "$out/plant-sim.out" &
   plant=$!
   pids+=("$plant")
@@ -235,9 +249,9 @@ for id in $members; do
   member_pids+=("$!")
 done
 if [ -n "$host" ]; then
-  echo "swarm $name, host $host: $([ "$plant_here" = 1 ] && echo "plant-sim (pid $plant), ")members $(tr '\n' ' ' <<< "$members")and swarm-bridge (pid $bridge)${viewer_pid:+, swarm-view (pid $viewer_pid)}; run directory $out" >&2
+  echo "swarm $name, host $host: $([ "$plant_here" = 1 ] && echo "$plant_bin (pid $plant), ")members $(tr '\n' ' ' <<< "$members")and swarm-bridge (pid $bridge)${viewer_pid:+, swarm-view (pid $viewer_pid)}; run directory $out" >&2
 else
-  echo "swarm $name: plant-sim (pid $plant), leader and $(( ${#member_pids[@]} - 1 )) agents${viewer_pid:+, swarm-view (pid $viewer_pid)}; run directory $out" >&2
+  echo "swarm $name: $plant_bin (pid $plant), leader and $(( ${#member_pids[@]} - 1 )) agents${viewer_pid:+, swarm-view (pid $viewer_pid)}; run directory $out" >&2
 fi
 
 status=0
@@ -256,8 +270,8 @@ if [ "$plant_here" = 0 ]; then
 fi
 wait "$plant" || status=$?
 if [ "$status" -ne 0 ]; then
-  echo "swarm.sh: plant-sim failed (exit $status); its log: $out/plant-sim.log" >&2
-  cat "$out/plant-sim.out" >&2 || true
+  echo "swarm.sh: $plant_bin failed (exit $status); its log: $out/$plant_bin.log" >&2
+  cat "$out/$plant_bin.out" >&2 || true
   grep -h . "$out"/*.err 2>/dev/null | head -20 >&2 || true
   exit "$status"
 fi
@@ -270,7 +284,7 @@ if [ -n "$bridge" ]; then
     status=$bstatus
   fi
 fi
-cat "$out/plant-sim.out"
+cat "$out/$plant_bin.out"
 if [ -n "$viewer_pid" ]; then
   # the observer ends with the plant's final frame, once its files are complete
   vstatus=0; wait "$viewer_pid" || vstatus=$?

@@ -63,6 +63,12 @@ enum Cmd {
         /// the graph file (TOML)
         file: PathBuf,
     },
+    /// Print each agent's MAVLink vehicle, `ID AUTOPILOT ADDRESS` one per line, nothing for a
+    /// simulated swarm (for scripts: swarm.sh starts the vehicle link in the plant's place).
+    Vehicles {
+        /// the graph file (TOML)
+        file: PathBuf,
+    },
     /// Write a random graph file that satisfies the assumptions to standard output.
     Random {
         /// number of followers
@@ -102,6 +108,7 @@ fn main() -> ExitCode {
                 with_swarm(&file, Warnings::Skip, |swarm| members(swarm, &host))
             }
             Cmd::Record { file } => with_swarm(&file, Warnings::Skip, record),
+            Cmd::Vehicles { file } => with_swarm(&file, Warnings::Skip, vehicles),
             Cmd::Random {
                 n,
                 seed,
@@ -226,6 +233,16 @@ fn members(swarm: &Swarm, host: &str) -> ExitCode {
 fn record(swarm: &Swarm) -> ExitCode {
     for r in &swarm.record {
         println!("{r}");
+    }
+    ExitCode::SUCCESS
+}
+
+/// `vehicles`: each agent's MAVLink vehicle, one per line.
+fn vehicles(swarm: &Swarm) -> ExitCode {
+    if let Some(m) = &swarm.mavlink {
+        for (i, v) in m.vehicles.iter().enumerate() {
+            println!("{i} {} {}", v.autopilot, v.address);
+        }
     }
     ExitCode::SUCCESS
 }
