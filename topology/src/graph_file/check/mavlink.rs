@@ -28,6 +28,9 @@ const GROUND_COMPONENT: u8 = 190;
 /// through a MAVLink router on its computer).
 const SCHEMES: &[&str] = &["udpin", "udpout"];
 
+/// A follower's `vehicle` entry by its id, with the span of the id.
+type ById<'r> = (usize, &'r Option<Spanned<RawMavVehicle>>, Range<usize>);
+
 /// The autopilots by their graph-file name.
 const AUTOPILOTS: &[(&str, Autopilot)] =
     &[("px4", Autopilot::Px4), ("ardupilot", Autopilot::Ardupilot)];
@@ -45,7 +48,7 @@ impl Validator<'_> {
         let mut given: Vec<Option<&Spanned<RawMavVehicle>>> =
             vec![raw.leader.get_ref().vehicle.as_ref()];
         let mut spans: Vec<Range<usize>> = vec![raw.leader.span()];
-        let mut by_id: Vec<(usize, &Option<Spanned<RawMavVehicle>>, Range<usize>)> = raw
+        let mut by_id: Vec<ById<'_>> = raw
             .follower
             .iter()
             .map(|f| (*f.id.get_ref() as usize, &f.vehicle, f.id.span()))
@@ -70,7 +73,7 @@ impl Validator<'_> {
         if with.len() < given.len() {
             let without: Vec<String> = (0..given.len())
                 .filter(|i| given[*i].is_none())
-                .map(|i| agent_name(i))
+                .map(agent_name)
                 .collect();
             let first = (0..given.len()).find(|i| given[*i].is_none()).unwrap_or(0);
             self.err(
