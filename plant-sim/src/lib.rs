@@ -4,8 +4,8 @@
 //! ([`reference`]), the plant of a swarm of processes on any link ([`run`]), live edits of
 //! the graph file ([`live`]), the telemetry stream ([`telemetry`]), the figures ([`plot`]),
 //! the summary of a crashed run ([`summarize`]), the percentiles of what the plant
-//! times ([`samples`]) and the study beyond the paper's ideal law
-//! ([`study`]).
+//! times ([`samples`]), the study beyond the paper's ideal law
+//! ([`study`]) and the simulated MAVLink vehicles of `plant-sim sitl` ([`sitl`]).
 
 #![warn(missing_docs)]
 
@@ -17,6 +17,7 @@ pub mod record;
 pub mod reference;
 pub mod run;
 pub mod samples;
+pub mod sitl;
 pub mod study;
 pub mod summarize;
 pub mod summary;

@@ -61,6 +61,10 @@ enum Cmd {
         #[arg(long, default_value = ".")]
         dir: PathBuf,
     },
+    /// Serve every agent's simulated quadrotor of GRAPH as a MAVLink vehicle (PX4 or
+    /// ArduPilot, as its `vehicle` says), on the UDP ports of PX4 SITL instance i, in real
+    /// time, until Ctrl-C.
+    Sitl(SitlArgs),
     /// Run the whole swarm in this process (the reference every mode is checked against).
     InProcess {
         /// the graph file
@@ -109,6 +113,22 @@ struct RunArgs {
     observers: usize,
 }
 
+// The flags of `plant-sim sitl`; no doc comment (clap would take it for the subcommand's).
+#[derive(Args)]
+struct SitlArgs {
+    /// the graph file (model = "quadrotor")
+    graph: PathBuf,
+    /// agent i sends to port BASE + i and listens on BASE + 40 + i (PX4 SITL: 14540)
+    #[arg(long, default_value_t = plant_sim::sitl::DEFAULT_BASE_PORT)]
+    base_port: u16,
+    /// serve only these agents (0 = the leader), e.g. 2,3
+    #[arg(long, value_delimiter = ',')]
+    only: Option<Vec<usize>>,
+    /// the ground's host (an address or a name) instead of 127.0.0.1
+    #[arg(long, default_value = "127.0.0.1")]
+    gcs: String,
+}
+
 fn main() -> ExitCode {
     process::main("plant-sim", Sigpipe::Quiet, || match Cli::parse().cmd {
         Cmd::Plot { run_dir } => plot(&run_dir),
@@ -118,6 +138,7 @@ fn main() -> ExitCode {
         Cmd::Study { graphs, doc } => study(&graphs, &doc),
         Cmd::Iox2Config { graph, dir } => iox2_config(&graph, &dir),
         Cmd::InProcess { graph, out } => in_process(&graph, &out),
+        Cmd::Sitl(args) => sitl(&args),
     })
 }
 
@@ -286,6 +307,25 @@ fn in_process(graph: &Path, out: &Path) -> anyhow::Result<()> {
     print!("{}", plant_sim::describe(&summary));
     println!("  run directory: {}", out.display());
     Ok(())
+}
+
+/// `sitl`: the simulated MAVLink vehicles of a graph file, until killed.
+fn sitl(args: &SitlArgs) -> anyhow::Result<()> {
+    let swarm = Swarm::load(&args.graph)?;
+    let gcs = std::net::ToSocketAddrs::to_socket_addrs(&(args.gcs.as_str(), 0))
+        .with_context(|| format!("--gcs {}: not an address or a known host", args.gcs))?
+        .map(|a| a.ip())
+        .find(|ip| ip.is_ipv4())
+        .with_context(|| format!("--gcs {}: no IPv4 address", args.gcs))?;
+    let opts = plant_sim::sitl::serve::Options {
+        base: args.base_port,
+        only: args.only.clone(),
+        gcs,
+        geo: plant_sim::sitl::frames::Geodetic::default(),
+        run_for: None,
+    };
+    plant_sim::sitl::serve::serve(&swarm, &opts)
+        .with_context(|| format!("serving the vehicles of {}", args.graph.display()))
 }
 
 /// Claims the swarm's name (refusing a second live plant of it, cleaning what dead
