@@ -10,12 +10,20 @@
 //! - [`mode`]: PX4's and ArduCopter's modes in a heartbeat, and the mode switch;
 //! - [`command`]: the commands sent and how their answers are awaited;
 //! - [`sequence`]: one vehicle's flight sequence and safety rules as a state machine.
+//!
+//! And the shell: [`link`] (one vehicle's connection: a receiver and a sender thread) and
+//! [`fleet`] (every agent's vehicle as the plant's `Remote`, which `mavlink-plant` hands
+//! to `plant_sim::run::run_plant_observed`).
 
 #![warn(missing_docs)]
 
 pub mod command;
 pub mod fence;
+pub mod fleet;
 pub mod frame;
+pub mod link;
 pub mod mode;
 pub mod sequence;
 pub mod setpoint;
+
+pub use fleet::{FleetError, FleetOptions, MavFleet};

@@ -199,6 +199,15 @@ enum Cause {
     Fence,
 }
 
+/// What became of a command the sequence waits on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Outcome {
+    Accepted,
+    Refused,
+    Unanswered,
+    Waiting,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Hold {
     since: f64,
@@ -391,6 +400,12 @@ impl Sequence {
             self.phase,
             Phase::Down | Phase::PilotHas | Phase::Failed { armed: false, .. }
         )
+    }
+
+    /// A step failed and the sequence waits for the swarm to land or abort it (or it
+    /// failed its landing, and nothing more is tried).
+    pub fn failed(&self) -> bool {
+        matches!(self.phase, Phase::Failed { .. })
     }
 
     /// It is in the air, or may be (from the take-off command to the landing).
@@ -775,14 +790,21 @@ impl Sequence {
                     return;
                 }
                 match self.answer(now, &mut p, acks, "arm") {
-                    Some(true) => {
+                    Outcome::Accepted => {
                         self.record(now, "armed", "COMMAND_ACK accepted".into());
                         let c = Command::set_mode(self.cfg.autopilot);
                         self.send(c);
                         self.phase = Phase::SettingMode(Pending::new(c, now));
                     }
-                    Some(false) => {}
-                    None => self.phase = Phase::Arming(p),
+                    // refused, it is not armed; unanswered, it may be (disarmed on abort)
+                    Outcome::Refused => {
+                        self.phase = Phase::Failed {
+                            airborne: false,
+                            armed: false,
+                        }
+                    }
+                    Outcome::Unanswered => {}
+                    Outcome::Waiting => self.phase = Phase::Arming(p),
                 }
             }
             Phase::SettingMode(mut p) => {
@@ -791,9 +813,9 @@ impl Sequence {
                 }
                 let step = self.mode_step();
                 match self.answer(now, &mut p, acks, step) {
-                    Some(true) => self.mode_accepted(now),
-                    Some(false) => {}
-                    None => self.phase = Phase::SettingMode(p),
+                    Outcome::Accepted => self.mode_accepted(now),
+                    Outcome::Refused | Outcome::Unanswered => {}
+                    Outcome::Waiting => self.phase = Phase::SettingMode(p),
                 }
             }
             Phase::TakeoffCommand(mut p) => {
@@ -801,7 +823,7 @@ impl Sequence {
                     return;
                 }
                 match self.answer(now, &mut p, acks, "takeoff") {
-                    Some(true) => {
+                    Outcome::Accepted => {
                         let start = self.start.unwrap_or_default();
                         let climb = (start.z - self.p.map_or(0.0, |p| p.z)).abs();
                         self.record(
@@ -817,8 +839,8 @@ impl Sequence {
                             deadline: now + climb / self.cfg.takeoff_speed + PHASE_MARGIN,
                         };
                     }
-                    Some(false) => {}
-                    None => self.phase = Phase::TakeoffCommand(p),
+                    Outcome::Refused | Outcome::Unanswered => {}
+                    Outcome::Waiting => self.phase = Phase::TakeoffCommand(p),
                 }
             }
             Phase::AutoClimb { since, deadline } => {
@@ -940,12 +962,12 @@ impl Sequence {
                     return;
                 }
                 match self.answer(now, &mut p, acks, "disarm") {
-                    Some(true) => {
+                    Outcome::Accepted => {
                         self.record(now, "disarmed", "COMMAND_ACK accepted".into());
                         self.phase = Phase::Down;
                     }
-                    Some(false) => {}
-                    None => self.phase = Phase::Disarming(p),
+                    Outcome::Refused | Outcome::Unanswered => {}
+                    Outcome::Waiting => self.phase = Phase::Disarming(p),
                 }
             }
             Phase::Down | Phase::PilotHas | Phase::Failed { .. } => {}
@@ -968,30 +990,30 @@ impl Sequence {
         }
     }
 
-    /// A pending command's answer: `Some(true)` accepted, `Some(false)` failed (refused
-    /// or unanswered: the error is out), `None` still waiting (resent when due).
+    /// A pending command's answer; refused or unanswered, the error is out. Resent when
+    /// due.
     fn answer(
         &mut self,
         now: f64,
         p: &mut Pending,
         acks: &[COMMAND_ACK_DATA],
         step: &'static str,
-    ) -> Option<bool> {
+    ) -> Outcome {
         match p.poll(now, acks) {
-            Reply::Accepted => Some(true),
+            Reply::Accepted => Outcome::Accepted,
             Reply::Refused(r) => {
                 self.fail(now, step, format!("{} refused: {r:?}", p.command.name()));
-                Some(false)
+                Outcome::Refused
             }
             Reply::NoAnswer(why) => {
                 self.fail(now, step, format!("{}: {why}", p.command.name()));
-                Some(false)
+                Outcome::Unanswered
             }
             Reply::Resend(c) => {
                 self.send(c);
-                None
+                Outcome::Waiting
             }
-            Reply::Waiting => None,
+            Reply::Waiting => Outcome::Waiting,
         }
     }
 
@@ -1619,10 +1641,12 @@ mod tests {
         );
         assert!(msg.contains("MAV_RESULT_DENIED"), "{msg}");
         assert_eq!(r.log.event("error").unwrap().detail, msg);
-        // nothing flew: no mode switch, and the abort makes sure it is disarmed
+        // nothing flew, nothing is armed: no mode switch, no landing, no disarm
         assert!(r.log.sent(MavCmd::MAV_CMD_DO_SET_MODE).is_empty());
-        assert!(r.until(5.0, Demand::Abort, |r| r.seq.is_down()));
+        assert!(r.seq.is_down());
+        r.until(2.0, Demand::Abort, |_| false);
         assert!(r.log.sent(MavCmd::MAV_CMD_NAV_LAND).is_empty());
+        assert_eq!(r.log.sent(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM).len(), 1);
     }
 
     #[test]
@@ -1646,6 +1670,12 @@ mod tests {
         // given up one ACK_TIMEOUT after the third send
         let gave_up = r.log.event("error").unwrap().t;
         assert!((gave_up - arms[2].0 - 1.0).abs() < 2.0 * DT);
+        // it may have armed without a word: the abort disarms it
+        assert!(!r.seq.is_down());
+        r.until(0.1, Demand::Abort, |_| false);
+        let last = r.log.sent(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+        assert_eq!(last.len(), 4);
+        assert_eq!(last[3].1.params[0], 0.0);
     }
 
     #[test]
