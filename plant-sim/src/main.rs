@@ -324,8 +324,8 @@ fn sitl(args: &SitlArgs) -> anyhow::Result<()> {
         geo: plant_sim::sitl::frames::Geodetic::default(),
         run_for: None,
     };
-    plant_sim::sitl::serve::serve(&swarm, &opts)
-        .with_context(|| format!("serving the vehicles of {}", args.graph.display()))
+    // the errors name the file or the agent and port themselves
+    Ok(plant_sim::sitl::serve::serve(&swarm, &opts)?)
 }
 
 /// Claims the swarm's name (refusing a second live plant of it, cleaning what dead

@@ -76,6 +76,9 @@ pub enum Mode {
     CopterGuided,
     /// ArduCopter LOITER (5): holds its position
     CopterLoiter,
+    /// ArduCopter BRAKE (17): stops as fast as it can and holds there (Copter "Brake
+    /// Mode"); MAVSDK's Hold on ArduPilot, and its `Offboard.stop`, switch to it
+    CopterBrake,
     /// ArduCopter LAND (9): descends at `LAND_SPEED` and disarms on landing (Copter
     /// "Land Mode")
     CopterLand,
@@ -102,6 +105,7 @@ impl Mode {
             Mode::CopterGuided => 4,
             Mode::CopterLoiter => 5,
             Mode::CopterLand => 9,
+            Mode::CopterBrake => 17,
         }
     }
 
@@ -115,6 +119,7 @@ impl Mode {
                 4 => Some(Mode::CopterGuided),
                 5 => Some(Mode::CopterLoiter),
                 9 => Some(Mode::CopterLand),
+                17 => Some(Mode::CopterBrake),
                 _ => None,
             },
         }
@@ -142,11 +147,18 @@ impl Mode {
             Mode::CopterGuided => "GUIDED",
             Mode::CopterLoiter => "LOITER",
             Mode::CopterLand => "LAND",
+            Mode::CopterBrake => "BRAKE",
         }
     }
 
     fn is_land(self) -> bool {
         matches!(self, Mode::Px4Land | Mode::CopterLand)
+    }
+
+    /// Modes that refuse arming: the landing modes (PX4 prevents arming in Land;
+    /// ArduCopter's LAND does not allow it) and ArduCopter's BRAKE (nor does it).
+    fn refuses_arming(self) -> bool {
+        self.is_land() || self == Mode::CopterBrake
     }
 
     /// The heartbeat's `base_mode` flags of the mode (besides `CUSTOM_MODE_ENABLED` and
@@ -159,7 +171,7 @@ impl Mode {
             Mode::Px4Hold | Mode::Px4Takeoff | Mode::Px4Land => {
                 guided | MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED
             }
-            Mode::Px4Offboard | Mode::CopterGuided | Mode::CopterLand => guided,
+            Mode::Px4Offboard | Mode::CopterGuided | Mode::CopterLand | Mode::CopterBrake => guided,
             Mode::CopterStabilize | Mode::CopterLoiter => stab,
         }
     }
@@ -702,8 +714,8 @@ impl Autopilot {
 
     /// Arming. Refused without a position estimate (PX4 "Safety": arming needs the
     /// position the mode requires; Copter "Arming the motors": "PreArm: Need Position
-    /// Estimate"), while not landed, in a landing mode (PX4 prevents arming in Land;
-    /// ArduCopter's LAND does not allow arming), and in PX4's OFFBOARD without a setpoint
+    /// Estimate"), while not landed, in a mode that refuses it (PX4's and ArduCopter's
+    /// landing modes, ArduCopter's BRAKE), and in PX4's OFFBOARD without a setpoint
     /// stream (PX4 "Offboard Mode": the stream must run "before arming in offboard
     /// mode"). `force` (param2 = 21196) skips the checks. Home is set where it arms
     /// (both autopilots).
@@ -718,8 +730,11 @@ impl Autopilot {
             if !self.landed {
                 return self.refuse("arming denied: not landed");
             }
-            if self.mode.is_land() {
-                return self.refuse("arming denied: not in an armable mode (land)");
+            if self.mode.refuses_arming() {
+                return self.refuse(&format!(
+                    "arming denied: not armable in {}",
+                    self.mode.name()
+                ));
             }
             if self.mode == Mode::Px4Offboard && !self.streaming() {
                 return self.refuse("arming denied: no offboard setpoint stream");
@@ -1427,7 +1442,8 @@ impl Autopilot {
             health.remove(S::MAV_SYS_STATUS_SENSOR_GPS | S::MAV_SYS_STATUS_AHRS);
         }
         // the pre-arm bit: healthy when it would arm (MAVLink: "always healthy when armed")
-        let armable = self.armed || (self.estimate_valid() && self.landed && !self.mode.is_land());
+        let armable =
+            self.armed || (self.estimate_valid() && self.landed && !self.mode.refuses_arming());
         if !armable {
             health.remove(S::MAV_SYS_STATUS_PREARM_CHECK);
         }
@@ -2183,6 +2199,35 @@ mod tests {
                 "{fw:?} armed in land"
             );
         }
+    }
+
+    #[test]
+    fn ardupilot_brake_holds_where_it_is_and_refuses_arming() {
+        let mut a = ready(Firmware::ArduCopter);
+        let t = ESTIMATOR_START;
+        set_mode(&mut a, t, Mode::CopterGuided);
+        arm(&mut a, t);
+        let mut air = flying(1.0);
+        step(&mut a, t, &air, false);
+        send(&mut a, t, &position([5.0, 5.0, -2.0]));
+        air.p.x = 1.4;
+        step(&mut a, t + 0.1, &air, false);
+        // MAVSDK's Hold (and Offboard.stop) on ArduPilot: BRAKE, 17
+        let r = ask(
+            &mut a,
+            t + 0.1,
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 17.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
+        assert_eq!(heartbeat(&a).custom_mode, 17);
+        assert_eq!(
+            fly(step(&mut a, t + 0.2, &air, false)).p,
+            [Some(1.4), Some(2.0), Some(1.0)]
+        );
+        let mut b = ready(Firmware::ArduCopter);
+        set_mode(&mut b, t, Mode::CopterBrake);
+        assert_eq!(arm(&mut b, t), MavResult::MAV_RESULT_FAILED);
     }
 
     #[test]
