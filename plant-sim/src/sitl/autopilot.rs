@@ -15,8 +15,11 @@
 //! What the sim does not emulate: manual (RC) modes and a pilot, missions, the geofence,
 //! the offboard setpoints other than `SET_POSITION_TARGET_LOCAL_NED` in
 //! `MAV_FRAME_LOCAL_NED`, data-link-loss failsafes (both autopilots have them disabled by
-//! default for a ground station's link), batteries, and the estimator's errors (the
-//! estimate is the true state once it has started).
+//! default for a ground station's link), batteries, the estimator's errors (the estimate
+//! is the true state once it has started), the autopilots' speed limits and smoothing of a
+//! position step (the SE3 controller flies it at its gains), answers to `PING`, and
+//! commands outside the `mavlink` crate's common dialect (they do not parse, so they go
+//! unanswered; every command it parses gets a `COMMAND_ACK`).
 
 use mavlink::dialects::common::*;
 use mavlink::types::CharArray;
