@@ -181,6 +181,19 @@ pub struct Fleet {
     hold: Vec<Option<Vector3<f64>>>,
     /// the vehicles are flown elsewhere (see [`Remote`]); `None`: simulated here
     remote: Option<RemoteHandle>,
+    /// formation ticks per new setpoint: 1, or under `[mavlink]` the ticks of its
+    /// `setpoint_rate`, so that a simulation of a MAVLink swarm holds each vehicle's
+    /// setpoint as long as the link would (the controller still runs every tick)
+    setpoint_every: u64,
+    /// ticks of the setpoint period under `[mavlink]` (1 without): see `accel_window`
+    period: u64,
+    /// formation ticks commanded so far
+    commanded: u64,
+    /// per vehicle, `sat(u_i)` of the last setpoint period (under `[mavlink]`): a setpoint
+    /// sent at tens of hertz carries the period's mean acceleration, not one sample of a
+    /// law that may switch sign every tick (a sample taken at a fixed phase of such
+    /// chattering would feed the vehicle a steady bias)
+    accel_window: Vec<std::collections::VecDeque<Vector3<f64>>>,
 }
 
 impl Fleet {
@@ -217,6 +230,9 @@ impl Fleet {
             });
         }
         let hold = Setpoint::full(Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+        let period = swarm.mavlink.as_ref().map_or(1, |m| {
+            ((1.0 / (m.setpoint_rate * swarm.dt)).round() as u64).max(1)
+        });
         Ok(Some(Self {
             spec: spec.clone(),
             model,
@@ -226,6 +242,10 @@ impl Fleet {
             eta_c: vec![Vector4::zeros(); n + 1],
             hold: vec![None; n + 1],
             remote: None,
+            setpoint_every: period,
+            period,
+            commanded: 0,
+            accel_window: vec![std::collections::VecDeque::new(); n + 1],
             states,
             start,
             phase: if spec.takeoff_speed.is_some() {
@@ -237,8 +257,10 @@ impl Fleet {
     }
 
     /// Flies these vehicles by `remote` instead of simulating them (before the take-off).
+    /// The remote sends at its own rate: every tick's setpoint goes to it.
     pub fn set_remote(&mut self, remote: RemoteHandle) {
         self.remote = Some(remote);
+        self.setpoint_every = 1;
     }
 
     /// The remote flying the vehicles, if they are flown elsewhere.
@@ -285,20 +307,40 @@ impl Fleet {
     }
 
     /// Formation tick: every vehicle's setpoint from its agent's `x_i(k)` and
-    /// `sat(u_i(k))`, and the rotor command its controller gives for it.
+    /// `sat(u_i(k))` (or, between two setpoints of a MAVLink rate, the one it has), and
+    /// the rotor command its controller gives for it.
     pub fn command<const D: usize, const N: usize>(
         &mut self,
         x: &[SVector<f64, N>],
         applied: &[SVector<f64, D>],
     ) {
         self.phase = Phase::Formation;
+        let fresh = self.commanded.is_multiple_of(self.setpoint_every);
+        self.commanded += 1;
+        let period = self.period_ticks();
         for i in 0..self.states.len() {
+            let mut sp = self.setpoint(&x[i], &applied[i]);
+            if period > 1 {
+                let w = &mut self.accel_window[i];
+                if w.len() == period {
+                    w.pop_front();
+                }
+                w.push_back(sp.a);
+                sp.a = w.iter().sum::<Vector3<f64>>() / w.len() as f64;
+            }
             let sp = match self.hold[i] {
                 Some(p) => Setpoint::full(p, Vector3::zeros(), Vector3::zeros()),
-                None => self.setpoint(&x[i], &applied[i]),
+                None if fresh => sp,
+                None => self.setpoints[i],
             };
             self.set(i, sp);
         }
+    }
+
+    /// Ticks of a MAVLink setpoint period (1 without `[mavlink]`): the window of the mean
+    /// acceleration a setpoint carries, for a simulated and a remote fleet alike.
+    fn period_ticks(&self) -> usize {
+        self.period as usize
     }
 
     /// Agent `i` is given up (`on`) or back. Under `feedback = "reference"` nothing
@@ -534,6 +576,39 @@ mod tests {
         let hover = f.spec.params.hover_rotor_speed();
         assert_eq!(f.states[1].eta, V4::repeat(hover));
         assert_eq!(f.phase, Phase::Formation);
+    }
+
+    /// The same two agents flown by MAVLink vehicles at 50 Hz (a period of 10 ticks).
+    fn mavlink_swarm() -> Swarm {
+        let text = "name = \"q\"\nprotocol = \"adaptive\"\nmodel = \"quadrotor\"\nmode = \"realtime\"\ndim = 2\nepsilon = 0.01\ndt = 0.002\nduration = 1.0\n[vehicle]\naltitude = 1.0\ntakeoff_speed = 0.3\n[mavlink]\nsetpoint_rate = 50\nfence = { min = [-5.0, -5.0, 0.0], max = [5.0, 5.0, 3.0] }\n[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\nvehicle = { mavlink = \"udpin:0.0.0.0:14540\", autopilot = \"px4\" }\n[followers]\ninput_bound = 3.0\n[[follower]]\nid = 1\np = [1.0, 0.5]\nvehicle = { mavlink = \"udpin:0.0.0.0:14541\", autopilot = \"px4\" }\n[graph]\nedges = [\"0 -> 1\"]\n";
+        Swarm::parse(text, std::path::Path::new("q.toml")).unwrap()
+    }
+
+    #[test]
+    fn a_mavlink_rate_holds_each_setpoint_a_period_with_the_periods_mean_acceleration() {
+        let mut f = Fleet::from_swarm(&mavlink_swarm()).unwrap().unwrap();
+        let x: Vec<nalgebra::Vector4<f64>> = (0..2)
+            .map(|_| nalgebra::Vector4::new(0.3, -0.2, 0.1, 0.4))
+            .collect();
+        // a law that switches sign every tick: +1, -1, +1, ...
+        let mut firsts = Vec::new();
+        for k in 0..30 {
+            let u = if k % 2 == 0 { 1.0 } else { -1.0 };
+            f.command(&x, &[Vector2::new(u, 0.0), Vector2::new(u, 0.0)]);
+            firsts.push(f.setpoints[1].a.x);
+        }
+        // tick 0: the mean of one sample; held for ticks 1-9; tick 10: the mean of ten
+        // samples, five of each sign (a sample at the period's fixed phase would be +1)
+        assert_eq!(firsts[0], 1.0);
+        assert!(firsts[1..10].iter().all(|a| *a == 1.0), "{firsts:?}");
+        assert!(
+            firsts[10].abs() < 1e-12 && firsts[20].abs() < 1e-12,
+            "{firsts:?}"
+        );
+        assert!(
+            firsts[11..20].iter().all(|a| *a == firsts[10]),
+            "{firsts:?}"
+        );
     }
 
     #[test]
