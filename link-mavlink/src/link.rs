@@ -11,8 +11,11 @@
 //! each lies in the fence and drops it if not. Commands are sent from the caller's thread
 //! as the sequence asks.
 //!
-//! `udpin:` addresses answer to where the vehicle's packets come from, so nothing reaches
-//! the vehicle before it was heard; `udpout:` addresses send the heartbeat from the start.
+//! `udpin:` addresses answer to where the newest datagram on the port came from (the
+//! mavlink crate's rule, which follows a vehicle or router whose source port changes), so
+//! nothing reaches the vehicle before it was heard, and a port is for its vehicle alone:
+//! anything else sending to it diverts the answers until the vehicle's next packet.
+//! `udpout:` addresses send the heartbeat from the start.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};

@@ -1427,6 +1427,7 @@ mod tests {
                 MavCmd::MAV_CMD_NAV_TAKEOFF => self.climb_to = Some(c.params[6] as f64),
                 MavCmd::MAV_CMD_NAV_LAND => {
                     self.landing = true;
+                    self.climb_to = None;
                     self.custom_mode = match self.autopilot {
                         Autopilot::Px4 => px4_custom_mode(4, 6),
                         Autopilot::Ardupilot => 9,

@@ -176,7 +176,9 @@ fn fly(
                             MavResult::MAV_RESULT_ACCEPTED
                         }
                         MavCmd::MAV_CMD_NAV_LAND => {
+                            // LAND ends a take-off under way
                             landing = true;
+                            climb_to = None;
                             custom_mode = land_mode;
                             MavResult::MAV_RESULT_ACCEPTED
                         }
@@ -450,7 +452,13 @@ fn two_vehicles_connect_arm_take_off_hold_on_a_silent_link_and_land() {
         );
         tick(&mut fleet, &mut states);
     }
-    assert!(quiet.elapsed() >= Duration::from_millis(500));
+    // 0.5 s after the last message, which came up to a telemetry period (20 ms) before
+    // the vehicle went quiet
+    assert!(
+        quiet.elapsed() >= Duration::from_millis(450),
+        "{:?}",
+        quiet.elapsed()
+    );
     assert!(!events(&fleet, 0).contains(&"link_silent".to_string()));
     // the silent vehicle is sent a position-only hold where it was
     let deadline = Instant::now() + Duration::from_secs(5);
@@ -567,4 +575,100 @@ fn a_refused_arm_stops_the_start_naming_the_vehicle_and_the_step_and_nothing_is_
             .count()
     });
     assert_eq!(arms, 1);
+}
+
+/// Bytes that are no MAVLink, a frame cut short, a frame with a wrong checksum, a frame
+/// of a message the dialect lacks, an oversized datagram, and a ground station's
+/// heartbeat (no autopilot to lock onto).
+fn junk() -> Vec<Vec<u8>> {
+    let mut frame = Vec::new();
+    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    });
+    let header = MavHeader {
+        system_id: 77,
+        component_id: 1,
+        sequence: 0,
+    };
+    mavlink::write_versioned_msg(&mut frame, MavlinkVersion::V2, header, &hb).unwrap();
+    let mut bad_crc = frame.clone();
+    *bad_crc.last_mut().unwrap() ^= 0xFF;
+    let mut unknown = frame.clone();
+    unknown[7] = 0xEE;
+    unknown[8] = 0xEE;
+    vec![
+        b"not mavlink at all".to_vec(),
+        vec![0xFD; 300],
+        frame[..frame.len() / 2].to_vec(),
+        bad_crc,
+        unknown,
+        (0..60_000u32).map(|i| (i * 7919 % 251) as u8).collect(),
+        frame,
+    ]
+}
+
+#[test]
+fn junk_on_the_port_before_the_vehicle_talks_changes_nothing() {
+    // (not while it talks: on a `udpin:` port the answers go to the latest sender, so
+    // a port is for its vehicle alone, docs/real-vehicles.md)
+    let ports = [free_port(), free_port()];
+    let swarm = swarm(ports);
+    let mut fleet = MavFleet::open(&swarm, options()).unwrap();
+    let blaster = UdpSocket::bind("127.0.0.1:0").unwrap();
+    for d in junk() {
+        for p in ports {
+            blaster.send_to(&d, ("127.0.0.1", p)).unwrap();
+        }
+    }
+    let mut states = vec![State::level(Vector3::zeros(), 0.0); 2];
+    let mut setpoints =
+        vec![Setpoint::full(Vector3::zeros(), Vector3::zeros(), Vector3::zeros()); 2];
+    // a few ticks with nothing but junk: nobody is taken for the vehicle
+    for k in 0..20 {
+        assert!(!fleet
+            .take_off(k, &STARTS, &mut states, &mut setpoints)
+            .unwrap());
+    }
+    assert!(fleet.links().iter().all(|l| l.vehicle().is_none()));
+    assert!(fleet.events().iter().all(Vec::is_empty));
+    let _fakes = [
+        Fake::start(
+            ports[0],
+            Script {
+                ardupilot: true,
+                system: 1,
+                refuse_arm: false,
+            },
+            Vector3::zeros(),
+        ),
+        Fake::start(
+            ports[1],
+            Script {
+                ardupilot: false,
+                system: 2,
+                refuse_arm: false,
+            },
+            Vector3::zeros(),
+        ),
+    ];
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut k = 20;
+    while !(0..2).all(|i| events(&fleet, i).contains(&"armed".to_string())) {
+        fleet
+            .take_off(k, &STARTS, &mut states, &mut setpoints)
+            .unwrap();
+        assert!(Instant::now() < deadline, "not armed: {:?}", fleet.events());
+        k += 1;
+    }
+    let locked: Vec<_> = fleet
+        .links()
+        .iter()
+        .map(|l| l.vehicle().map(|a| a.system))
+        .collect();
+    assert_eq!(locked, [Some(1), Some(2)]);
 }
