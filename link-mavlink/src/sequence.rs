@@ -18,7 +18,7 @@
 //!    position reference climbing at `takeoff_speed` straight up to the start's height and
 //!    across to the start, position and velocity. ArduPilot: `MAV_CMD_DO_SET_MODE` into
 //!    GUIDED (custom mode 4), `MAV_CMD_NAV_TAKEOFF` to the start's height above the
-//!    vehicle's home (assumed at its local origin's height), no setpoints while ArduCopter
+//!    vehicle's home (where it stood when it armed), no setpoints while ArduCopter
 //!    climbs (a position target would cut its take-off short), then the same reference
 //!    from where it is to the start. Either climb may take its length at
 //!    `takeoff_speed` plus `PHASE_MARGIN`;
@@ -483,6 +483,12 @@ impl Sequence {
         self.last_heard.is_none_or(|t| now - t > LINK_SILENT)
     }
 
+    /// The world height of the vehicle's home: ArduPilot sets it where the vehicle armed,
+    /// the ground it stood on before take-off (its local origin's height until then).
+    fn home_height(&self) -> f64 {
+        self.ground.map_or(self.cfg.origin.z, |g| g.z)
+    }
+
     fn record(&mut self, now: f64, event: &str, detail: String) {
         self.out.push(Action::Record(VehicleEvent {
             t: now,
@@ -831,7 +837,7 @@ impl Sequence {
                             "takeoff",
                             format!(
                                 "MAV_CMD_NAV_TAKEOFF to {:.2} m accepted; ArduCopter climbs",
-                                start.z - self.cfg.origin.z
+                                start.z - self.home_height()
                             ),
                         );
                         self.phase = Phase::AutoClimb {
@@ -1099,7 +1105,8 @@ impl Sequence {
             Autopilot::Ardupilot => {
                 // no setpoints while ArduCopter climbs: a position target ends its take-off
                 self.stream = None;
-                let c = Command::takeoff(start.z - self.cfg.origin.z);
+                // ArduPilot's param7 is metres above home, which it sets where it armed
+                let c = Command::takeoff(start.z - self.home_height());
                 self.send(c);
                 self.phase = Phase::TakeoffCommand(Pending::new(c, now));
             }

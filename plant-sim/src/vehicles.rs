@@ -23,7 +23,7 @@ pub const HEADER: &str = "t,agent,phase,px,py,pz,vx,vy,vz,qw,qx,qy,qz,wx,wy,wz,e
 #[derive(Debug, thiserror::Error)]
 pub enum FlightError {
     /// the vehicles could not fly it
-    #[error("{0}")]
+    #[error(transparent)]
     Fleet(#[from] FleetError),
     /// `vehicles.csv` could not be written
     #[error("cannot write vehicles.csv: {0}")]
