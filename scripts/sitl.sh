@@ -23,7 +23,7 @@ graph="" args=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --base-port|--only|--gcs) [ $# -ge 2 ] || usage; args+=("$1" "$2"); shift ;;
-    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
     -*) echo "sitl.sh: unknown option $1" >&2; usage ;;
     *) [ -z "$graph" ] || usage; graph=$1 ;;
   esac

@@ -68,6 +68,26 @@ pub struct RunFacts {
     pub last_tick: Option<u64>,
 }
 
+impl RunFacts {
+    /// A run that stopped before its first tick (the vehicles' start failed): what took
+    /// `wall_seconds`, nothing flown.
+    pub fn before_start(wall_seconds: f64) -> Self {
+        Self {
+            wall_seconds,
+            rejected: BTreeMap::new(),
+            tick_wall_us: None,
+            epochs: Vec::new(),
+            rejected_edits: Vec::new(),
+            faults: Vec::new(),
+            realtime: None,
+            placement: None,
+            telemetry: None,
+            hosts: None,
+            last_tick: Some(0),
+        }
+    }
+}
+
 /// The values of one tick that every mode computes and the record keeps, index = agent
 /// id (0 = leader): the commands as the agents sent them, the inputs as the plant applies
 /// them, and the internal states the agents reported.

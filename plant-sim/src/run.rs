@@ -332,10 +332,29 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             ),
             _ => {}
         }
-        // the vehicles take off while the members join: the protocol starts at rest
-        rec.take_off(&mut plant)?;
+        // the plant's own vehicles take off while the members join: the protocol starts at
+        // rest. Real vehicles take off only once every member is up, and from there on the
+        // flight's first tick follows at once: no vehicle is airborne while a member that
+        // may never come is awaited.
+        let remote = opts.remote.is_some();
+        if !remote {
+            rec.take_off(&mut plant)?;
+        }
         let mut side = PlantSide::new(link, swarm);
         let started = join(&mut side, n, opts)?;
+        if remote {
+            if let Err(e) = rec.take_off(&mut plant) {
+                // the events of a start that failed (which vehicle, which step) are kept
+                let facts = RunFacts::before_start(started.elapsed().as_secs_f64());
+                if let Err(w) = rec.finish(swarm, opts.mode, facts, plant.fleet.as_ref()) {
+                    tracing::warn!("the summary of the failed start: {w}");
+                }
+                return Err(anyhow::Error::from(e).context(format!(
+                    "the vehicles' start failed; {} has each vehicle's events, marked \"complete\": false",
+                    out.join("summary.json").display()
+                )));
+            }
+        }
         let tele = Telemetry::new(telemetry, swarm);
         await_observers(&tele, opts, started)?;
         tracing::info!("starting");

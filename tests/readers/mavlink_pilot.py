@@ -1,7 +1,8 @@
 """A pilot taking a MAVLink vehicle over: a second ground station (system 254, as an RC
-transmitter's link or a safety pilot's laptop would be) switches the vehicle to a manual
-mode with MAV_CMD_DO_SET_MODE, sent a few times (UDP may drop one). ArduPilot's pymavlink
-writes the command; the vehicle's acknowledgement goes to its own ground station, so this
+transmitter's link or a safety pilot's laptop would be) switches the vehicle out of the
+swarm's mode (to Hold or LOITER, as a pilot's mode switch does) with
+MAV_CMD_DO_SET_MODE, sent a few times (UDP may drop one). ArduPilot's pymavlink writes
+the command; the vehicle's acknowledgement goes to its own ground station, so this
 script does not wait for it.
 
     mavlink_pilot.py --to 127.0.0.1:14582 --target 3 --autopilot px4

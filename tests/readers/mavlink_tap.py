@@ -17,7 +17,12 @@ checked against the contract of the vehicle link:
   it, so the climb is the autopilot's own);
 - no setpoint's position outside --fence (world frame ENU; the vehicle's local NED origin
   at --origin);
-- the commands, in order: ARM before the first mode change or take-off, NAV_LAND last.
+- the commands, in order: setpoints streaming for more than 1 s before the arming, ARM
+  before the first mode change or take-off, NAV_LAND after every mode change and take-off
+  (only a disarm may follow it).
+
+The report also gives each command's and the last setpoint's time on CLOCK_MONOTONIC
+(Python's time.monotonic()), for a test that acts on the vehicle at a known time.
 
 It runs until the ground has been silent for --quiet seconds after a landing command (or
 --timeout), then prints a JSON report and exits 1 when any check failed.
@@ -81,6 +86,9 @@ def main():
     ap.add_argument("--fence-max", type=triple, required=True)
     ap.add_argument("--origin", type=triple, default=[0.0, 0.0, 0.0])
     ap.add_argument("--quiet", type=float, default=3.0)
+    ap.add_argument("--no-landing", action="store_true",
+                    help="the swarm gives this vehicle up without landing it (a pilot took it over): "
+                         "no NAV_LAND is due, and the relay ends after --quiet s of silence from the ground")
     ap.add_argument("--timeout", type=float, default=300.0)
     ap.add_argument("--ready", help="a file written once the relay listens")
     a = ap.parse_args()
@@ -110,6 +118,8 @@ def main():
     commands = []  # (time, command id)
     outside = 0
     vehicle_addr = None
+    first_setpoint = None
+    last_setpoint = None
     start = time.monotonic()
     last_ground = None
     land_at = None
@@ -119,7 +129,7 @@ def main():
             problems.append(text)
 
     def check(msg, now):
-        nonlocal outside, land_at
+        nonlocal outside, land_at, first_setpoint, last_setpoint
         mid = msg.get_msgId()
         name = msg.get_type()
         counts[name] = counts.get(name, 0) + 1
@@ -151,6 +161,9 @@ def main():
                     outside += 1
                     problem(f"setpoint at world {world} leaves the fence {a.fence_min}..{a.fence_max}")
                     break
+            if first_setpoint is None:
+                first_setpoint = now
+            last_setpoint = now
             if land_at is None:
                 setpoints.append((now, msg.type_mask))
         elif mid == mavlink2.MAVLINK_MSG_ID_COMMAND_LONG:
@@ -165,7 +178,8 @@ def main():
         if now - start > a.timeout:
             problem(f"no landing followed by {a.quiet} s of quiet within {a.timeout} s")
             break
-        if land_at is not None and last_ground is not None and now - last_ground > a.quiet:
+        if (land_at is not None or (a.no_landing and last_setpoint is not None)) \
+                and last_ground is not None and now - last_ground > a.quiet:
             break
         ready, _, _ = select.select([from_vehicle, to_ground], [], [], 0.2)
         for s in ready:
@@ -202,7 +216,7 @@ def main():
         span = setpoints[-1][0] - setpoints[0][0]
         rate = (len(setpoints) - 1) / span if span > 0 else 0.0
         longest = max(b[0] - a_[0] for a_, b in zip(setpoints, setpoints[1:]))
-        if rate < 0.98 * a.rate:
+        if rate < a.rate:
             problem(f"setpoints at {rate:.2f} Hz on average, below the configured {a.rate} Hz")
         if longest > 3.0 / a.rate:
             problem(f"a {longest * 1e3:.0f} ms gap between setpoints (more than 3 periods of {a.rate} Hz)")
@@ -217,8 +231,16 @@ def main():
         for c in (mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_CMD_NAV_TAKEOFF):
             if c in ids and ids.index(c) < ids.index(arm):
                 problem(f"command {c} before the arming")
+    arm_at = next((t for t, c in commands if c == arm), None)
+    if arm_at is not None and (first_setpoint is None or arm_at - first_setpoint <= 1.0):
+        problem("the arming came before 1 s of setpoints had streamed")
     if mavlink2.MAV_CMD_NAV_LAND not in ids:
-        problem("no MAV_CMD_NAV_LAND")
+        if not a.no_landing:
+            problem("no MAV_CMD_NAV_LAND")
+    else:
+        first_land = ids.index(mavlink2.MAV_CMD_NAV_LAND)
+        if any(c in (mavlink2.MAV_CMD_DO_SET_MODE, mavlink2.MAV_CMD_NAV_TAKEOFF) for c in ids[first_land:]):
+            problem(f"a mode change or take-off after the landing command: {ids}")
     masks = sorted({m for _, m in setpoints})
     report = {
         "ok": not problems,
@@ -230,6 +252,8 @@ def main():
         "longest_gap_s": longest,
         "masks": masks,
         "commands": ids,
+        "commands_at": [[t, c] for t, c in commands],
+        "last_setpoint_at": last_setpoint,
         "outside_fence": outside,
     }
     print(json.dumps(report))

@@ -33,10 +33,13 @@ static NEXT_SLOT: AtomicU16 = AtomicU16::new(0);
 /// A base port whose whole block is free now, distinct per test of this run and, by the
 /// pid, per run.
 fn free_base() -> u16 {
-    let first = 20_000 + (std::process::id() % 64) as u16 * 400;
-    for _ in 0..200 {
-        let slot = NEXT_SLOT.fetch_add(1, Ordering::SeqCst) % 400;
-        let base = first.wrapping_add(slot * PORTS_PER_FLIGHT) % 40_000 + 20_000;
+    // below the kernel's ephemeral ports (32768 and up), above the MAVSDK test's blocks
+    const FIRST: u16 = 20_000;
+    const BLOCKS: u16 = 120;
+    let first = (std::process::id() % u32::from(BLOCKS)) as u16;
+    for _ in 0..BLOCKS {
+        let slot = (first + NEXT_SLOT.fetch_add(1, Ordering::SeqCst)) % BLOCKS;
+        let base = FIRST + slot * PORTS_PER_FLIGHT;
         let free = (0..60).all(|o| UdpSocket::bind(("0.0.0.0", base + o)).is_ok());
         if free {
             return base;
@@ -45,18 +48,18 @@ fn free_base() -> u16 {
     panic!("no free block of UDP ports");
 }
 
-/// The shipped MAVLink flight with this test's name and ports; vehicle `tapped` is reached
-/// through the tap at `base + 20 + tapped`. `edit` changes the text before it is written.
+/// The shipped MAVLink flight with this test's name and ports; each vehicle `i` of
+/// `tapped` is reached through its tap at `base + 20 + i`. `edit` changes the text before it is written.
 fn flight_graph(
     dir: &Path,
     name: &str,
     base: u16,
-    tapped: usize,
+    tapped: &[usize],
     edit: impl Fn(String) -> String,
 ) -> PathBuf {
     let mut text = shipped("paper-adaptive-flight-mavlink.toml");
     for i in 0..5u16 {
-        let port = if usize::from(i) == tapped {
+        let port = if tapped.contains(&usize::from(i)) {
             base + 20 + i
         } else {
             base + i
@@ -90,19 +93,22 @@ fn spawn_sitl(
     procs.spawn(label, c.stdout(Stdio::null()).stderr(log))
 }
 
-/// Starts the pymavlink tap on vehicle `i`'s wire; returns once it listens.
+/// Starts the pymavlink tap `label` on vehicle `i`'s wire (its files `label.*` in `dir`),
+/// with `extra` arguments; returns once it listens.
 fn spawn_tap(
     procs: &mut Procs,
     dir: &Path,
+    label: &str,
     base: u16,
     i: u16,
     fence: ([f64; 3], [f64; 3]),
-) -> PathBuf {
-    let ready = dir.join("tap.ready");
-    let report = dir.join("tap.json");
+    extra: &[&str],
+) {
+    let ready = dir.join(format!("{label}.ready"));
+    let err = dir.join(format!("{label}.err"));
     let triple = |p: [f64; 3]| format!("{},{},{}", p[0], p[1], p[2]);
     procs.spawn(
-        "tap",
+        label,
         Command::new(python())
             .arg(root().join("tests/readers/mavlink_tap.py"))
             .args(["--listen", &format!("127.0.0.1:{}", base + i)])
@@ -111,41 +117,52 @@ fn spawn_tap(
             .args(["--rate", "50", "--feedback", "reference", "--dim", "2"])
             .arg(format!("--fence-min={}", triple(fence.0)))
             .arg(format!("--fence-max={}", triple(fence.1)))
+            .args(extra)
             .arg("--ready")
             .arg(&ready)
-            .stdout(std::fs::File::create(&report).unwrap())
-            .stderr(std::fs::File::create(dir.join("tap.err")).unwrap()),
+            .stdout(std::fs::File::create(dir.join(format!("{label}.json"))).unwrap())
+            .stderr(std::fs::File::create(&err).unwrap()),
     );
     let deadline = Instant::now() + Duration::from_secs(30);
     while !ready.exists() {
         assert!(
-            procs.running("tap"),
+            procs.running(label),
             "the tap exited: {}",
-            std::fs::read_to_string(dir.join("tap.err")).unwrap_or_default()
+            std::fs::read_to_string(&err).unwrap_or_default()
         );
         assert!(Instant::now() < deadline, "the tap did not start");
         std::thread::sleep(Duration::from_millis(20));
     }
-    report
 }
 
-/// The tap's JSON report, once it has exited by itself after the landing.
-fn tap_report(procs: &mut Procs, report: &Path, dir: &Path) -> serde_json::Value {
-    let status = procs.wait("tap", Duration::from_secs(60));
-    let text = std::fs::read_to_string(report).unwrap_or_default();
+/// Tap `label`'s JSON report, once it has exited by itself after the landing.
+fn tap_report(procs: &mut Procs, label: &str, dir: &Path) -> serde_json::Value {
+    let status = procs.wait(label, Duration::from_secs(60));
+    let text = std::fs::read_to_string(dir.join(format!("{label}.json"))).unwrap_or_default();
     let r: serde_json::Value = serde_json::from_str(&text).unwrap_or_else(|e| {
         panic!(
             "the tap printed no report ({e}): {text}\n{}",
-            std::fs::read_to_string(dir.join("tap.err")).unwrap_or_default()
+            std::fs::read_to_string(dir.join(format!("{label}.err"))).unwrap_or_default()
         )
     });
-    eprintln!("pymavlink on vehicle's wire: {r}");
+    eprintln!("pymavlink on a vehicle's wire ({label}): {r}");
     assert!(
         status.success(),
-        "pymavlink refused what the swarm sent: {}",
+        "pymavlink refused what the swarm sent ({label}): {}",
         r["problems"]
     );
     r
+}
+
+/// CLOCK_MONOTONIC now, s: the clock of the tap's report (Python's time.monotonic()).
+fn monotonic() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given and nothing else
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 fn swarm_sh(graph: &Path, out: &Path) -> Command {
@@ -176,7 +193,7 @@ fn the_paper_adaptive_flight_flies_over_mavlink_within_2x_of_the_direct_plant() 
     let dir = TempDir::new(&name);
     let base = free_base();
     let tapped = 2;
-    let graph = flight_graph(&dir, &name, base, tapped, |t| t);
+    let graph = flight_graph(&dir, &name, base, &[tapped], |t| t);
     let out = dir.join("run");
     let mut procs = Procs::new(&graph);
     let _ = spawn_sitl(
@@ -187,7 +204,7 @@ fn the_paper_adaptive_flight_flies_over_mavlink_within_2x_of_the_direct_plant() 
         None,
         &dir.join("sitl.log"),
     );
-    let report = spawn_tap(&mut procs, &dir, base, tapped as u16, FENCE);
+    spawn_tap(&mut procs, &dir, "tap", base, tapped as u16, FENCE, &[]);
     procs.spawn(
         "swarm.sh",
         swarm_sh(&graph, &out)
@@ -200,8 +217,8 @@ fn the_paper_adaptive_flight_flies_over_mavlink_within_2x_of_the_direct_plant() 
         "swarm.sh failed: {}",
         std::fs::read_to_string(dir.join("swarm.err")).unwrap_or_default()
     );
-    let tap = tap_report(&mut procs, &report, &dir);
-    assert!(tap["setpoint_rate_hz"].as_f64().unwrap() >= 49.0, "{tap}");
+    let tap = tap_report(&mut procs, "tap", &dir);
+    assert!(tap["setpoint_rate_hz"].as_f64().unwrap() >= 50.0, "{tap}");
     assert_eq!(tap["outside_fence"], 0);
 
     let s = summary(&out);
@@ -269,7 +286,7 @@ fn every_safety_rule_holds_in_one_flight() {
     let dir = TempDir::new(&name);
     let base = free_base();
     let fence = ([-3.0, 1.0, 0.0], [3.0, 5.0, 2.0]);
-    let graph = flight_graph(&dir, &name, base, 0, |t| {
+    let graph = flight_graph(&dir, &name, base, &[0, 2], |t| {
         t.replace("min = [-3.0, -1.0, 0.0]", "min = [-3.0, 1.0, 0.0]")
             .replace("duration = 60.0", "duration = 30.0")
     });
@@ -291,7 +308,9 @@ fn every_safety_rule_holds_in_one_flight() {
         Some("1"),
         &dir.join("sitl-1.log"),
     );
-    let report = spawn_tap(&mut procs, &dir, base, 0, fence);
+    spawn_tap(&mut procs, &dir, "tap", base, 0, fence, &[]);
+    // and on the wire of the vehicle the pilot takes: nothing after the takeover
+    spawn_tap(&mut procs, &dir, "tap-2", base, 2, fence, &["--no-landing"]);
     procs.spawn(
         "swarm.sh",
         swarm_sh(&graph, &out)
@@ -302,6 +321,7 @@ fn every_safety_rule_holds_in_one_flight() {
     await_log(&log, "sim time 5 s", Duration::from_secs(90));
     kill9(member_pid(&out, "agent-3"));
     signal(sitl1, libc::SIGSTOP);
+    let took_over = monotonic();
     let pilot = Command::new(python())
         .arg(root().join("tests/readers/mavlink_pilot.py"))
         .args(["--to", &format!("127.0.0.1:{}", base + 42)])
@@ -318,8 +338,22 @@ fn every_safety_rule_holds_in_one_flight() {
     signal(member_pid(&out, "mavlink-plant"), libc::SIGINT);
     let status = procs.wait("swarm.sh", Duration::from_secs(90));
     assert!(!status.success(), "an interrupted flight is no success");
-    let tap = tap_report(&mut procs, &report, &dir);
+    let tap = tap_report(&mut procs, "tap", &dir);
     assert_eq!(tap["outside_fence"], 0, "{tap}");
+    let tap2 = tap_report(&mut procs, "tap-2", &dir);
+    for c in tap2["commands_at"].as_array().unwrap() {
+        assert!(
+            c[0].as_f64().unwrap() < took_over,
+            "a command to the pilot's vehicle after the takeover: {tap2}"
+        );
+    }
+    // the takeover is seen in the vehicle's heartbeat (1 Hz): setpoints stop soon after
+    let last = tap2["last_setpoint_at"].as_f64().unwrap();
+    assert!(
+        last < took_over + 2.5,
+        "setpoints {:.2} s after the takeover",
+        last - took_over
+    );
 
     let s = summary(&out);
     assert_eq!(s["complete"], false);
@@ -525,7 +559,7 @@ fn a_vehicle_behind_its_onboard_computers_router_flies_from_another_host() {
         "swarm.sh failed: {}",
         std::fs::read_to_string(dir.join("swarm.err")).unwrap_or_default()
     );
-    let _ = tap_report(&mut procs, &report, &dir);
+    let _ = tap_report(&mut procs, "tap", &dir);
     let s = summary(&out);
     let e = events(&s, 1);
     for step in ["connected", "armed", "at_start", "land", "disarmed"] {

@@ -130,12 +130,17 @@ impl Validator<'_> {
                 raw.model.as_ref().map_or(at.clone(), |m| m.span()),
                 "agents with a MAVLink vehicle fly quadrotors: set model = \"quadrotor\" and give a [vehicle] table (feedback, altitude, takeoff_speed)",
             );
-        } else if let Some(t) = &raw.vehicle {
-            if t.get_ref().takeoff_speed.is_none() {
-                self.err(
+        } else {
+            match &raw.vehicle {
+                Some(t) if t.get_ref().takeoff_speed.is_some() => {}
+                Some(t) => self.err(
                     t.span(),
                     "MAVLink vehicles start on the ground and land at the end: give [vehicle] takeoff_speed (m/s, e.g. 0.3)",
-                );
+                ),
+                None => self.err(
+                    at.clone(),
+                    "MAVLink vehicles start on the ground and land at the end: add a [vehicle] table with takeoff_speed (m/s, e.g. 0.3), feedback and, with dim = 2, altitude",
+                ),
             }
         }
         match &raw.mode {
@@ -430,6 +435,17 @@ mod tests {
         assert!(
             e.iter()
                 .any(|l| l.contains("needs a [mavlink] table with a fence")),
+            "{e:?}"
+        );
+        let no_table = file(RT, GROUND, LV, FV)
+            .replace("[vehicle]\naltitude = 1.0\ntakeoff_speed = 0.3\n", "")
+            .replace("dim = 2", "dim = 3")
+            .replace("p = [0.0, 0.0]", "p = [0.0, 0.0, 1.0]")
+            .replace("p = [1.0, 0.0]", "p = [1.0, 0.0, 1.0]");
+        let e = errors(&no_table);
+        assert!(
+            e.iter()
+                .any(|l| l.contains("add a [vehicle] table with takeoff_speed")),
             "{e:?}"
         );
         let e = errors(&file(RT, "[mavlink]\nsetpoint_rate = 50.0", LV, FV));
