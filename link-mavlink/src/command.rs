@@ -1,7 +1,9 @@
 //! The commands the flight sequence sends (`COMMAND_LONG`) and how it waits for their
 //! `COMMAND_ACK`: resent when no answer came within [`ACK_TIMEOUT`], given up after
 //! [`COMMAND_ATTEMPTS`] sends (a landing is resent until it is answered), a refusal being
-//! any result but `MAV_RESULT_ACCEPTED` and `MAV_RESULT_IN_PROGRESS`.
+//! any result but `MAV_RESULT_ACCEPTED` and `MAV_RESULT_IN_PROGRESS`. A command answered
+//! `MAV_RESULT_IN_PROGRESS` has [`IN_PROGRESS_TIMEOUT`] from that first answer to finish:
+//! a vehicle that keeps saying so never holds the sequence up for longer.
 //!
 //! Pure: time is an argument (seconds on any one clock).
 
@@ -16,7 +18,7 @@ pub const ACK_TIMEOUT: f64 = 1.0;
 /// How often a command is sent before the sequence gives up on its answer.
 pub const COMMAND_ATTEMPTS: u32 = 3;
 /// How long a command the vehicle answered `MAV_RESULT_IN_PROGRESS` may take to finish,
-/// s (no resend meanwhile).
+/// s, counted from the first such answer (no resend meanwhile).
 pub const IN_PROGRESS_TIMEOUT: f64 = 10.0;
 
 /// One `COMMAND_LONG`, without its addressee (the shell adds the vehicle's ids).
@@ -146,8 +148,10 @@ impl Pending {
         }
     }
 
-    /// `command`, sent at `now` and resent every [`ACK_TIMEOUT`] until it is answered
-    /// (a landing: its caller has its own deadline).
+    /// `command`, sent at `now` and resent every [`ACK_TIMEOUT`] until it is accepted or
+    /// refused (a landing: its caller has its own deadline, and sends it again after a
+    /// refusal); an `IN_PROGRESS` that does not end within [`IN_PROGRESS_TIMEOUT`] is
+    /// resent too.
     pub fn until_answered(command: Command, now: f64) -> Self {
         Self {
             resend_forever: true,
@@ -161,17 +165,25 @@ impl Pending {
         for ack in acks.iter().filter(|a| a.command == self.command.command) {
             match ack.result {
                 MavResult::MAV_RESULT_ACCEPTED => return Reply::Accepted,
-                MavResult::MAV_RESULT_IN_PROGRESS => self.in_progress = Some(now),
+                // from the first IN_PROGRESS: each further one is no more time
+                MavResult::MAV_RESULT_IN_PROGRESS => {
+                    self.in_progress.get_or_insert(now);
+                }
                 other => return Reply::Refused(other),
             }
         }
         if let Some(since) = self.in_progress {
-            if now - since > IN_PROGRESS_TIMEOUT {
+            if now - since <= IN_PROGRESS_TIMEOUT {
+                return Reply::Waiting;
+            }
+            if !self.resend_forever {
                 return Reply::NoAnswer(
                     "in progress for more than 10 s without a final COMMAND_ACK",
                 );
             }
-            return Reply::Waiting;
+            // a landing in progress that never ends is no answer: sent again
+            self.in_progress = None;
+            self.sent = f64::NEG_INFINITY;
         }
         if now - self.sent < ACK_TIMEOUT {
             return Reply::Waiting;
@@ -271,10 +283,40 @@ mod tests {
     }
 
     #[test]
+    fn in_progress_said_again_and_again_still_times_out_from_the_first() {
+        let mut p = Pending::new(Command::takeoff(1.0), 0.0);
+        let busy = ack(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            MavResult::MAV_RESULT_IN_PROGRESS,
+        );
+        assert_eq!(p.poll(0.5, std::slice::from_ref(&busy)), Reply::Waiting);
+        for t in [3.0, 6.0, 9.0, 10.4] {
+            assert_eq!(
+                p.poll(t, std::slice::from_ref(&busy)),
+                Reply::Waiting,
+                "at {t}"
+            );
+        }
+        // 10 s after the first IN_PROGRESS, however many came since
+        assert!(matches!(p.poll(10.6, &[busy]), Reply::NoAnswer(_)));
+    }
+
+    #[test]
     fn a_landing_is_resent_until_answered() {
         let mut p = Pending::until_answered(Command::land(), 0.0);
         for k in 1..10 {
             assert!(matches!(p.poll(k as f64, &[]), Reply::Resend(_)));
         }
+    }
+
+    #[test]
+    fn a_landing_in_progress_for_too_long_is_sent_again() {
+        let mut p = Pending::until_answered(Command::land(), 0.0);
+        let busy = ack(MavCmd::MAV_CMD_NAV_LAND, MavResult::MAV_RESULT_IN_PROGRESS);
+        assert_eq!(p.poll(0.1, &[busy]), Reply::Waiting);
+        assert_eq!(p.poll(10.0, &[]), Reply::Waiting);
+        assert!(matches!(p.poll(10.2, &[]), Reply::Resend(_)));
+        assert_eq!(p.poll(10.3, &[]), Reply::Waiting);
+        assert!(matches!(p.poll(11.3, &[]), Reply::Resend(_)));
     }
 }
