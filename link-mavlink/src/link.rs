@@ -8,7 +8,8 @@
 //! ground's `HEARTBEAT` at 1 Hz (`MAV_TYPE_GCS`, `MAV_AUTOPILOT_INVALID`, from the
 //! `[mavlink]` system and component ids) and streams the newest setpoint the sequence
 //! allowed out, from the first to the last, at the setpoint rate; it checks once more that
-//! each lies in the fence and drops it if not. Commands are sent from the caller's thread
+//! each lies in the fence with every number finite, and drops it if not. A sender that
+//! stalled sends one heartbeat on waking, not one for each second it missed. Commands are sent from the caller's thread
 //! as the sequence asks.
 //!
 //! `udpin:` addresses answer to where the newest datagram on the port came from (the
@@ -337,7 +338,7 @@ fn transmit(
         let now = Instant::now();
         if now >= beat {
             let _ = conn.send(&head, &ground_heartbeat());
-            beat += HEARTBEAT_PERIOD;
+            beat = next_beat(beat, now);
         }
         let target = *lock(&shared.stream);
         let to = *lock(&shared.vehicle);
@@ -362,13 +363,28 @@ fn transmit(
     }
 }
 
-/// The last check before a setpoint leaves: every position it carries lies in the fence
-/// (the sequence has checked the axes without one against the vehicle's position).
+/// When the heartbeat after the one sent at `now` (due at `beat`) is due: a second
+/// later on the schedule, but never before `now`, so that a sender that stalled for
+/// seconds sends one heartbeat more at most, not one for each second it missed.
+fn next_beat(beat: Instant, now: Instant) -> Instant {
+    (beat + HEARTBEAT_PERIOD).max(now)
+}
+
+/// The last check before a setpoint leaves: every number it carries is finite and every
+/// position lies in the fence (the sequence has checked the axes without one against the
+/// vehicle's position, and made a hold of a setpoint that is not finite).
 fn inside(fence: &Fence, t: &Target) -> bool {
-    t.position()
-        .iter()
-        .enumerate()
-        .all(|(r, p)| p.is_none_or(|p| fence.min[r] <= p && p <= fence.max[r]))
+    let sp = t.setpoint();
+    let finite =
+        sp.p.iter()
+            .chain(&sp.v)
+            .all(|x| x.is_none_or(f64::is_finite))
+            && sp.a.iter().all(|x| x.is_finite());
+    finite
+        && t.position()
+            .iter()
+            .enumerate()
+            .all(|(r, p)| p.is_none_or(|p| fence.min[r] <= p && p <= fence.max[r]))
 }
 
 #[cfg(test)]
@@ -393,5 +409,39 @@ mod tests {
         assert!(!inside(&fence, &Target::Track(sp)));
         sp.p[0] = None;
         assert!(inside(&fence, &Target::Track(sp)));
+        // a number that is not finite never leaves, wherever it is
+        let mut v = sp;
+        v.v[1] = Some(f64::NAN);
+        assert!(!inside(&fence, &Target::Track(v)));
+        let mut a = sp;
+        a.a.x = f64::INFINITY;
+        assert!(!inside(&fence, &Target::Track(a)));
+    }
+
+    #[test]
+    fn a_sender_that_stalled_sends_one_heartbeat_more_not_a_burst() {
+        // the sender's loop at 50 Hz, stalled for 5.5 s after its first heartbeat
+        let t0 = Instant::now();
+        let tick = Duration::from_millis(20);
+        let mut beat = next_beat(t0, t0);
+        let mut sent = Vec::new();
+        let mut now = t0 + Duration::from_millis(5500);
+        while now < t0 + Duration::from_millis(8000) {
+            if now >= beat {
+                sent.push(now - t0);
+                beat = next_beat(beat, now);
+            }
+            now += tick;
+        }
+        // at the wake-up, one loop later, then once a second on the schedule
+        assert_eq!(sent.len(), 4, "{sent:?}");
+        assert_eq!(sent[1] - sent[0], tick);
+        for w in sent[1..].windows(2) {
+            let gap = w[1] - w[0];
+            assert!(
+                gap >= Duration::from_millis(980) && gap <= Duration::from_millis(1020),
+                "{sent:?}"
+            );
+        }
     }
 }

@@ -556,16 +556,18 @@ fn a_refused_arm_stops_the_start_naming_the_vehicle_and_the_step_and_nothing_is_
     assert!(err.starts_with(&who), "{err}");
     assert!(err.contains("MAV_RESULT_DENIED"), "{err}");
     assert_eq!(events(&fleet, 1).last().map(String::as_str), Some("error"));
-    // the fleet's end brings the other vehicle down (it armed, and may be climbing)
+    // the fleet's end brings the other vehicle down: it may have armed, and be climbing,
+    // or be arming (disarmed then), or, its heartbeat heard a tick later than the other's,
+    // still stream before arming (left alone)
     fleet.finish(false);
     assert!(!fakes[0].seen(|s| s.armed), "agent 0 left armed");
     assert!(!fakes[1].seen(|s| s.armed));
     let last = events(&fleet, 0);
-    assert_eq!(
-        last.last().map(String::as_str),
-        Some("disarmed"),
-        "{last:?}"
-    );
+    let end = last.last().map(String::as_str);
+    assert!(matches!(end, Some("disarmed" | "streaming")), "{last:?}");
+    if last.contains(&"armed".to_string()) {
+        assert_eq!(end, Some("disarmed"), "{last:?}");
+    }
     // the vehicle that refused is not armed: it is sent nothing more
     assert_eq!(events(&fleet, 1).last().map(String::as_str), Some("error"));
     let arms = fakes[1].seen(|s| {
