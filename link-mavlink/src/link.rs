@@ -2,7 +2,8 @@
 //!
 //! Two threads per vehicle. The receiver takes every message in, locks onto the first
 //! autopilot that sends a heartbeat (its system and component: the addressee of
-//! everything sent after), keeps the newest of each kind the sequence reads, every
+//! everything sent after; [`crate::fleet`] stops a start in which two links locked onto
+//! one system id), keeps the newest of each kind the sequence reads, every
 //! `COMMAND_ACK`, and the time anything at all was last heard from that system; any other
 //! message, a bad packet or another system's traffic is dropped. The sender sends the
 //! ground's `HEARTBEAT` at 1 Hz (`MAV_TYPE_GCS`, `MAV_AUTOPILOT_INVALID`, from the

@@ -5,11 +5,14 @@
 //! directory is plant-sim's own.
 //!
 //! SIGINT/SIGTERM: every vehicle in the air holds and lands after `[faults]
-//! command_timeout`, before the process exits.
+//! command_timeout`, before the process exits. A vehicle whose landing or disarm ran out
+//! of time is reported and still held and sent it; the process ends without it only on a
+//! SIGINT/SIGTERM after that report (then the autopilot's own failsafe acts, as after a
+//! crash of this process: a panic aborts it, and nothing is sent any more).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime};
 
@@ -52,13 +55,14 @@ fn main() -> ExitCode {
     process::main("mavlink-plant", Sigpipe::Quiet, || run(&Cli::parse()))
 }
 
-/// Set by SIGINT/SIGTERM: the vehicles hold, then land.
-static STOP: AtomicBool = AtomicBool::new(false);
+/// How many SIGINT/SIGTERM came: the first makes the vehicles hold, then land; one after
+/// a vehicle's landing or disarm ran out of time gives it up.
+static STOP: AtomicUsize = AtomicUsize::new(0);
 /// The handlers that were in place before ours (iceoryx2's), called after ours.
 static PREVIOUS: [AtomicUsize; 2] = [AtomicUsize::new(0), AtomicUsize::new(0)];
 
 extern "C" fn on_stop(sig: libc::c_int) {
-    STOP.store(true, Ordering::SeqCst);
+    STOP.fetch_add(1, Ordering::SeqCst);
     let prev = PREVIOUS[usize::from(sig != libc::SIGINT)].load(Ordering::SeqCst);
     if prev != 0 && prev != libc::SIG_DFL && prev != libc::SIG_IGN {
         // SAFETY: `prev` is the one-argument handler sigaction reported in place (those
@@ -128,7 +132,7 @@ fn run(args: &Cli) -> anyhow::Result<()> {
         let _ = link_iceoryx2::release_swarm(&config, &swarm.name);
     }
     // whatever ended the run, every vehicle comes down before the process ends
-    let interrupted = STOP.load(Ordering::SeqCst);
+    let interrupted = STOP.load(Ordering::SeqCst) > 0;
     let events = {
         let mut f = fleet.lock().unwrap_or_else(|p| p.into_inner());
         f.finish(interrupted);

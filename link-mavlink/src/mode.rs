@@ -17,6 +17,12 @@ use topology::Autopilot;
 pub const PX4_MAIN_OFFBOARD: u8 = 6;
 /// ArduCopter's GUIDED.
 pub const COPTER_GUIDED: u32 = 4;
+/// ArduCopter's LAND.
+pub const COPTER_LAND: u32 = 9;
+/// PX4's main mode AUTO.
+pub const PX4_MAIN_AUTO: u8 = 4;
+/// PX4's AUTO sub mode LAND.
+pub const PX4_SUB_LAND: u8 = 6;
 
 /// PX4's `custom_mode` of a main and sub mode.
 pub fn px4_custom_mode(main: u8, sub: u8) -> u32 {
@@ -79,6 +85,9 @@ pub struct Decoded {
     pub mode: String,
     /// the mode the swarm flies in: PX4 OFFBOARD, ArduCopter GUIDED
     pub ours: bool,
+    /// the landing mode `MAV_CMD_NAV_LAND` switches to: PX4 AUTO_LAND, ArduCopter LAND
+    /// (leaving it during the landing is a pilot's takeover)
+    pub land: bool,
 }
 
 /// Decodes `hb` from a vehicle running `autopilot`.
@@ -86,17 +95,24 @@ pub fn decode(hb: &HEARTBEAT_DATA, autopilot: Autopilot) -> Decoded {
     let armed = hb
         .base_mode
         .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-    let (mode, ours) = match autopilot {
+    let (mode, ours, land) = match autopilot {
         Autopilot::Px4 => (
             px4_mode_name(hb.custom_mode),
             (hb.custom_mode >> 16) & 0xFF == PX4_MAIN_OFFBOARD as u32,
+            hb.custom_mode & 0xFFFF_0000 == px4_custom_mode(PX4_MAIN_AUTO, PX4_SUB_LAND),
         ),
         Autopilot::Ardupilot => (
             ardupilot_mode_name(hb.custom_mode),
             hb.custom_mode == COPTER_GUIDED,
+            hb.custom_mode == COPTER_LAND,
         ),
     };
-    Decoded { armed, mode, ours }
+    Decoded {
+        armed,
+        mode,
+        ours,
+        land,
+    }
 }
 
 /// The `autopilot` field a vehicle of `autopilot` sends in its heartbeat.
@@ -171,7 +187,8 @@ mod tests {
             Decoded {
                 armed: true,
                 mode: "OFFBOARD".into(),
-                ours: true
+                ours: true,
+                land: false,
             }
         );
         let d = decode(
@@ -182,8 +199,27 @@ mod tests {
             ),
             Autopilot::Px4,
         );
-        assert!(!d.armed && !d.ours);
+        assert!(!d.armed && !d.ours && !d.land);
         assert_eq!(d.mode, "POSCTL");
+        let land = decode(
+            &hb(
+                armed,
+                px4_custom_mode(4, 6),
+                MavAutopilot::MAV_AUTOPILOT_PX4,
+            ),
+            Autopilot::Px4,
+        );
+        assert!(land.land && !land.ours);
+        // AUTO_LOITER is no landing
+        let hold = decode(
+            &hb(
+                armed,
+                px4_custom_mode(4, 3),
+                MavAutopilot::MAV_AUTOPILOT_PX4,
+            ),
+            Autopilot::Px4,
+        );
+        assert!(!hold.land);
     }
 
     #[test]
@@ -193,7 +229,8 @@ mod tests {
         assert!(decode(&hb(base, 4, a), Autopilot::Ardupilot).ours);
         let land = decode(&hb(base, 9, a), Autopilot::Ardupilot);
         assert_eq!(land.mode, "LAND");
-        assert!(!land.ours);
+        assert!(!land.ours && land.land);
+        assert!(!decode(&hb(base, 5, a), Autopilot::Ardupilot).land);
         assert_eq!(ardupilot_mode_name(17), "BRAKE");
         assert_eq!(ardupilot_mode_name(2), "ALT_HOLD");
     }

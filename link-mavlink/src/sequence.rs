@@ -11,7 +11,10 @@
 //!    rate, asked again each second until a position arrives (within
 //!    [`POSITION_TIMEOUT`]);
 //! 2. stream: a hold where it stands for [`STREAM_BEFORE_ARM`] (PX4 enters OFFBOARD only
-//!    with setpoints already flowing);
+//!    with setpoints already flowing). A vehicle standing outside the fence (below its
+//!    floor by more than [`GROUND_TOLERANCE`]) or more than [`START_OFFSET`] from below its
+//!    start is not armed: its origin is probably wrong, and the take-off would fly it
+//!    along the ground to the fence or across to its start;
 //! 3. arm: `MAV_CMD_COMPONENT_ARM_DISARM`, answered by `COMMAND_ACK` (resent, given up
 //!    as [`crate::command`] says);
 //! 4. take off. PX4: `MAV_CMD_DO_SET_MODE` into OFFBOARD (custom main mode 6), then a
@@ -25,11 +28,21 @@
 //! 5. at start: within `TAKEOFF_TOLERANCE` of the start in position and speed (the
 //!    plant's own rule); the vehicle holds there until the formation starts;
 //! 6. fly: the swarm's setpoints, through the fence ([`crate::fence`]);
-//! 7. land: `MAV_CMD_NAV_LAND` (resent until answered), no setpoints once accepted; the
-//!    landing may take its height at [`LAND_SPEED_FLOOR`] plus `PHASE_MARGIN`;
+//! 7. land: `MAV_CMD_NAV_LAND`, holding until it is accepted (resent every `ACK_TIMEOUT`
+//!    while unanswered or refused: a refusal such as `MAV_RESULT_TEMPORARILY_REJECTED` is
+//!    no reason to leave a vehicle in the air), no setpoints once accepted (or once the
+//!    heartbeat shows the landing mode); the landing may take its height at
+//!    [`LAND_SPEED_FLOOR`] plus `PHASE_MARGIN`;
 //! 8. landed: `EXTENDED_SYS_STATE` `MAV_LANDED_STATE_ON_GROUND` (or a disarmed heartbeat);
 //! 9. disarmed: the heartbeat says so; an autopilot that has not disarmed itself
-//!    [`DISARM_WAIT`] after landing is disarmed by command.
+//!    [`DISARM_WAIT`] after landing is disarmed by command, resent every
+//!    [`DISARM_RESEND`] until a heartbeat says disarmed (an answer alone is not enough:
+//!    a late answer to the arm command looks the same).
+//!
+//! A landing or a disarm that runs out of its time ([`DISARM_TIMEOUT`]) is an error
+//! reported once, and the sequence goes on trying: the vehicle holds and is sent the
+//! landing, or the disarm, again ([`Sequence::stuck`]); only the vehicle coming down or a
+//! pilot's takeover ends it.
 //!
 //! A refused command or a step past its time is a [`SequenceError`] naming the vehicle
 //! and the step; from connect to the start, a link silent for [`LINK_SILENT`] is one too.
@@ -42,14 +55,18 @@
 //!   position-only setpoint, brought into the fence), and after `command_timeout` of
 //!   hold it lands. A hold for a lost agent or a silent link ends when the cause does
 //!   (the swarm's setpoints go out again); Ctrl-C and the fence are for good;
-//! - a vehicle whose mode leaves OFFBOARD/GUIDED (a pilot took over, or its own
-//!   failsafe) is the pilot's: it is never sent another setpoint or command (no mode
-//!   change, no landing), and it counts as down for the swarm's landing;
+//! - a setpoint with a number that is not finite is never sent: it is held as one outside
+//!   the fence is (`fence_hold`), for good;
+//! - a vehicle whose mode leaves OFFBOARD/GUIDED once the switch was confirmed, or,
+//!   during the landing, leaves the landing mode (to anything but it, armed) or leaves
+//!   OFFBOARD/GUIDED for anything but the landing mode, is the pilot's (a pilot took over,
+//!   or its own failsafe): it is never sent another setpoint or command (no mode change,
+//!   no landing, not after Ctrl-C either), and it counts as down for the swarm's landing;
 //! - a vehicle that disarms in the air is down (nothing left to land).
 
 use mavlink::dialects::common::{
-    MavLandedState, ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, EXTENDED_SYS_STATE_DATA,
-    HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
+    MavCmd, MavLandedState, MavResult, ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA,
+    EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
 };
 use mavlink::MessageData;
 use nalgebra::{Vector3, Vector4};
@@ -58,7 +75,7 @@ use plant_sim::summary::VehicleEvent;
 use topology::{Autopilot, Fence};
 use vehicle::{Setpoint, State};
 
-use crate::command::{Command, Pending, Reply};
+use crate::command::{Command, Pending, Reply, ACK_TIMEOUT};
 use crate::fence;
 use crate::frame::{attitude_ned_to_world, ned_to_world, rates_frd_to_flu, vector_ned_to_world};
 use crate::mode::{self, Decoded};
@@ -85,6 +102,18 @@ pub const LAND_SPEED_FLOOR: f64 = 0.2;
 /// How long a landed vehicle may stay armed before it is disarmed by command, s (PX4
 /// disarms itself 2 s after landing, ArduCopter at once).
 pub const DISARM_WAIT: f64 = 5.0;
+/// How often the disarm is sent until a heartbeat says disarmed, s (heartbeats come at
+/// 1 Hz: one shows an accepted disarm before the next send).
+pub const DISARM_RESEND: f64 = 2.0;
+/// How long the disarm may take to show in the heartbeat before it is an error, s (it is
+/// still sent after).
+pub const DISARM_TIMEOUT: f64 = 10.0;
+/// How far below the fence's floor a vehicle may stand before the start and still be
+/// taken as on the ground inside it, m (an estimate's height noise).
+pub const GROUND_TOLERANCE: f64 = 0.1;
+/// How far from below its start a vehicle may stand before the start, horizontally, m:
+/// further, its origin is probably wrong (docs/real-vehicles.md "A shared origin").
+pub const START_OFFSET: f64 = 0.5;
 
 /// One vehicle's part of the graph file, and the times the sequence allows.
 #[derive(Debug, Clone, PartialEq)]
@@ -285,19 +314,33 @@ enum Phase {
     },
     AtStart,
     Flying,
-    /// `MAV_CMD_NAV_LAND` sent, holding until it is accepted
+    /// `MAV_CMD_NAV_LAND` sent, holding until it is accepted (sent again while it is not)
     Landing {
         pending: Pending,
         at: Vector3<f64>,
         deadline: f64,
+        /// the last refusal recorded
+        refused: Option<MavResult>,
+        /// the deadline passed (reported)
+        late: bool,
     },
     Descending {
         deadline: f64,
+        late: bool,
     },
     OnGround {
         since: f64,
     },
-    Disarming(Pending),
+    /// `MAV_CMD_COMPONENT_ARM_DISARM` disarm sent, until a heartbeat says disarmed
+    Disarming {
+        command: Command,
+        since: f64,
+        sent: f64,
+        /// the last answer to an arm or disarm command
+        answer: Option<MavResult>,
+        /// [`DISARM_TIMEOUT`] passed (reported)
+        late: bool,
+    },
     /// disarmed, or never armed
     Down,
     /// the pilot (or the vehicle's own failsafe) has it
@@ -325,15 +368,19 @@ pub struct Sequence {
     /// a heartbeat showed OFFBOARD/GUIDED since our switch was accepted
     mode_confirmed: bool,
     mode_deadline: Option<f64>,
+    /// the switch was not confirmed in time (reported once)
+    mode_late: bool,
+    /// a heartbeat showed the landing mode during this landing
+    land_seen: bool,
     /// the landed state reported since the landing began
     landed: Option<MavLandedState>,
     start: Option<Vector3<f64>>,
-    /// where it stood before take-off (the pre-arm hold)
+    /// where it stood before take-off, as it reported it (not brought into the fence: its
+    /// home's height)
     ground: Option<Vector3<f64>>,
     hold: Option<Hold>,
     stopping: bool,
     fenced: bool,
-    land_tried: bool,
     reached_start: bool,
     stream: Option<Target>,
     out: Vec<Action>,
@@ -354,13 +401,14 @@ impl Sequence {
             armed_seen: false,
             mode_confirmed: false,
             mode_deadline: None,
+            mode_late: false,
+            land_seen: false,
             landed: None,
             start: None,
             ground: None,
             hold: None,
             stopping: false,
             fenced: false,
-            land_tried: false,
             reached_start: false,
             stream: None,
             out: Vec::new(),
@@ -402,10 +450,24 @@ impl Sequence {
         )
     }
 
-    /// A step failed and the sequence waits for the swarm to land or abort it (or it
-    /// failed its landing, and nothing more is tried).
+    /// A step of the start failed and the sequence waits for the swarm to land or abort
+    /// it (not down unless nothing is armed: see [`Sequence::is_down`]).
     pub fn failed(&self) -> bool {
         matches!(self.phase, Phase::Failed { .. })
+    }
+
+    /// Its landing or its disarm ran out of time (an error, reported once) and the
+    /// sequence still tries: a vehicle that may be in the air holds and is sent the
+    /// landing again, one armed on the ground the disarm. The vehicle coming down or a
+    /// pilot's takeover ends it; the fleet gives up on such a vehicle only when the
+    /// process is told to stop after the report.
+    pub fn stuck(&self) -> bool {
+        matches!(
+            self.phase,
+            Phase::Landing { late: true, .. }
+                | Phase::Descending { late: true, .. }
+                | Phase::Disarming { late: true, .. }
+        )
     }
 
     /// It is in the air, or may be (from the take-off command to the landing).
@@ -423,11 +485,15 @@ impl Sequence {
         }
     }
 
-    /// Armed on the ground: from the arm command to the take-off.
+    /// Armed on the ground, or may be: from the arm command to the take-off, and from the
+    /// landing to a heartbeat that says disarmed.
     fn armed_on_ground(&self) -> bool {
         matches!(
             self.phase,
-            Phase::Arming(_) | Phase::SettingMode(_) | Phase::OnGround { .. }
+            Phase::Arming(_)
+                | Phase::SettingMode(_)
+                | Phase::OnGround { .. }
+                | Phase::Disarming { .. }
         )
     }
 
@@ -484,7 +550,8 @@ impl Sequence {
     }
 
     /// The world height of the vehicle's home: ArduPilot sets it where the vehicle armed,
-    /// the ground it stood on before take-off (its local origin's height until then).
+    /// the ground it stood on before take-off as it reported it, not brought into the
+    /// fence (its local origin's height until then).
     fn home_height(&self) -> f64 {
         self.ground.map_or(self.cfg.origin.z, |g| g.z)
     }
@@ -501,7 +568,8 @@ impl Sequence {
         self.out.push(Action::Send(c));
     }
 
-    fn fail(&mut self, now: f64, step: &'static str, reason: String) {
+    /// Reports an error (the `error` event and [`Action::Fail`]) and goes on as it was.
+    fn error(&mut self, now: f64, step: &'static str, reason: String) {
         let err = SequenceError {
             agent: self.cfg.agent,
             autopilot: self.cfg.autopilot,
@@ -511,6 +579,11 @@ impl Sequence {
         };
         self.record(now, "error", err.to_string());
         self.out.push(Action::Fail(err));
+    }
+
+    /// Reports an error and stops the sequence where it is (`Failed`).
+    fn fail(&mut self, now: f64, step: &'static str, reason: String) {
+        self.error(now, step, reason);
         let airborne = self.airborne();
         let armed = airborne || self.armed_on_ground();
         // in the air it holds where it is (PX4 stays in OFFBOARD on the stream)
@@ -549,10 +622,11 @@ impl Sequence {
         mode::ours_event(self.cfg.autopilot)
     }
 
-    /// The heartbeat's word on arming and mode while the vehicle is armed: the mode
-    /// switch confirmed (or not in time), a pilot who took over, a vehicle that disarmed.
+    /// The heartbeat's word on arming and mode while the swarm may fly the vehicle, from
+    /// the mode switch to the end of the landing: the mode switch confirmed (or not in
+    /// time), a pilot who took over, a vehicle that disarmed.
     fn watch(&mut self, now: f64, inbox: &Inbox, demand: &Demand) {
-        let watched = matches!(
+        let flying = matches!(
             self.phase,
             Phase::SettingMode(_)
                 | Phase::TakeoffCommand(_)
@@ -560,65 +634,42 @@ impl Sequence {
                 | Phase::Climb { .. }
                 | Phase::AtStart
                 | Phase::Flying
+                | Phase::Failed { airborne: true, .. }
         );
-        if !watched {
+        let landing = matches!(self.phase, Phase::Landing { .. } | Phase::Descending { .. });
+        if !flying && !landing {
             return;
         }
-        let taking_off = matches!(demand, Demand::TakeOff(_));
+        let taking_off = matches!(demand, Demand::TakeOff(_)) && !self.failed();
         if let (Some(_), Some(d)) = (&inbox.heartbeat, self.mode.clone()) {
-            if d.armed {
-                self.armed_seen = true;
-            } else if self.armed_seen {
-                if taking_off {
-                    let step = self.step_name();
-                    self.fail(now, step, format!("the vehicle disarmed (mode {})", d.mode));
-                    self.phase = Phase::Failed {
-                        airborne: false,
-                        armed: false,
-                    };
-                }
-                self.stream = None;
-                if !taking_off {
-                    self.record(
-                        now,
-                        "disarmed",
-                        format!("the vehicle disarmed itself in the air (mode {})", d.mode),
-                    );
-                    self.phase = Phase::Down;
+            if !d.armed {
+                // a landing's disarm is its end, which advance takes
+                if self.armed_seen && !matches!(self.phase, Phase::Descending { .. }) {
+                    self.disarmed_unasked(now, &d, taking_off);
                 }
                 return;
             }
-            if self.mode_deadline.is_some() {
-                if d.ours {
-                    self.mode_confirmed = true;
-                } else if self.mode_confirmed {
-                    self.record(
-                        now,
-                        "pilot_took_over",
-                        format!(
-                            "mode {} instead of {}: no more setpoints or commands to this vehicle",
-                            d.mode,
-                            self.mode_step().to_uppercase()
-                        ),
-                    );
-                    self.stream = None;
-                    self.phase = Phase::PilotHas;
-                    if taking_off {
-                        let err = SequenceError {
-                            agent: self.cfg.agent,
-                            autopilot: self.cfg.autopilot,
-                            address: self.cfg.address.clone(),
-                            step: "takeoff",
-                            reason: format!("the pilot took over (mode {})", d.mode),
-                        };
-                        self.out.push(Action::Fail(err));
-                    }
-                    return;
+            self.armed_seen = true;
+            if self.mode_deadline.is_some() && d.ours {
+                self.mode_confirmed = true;
+            }
+            let left = if landing {
+                if d.land {
+                    self.land_seen = true;
                 }
+                // out of the landing mode, or out of ours for anything but it
+                (self.land_seen && !d.land) || (self.mode_confirmed && !d.ours && !d.land)
+            } else {
+                self.mode_confirmed && !d.ours
+            };
+            if left {
+                self.taken_over(now, &d, landing, taking_off);
+                return;
             }
         }
-        if let Some(deadline) = self.mode_deadline {
-            if !self.mode_confirmed && now > deadline {
+        if let (Some(deadline), true) = (self.mode_deadline, flying && !self.failed()) {
+            if !self.mode_confirmed && !self.mode_late && now > deadline {
+                self.mode_late = true;
                 let said = self
                     .mode
                     .as_ref()
@@ -635,6 +686,61 @@ impl Sequence {
         }
     }
 
+    /// A heartbeat says disarmed although nothing asked for it: during the start an error,
+    /// otherwise the vehicle is down (its own failsafe, a kill switch).
+    fn disarmed_unasked(&mut self, now: f64, d: &Decoded, taking_off: bool) {
+        self.stream = None;
+        if taking_off {
+            let step = self.step_name();
+            self.fail(now, step, format!("the vehicle disarmed (mode {})", d.mode));
+            self.phase = Phase::Failed {
+                airborne: false,
+                armed: false,
+            };
+            return;
+        }
+        let detail = if matches!(self.phase, Phase::Landing { .. }) {
+            format!(
+                "the heartbeat says disarmed (mode {}) before MAV_CMD_NAV_LAND was accepted",
+                d.mode
+            )
+        } else {
+            format!("the vehicle disarmed itself in the air (mode {})", d.mode)
+        };
+        self.record(now, "disarmed", detail);
+        self.phase = Phase::Down;
+    }
+
+    /// The pilot (or the vehicle's own failsafe) took the vehicle: never a setpoint or a
+    /// command to it again.
+    fn taken_over(&mut self, now: f64, d: &Decoded, landing: bool, taking_off: bool) {
+        let detail = if landing {
+            format!(
+                "mode {} during the landing: no more setpoints or commands to this vehicle",
+                d.mode
+            )
+        } else {
+            format!(
+                "mode {} instead of {}: no more setpoints or commands to this vehicle",
+                d.mode,
+                self.mode_step().to_uppercase()
+            )
+        };
+        self.record(now, "pilot_took_over", detail);
+        self.stream = None;
+        self.phase = Phase::PilotHas;
+        if taking_off {
+            let err = SequenceError {
+                agent: self.cfg.agent,
+                autopilot: self.cfg.autopilot,
+                address: self.cfg.address.clone(),
+                step: "takeoff",
+                reason: format!("the pilot took over (mode {})", d.mode),
+            };
+            self.out.push(Action::Fail(err));
+        }
+    }
+
     fn step_name(&self) -> &'static str {
         match self.phase {
             Phase::Connecting { .. } => "connect",
@@ -647,51 +753,49 @@ impl Sequence {
             | Phase::Climb { .. }
             | Phase::AtStart => "takeoff",
             Phase::Landing { .. } | Phase::Descending { .. } | Phase::OnGround { .. } => "land",
-            Phase::Disarming(_) => "disarm",
+            Phase::Disarming { .. } => "disarm",
             Phase::Flying => "fly",
             Phase::Down | Phase::PilotHas | Phase::Failed { .. } => "stopped",
         }
     }
 
-    /// Ctrl-C: a vehicle not armed is left alone, one armed on the ground is disarmed,
-    /// one in the air holds (and lands after `command_timeout`).
+    /// Ctrl-C: a vehicle not armed is left alone, one armed on the ground is disarmed
+    /// (also after a failed start), one in the air holds (and lands after
+    /// `command_timeout`). Asked at every step: a start that fails after the first
+    /// Ctrl-C is taken the same way.
     fn begin_stop(&mut self, now: f64) {
-        if self.stopping {
-            return;
-        }
         self.stopping = true;
         match self.phase {
             Phase::Connecting { .. } | Phase::Telemetry { .. } | Phase::Streaming { .. } => {
                 self.phase = Phase::Down;
                 self.stream = None;
             }
-            Phase::Arming(_) | Phase::SettingMode(_) => self.disarm_now(now),
+            Phase::Arming(_)
+            | Phase::SettingMode(_)
+            | Phase::Failed {
+                airborne: false,
+                armed: true,
+            } => self.disarm_now(now),
             Phase::TakeoffCommand(_)
             | Phase::AutoClimb { .. }
             | Phase::Climb { .. }
-            | Phase::AtStart => {
+            | Phase::AtStart
+            | Phase::Failed { airborne: true, .. } => {
                 self.phase = Phase::Flying;
             }
-            Phase::Failed { airborne: true, .. } => self.phase = Phase::Flying,
             _ => {}
         }
     }
 
     /// Lands a vehicle in the air now, disarms one armed on the ground, leaves the rest.
     fn begin_land(&mut self, now: f64, why: &str) {
-        let airborne_phase = matches!(
-            self.phase,
-            Phase::TakeoffCommand(_)
-                | Phase::AutoClimb { .. }
-                | Phase::Climb { .. }
-                | Phase::AtStart
-                | Phase::Flying
-        );
         match self.phase {
-            _ if airborne_phase => self.land_now(now, why.to_string()),
-            Phase::Failed { airborne: true, .. } if !self.land_tried => {
-                self.land_now(now, why.to_string())
-            }
+            Phase::TakeoffCommand(_)
+            | Phase::AutoClimb { .. }
+            | Phase::Climb { .. }
+            | Phase::AtStart
+            | Phase::Flying
+            | Phase::Failed { airborne: true, .. } => self.land_now(now, why.to_string()),
             Phase::Connecting { .. } | Phase::Telemetry { .. } | Phase::Streaming { .. } => {
                 self.phase = Phase::Down;
                 self.stream = None;
@@ -709,27 +813,34 @@ impl Sequence {
 
     /// A vehicle armed on the ground is disarmed (and streamed nothing more).
     fn disarm_now(&mut self, now: f64) {
-        let c = Command::disarm();
-        self.send(c);
+        let command = Command::disarm();
+        self.send(command);
         self.stream = None;
-        self.phase = Phase::Disarming(Pending::new(c, now));
+        self.phase = Phase::Disarming {
+            command,
+            since: now,
+            sent: now,
+            answer: None,
+            late: false,
+        };
     }
 
     fn land_now(&mut self, now: f64, why: String) {
         let at = self.hold_point();
-        let ground = self.ground.map_or(0.0, |g| g.z);
-        let height = (self.p.map_or(at.z, |p| p.z) - ground).max(0.0);
+        let height = (self.p.map_or(at.z, |p| p.z) - self.home_height()).max(0.0);
         let deadline = now + height / LAND_SPEED_FLOOR + PHASE_MARGIN;
         self.record(now, "land", format!("MAV_CMD_NAV_LAND: {why}"));
         self.send(Command::land());
-        self.land_tried = true;
         self.landed = None;
+        self.land_seen = false;
         self.hold = None;
         self.stream = Some(Target::Hold(at));
         self.phase = Phase::Landing {
             pending: Pending::until_answered(Command::land(), now),
             at,
             deadline,
+            refused: None,
+            late: false,
         };
     }
 
@@ -759,8 +870,13 @@ impl Sequence {
                     return;
                 }
                 if let Some(p) = self.p {
+                    if let Some(why) = self.misplaced(&p) {
+                        self.fail(now, "stream", why);
+                        return;
+                    }
+                    // the home's height is where it stands; only the hold is in the fence
+                    self.ground = Some(p);
                     let at = fence::clamp(&self.cfg.fence, &p);
-                    self.ground = Some(at);
                     self.stream = Some(Target::Hold(at));
                     self.record(
                         now,
@@ -904,33 +1020,40 @@ impl Sequence {
                 mut pending,
                 at,
                 deadline,
-            } => match pending.poll(now, acks) {
-                Reply::Accepted => {
+                mut refused,
+                late,
+            } => {
+                // the landing mode in the heartbeat is the landing under way, answer or not
+                let reply = pending.poll(now, acks);
+                if self.land_seen || reply == Reply::Accepted {
                     self.stream = None;
-                    self.phase = Phase::Descending { deadline };
+                    self.phase = Phase::Descending { deadline, late };
+                    return;
                 }
-                Reply::Refused(r) => {
-                    self.fail(now, "land", format!("MAV_CMD_NAV_LAND refused: {r:?}"))
+                match reply {
+                    Reply::Refused(r) => {
+                        if refused != Some(r) {
+                            refused = Some(r);
+                            self.record(
+                                now,
+                                "land",
+                                format!("MAV_CMD_NAV_LAND refused: {r:?}: sent again every {ACK_TIMEOUT} s until it is accepted, holding meanwhile"),
+                            );
+                        }
+                    }
+                    Reply::Resend(c) => self.send(c),
+                    Reply::Accepted | Reply::Waiting | Reply::NoAnswer(_) => {}
                 }
-                Reply::Resend(c) => {
-                    self.send(c);
-                    self.phase = Phase::Landing {
-                        pending,
-                        at,
-                        deadline,
-                    };
-                    self.land_deadline(now, deadline);
-                }
-                Reply::Waiting | Reply::NoAnswer(_) => {
-                    self.phase = Phase::Landing {
-                        pending,
-                        at,
-                        deadline,
-                    };
-                    self.land_deadline(now, deadline);
-                }
-            },
-            Phase::Descending { deadline } => {
+                let late = late || self.land_late(now, deadline, refused);
+                self.phase = Phase::Landing {
+                    pending,
+                    at,
+                    deadline,
+                    refused,
+                    late,
+                };
+            }
+            Phase::Descending { deadline, late } => {
                 let disarmed = self.armed_seen && self.fresh_disarmed(inbox);
                 if self.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND) || disarmed {
                     let how = if disarmed
@@ -948,7 +1071,8 @@ impl Sequence {
                         self.phase = Phase::OnGround { since: now };
                     }
                 } else {
-                    self.land_deadline(now, deadline);
+                    let late = late || self.land_late(now, deadline, None);
+                    self.phase = Phase::Descending { deadline, late };
                 }
             }
             Phase::OnGround { since } => {
@@ -956,25 +1080,53 @@ impl Sequence {
                     self.record(now, "disarmed", "heartbeat".into());
                     self.phase = Phase::Down;
                 } else if now - since > DISARM_WAIT {
-                    let c = Command::disarm();
-                    self.send(c);
-                    self.phase = Phase::Disarming(Pending::new(c, now));
+                    self.disarm_now(now);
                 }
             }
-            Phase::Disarming(mut p) => {
+            Phase::Disarming {
+                mut command,
+                since,
+                mut sent,
+                mut answer,
+                mut late,
+            } => {
+                // only the heartbeat: an answer may be the arm's, late
                 if self.fresh_disarmed(inbox) {
                     self.record(now, "disarmed", "heartbeat".into());
                     self.phase = Phase::Down;
                     return;
                 }
-                match self.answer(now, &mut p, acks, "disarm") {
-                    Outcome::Accepted => {
-                        self.record(now, "disarmed", "COMMAND_ACK accepted".into());
-                        self.phase = Phase::Down;
-                    }
-                    Outcome::Refused | Outcome::Unanswered => {}
-                    Outcome::Waiting => self.phase = Phase::Disarming(p),
+                for a in acks
+                    .iter()
+                    .filter(|a| a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)
+                {
+                    answer = Some(a.result);
                 }
+                if now - sent >= DISARM_RESEND {
+                    command.confirmation = command.confirmation.saturating_add(1);
+                    self.send(command);
+                    sent = now;
+                }
+                if !late && now - since > DISARM_TIMEOUT {
+                    late = true;
+                    let said = answer.map_or("no COMMAND_ACK".to_string(), |r| {
+                        format!("the last COMMAND_ACK said {r:?}")
+                    });
+                    self.error(
+                        now,
+                        "disarm",
+                        format!(
+                            "no heartbeat says disarmed {DISARM_TIMEOUT} s after MAV_CMD_COMPONENT_ARM_DISARM ({said}): sending it again every {DISARM_RESEND} s; disarm the vehicle by hand, or SIGINT/SIGTERM ends mavlink-plant"
+                        ),
+                    );
+                }
+                self.phase = Phase::Disarming {
+                    command,
+                    since,
+                    sent,
+                    answer,
+                    late,
+                };
             }
             Phase::Down | Phase::PilotHas | Phase::Failed { .. } => {}
         }
@@ -985,15 +1137,48 @@ impl Sequence {
         inbox.heartbeat.is_some() && self.mode.as_ref().is_some_and(|d| !d.armed)
     }
 
-    fn land_deadline(&mut self, now: f64, deadline: f64) {
-        if now > deadline {
-            let z = self.p.map_or(f64::NAN, |p| p.z);
-            self.fail(
-                now,
-                "land",
-                format!("still not on the ground (at {z:.3} m) when the landing's time ran out"),
-            );
+    /// Past the landing's `deadline`: the error, once (the caller keeps it); the vehicle
+    /// goes on holding (or landing) and being sent the landing. Whether it is late.
+    fn land_late(&mut self, now: f64, deadline: f64, refused: Option<MavResult>) -> bool {
+        if now <= deadline {
+            return false;
         }
+        let z = self.p.map_or(f64::NAN, |p| p.z);
+        let reason = if matches!(self.phase, Phase::Landing { .. }) {
+            let said = refused.map_or("no answer".to_string(), |r| format!("refused: {r:?}"));
+            let at = self.hold_point();
+            format!(
+                "MAV_CMD_NAV_LAND still not accepted ({said}) at {z:.3} m when the landing's time ran out: holding at ({:.3}, {:.3}, {:.3}) and sending it again; land the vehicle by hand, or SIGINT/SIGTERM ends mavlink-plant and leaves it to its autopilot's failsafe",
+                at.x, at.y, at.z
+            )
+        } else {
+            format!("still not on the ground (at {z:.3} m) when the landing's time ran out: waiting for it; land the vehicle by hand, or SIGINT/SIGTERM ends mavlink-plant and leaves it to its autopilot")
+        };
+        self.error(now, "land", reason);
+        true
+    }
+
+    /// Whether the vehicle, at `p` before the start, is taken for on the ground below its
+    /// start: inside the fence (its floor less [`GROUND_TOLERANCE`]) and within
+    /// [`START_OFFSET`] of below its start; otherwise why not.
+    fn misplaced(&self, p: &Vector3<f64>) -> Option<String> {
+        let f = &self.cfg.fence;
+        let floor = [f.min[0], f.min[1], f.min[2] - GROUND_TOLERANCE];
+        let here = format!("({:.3}, {:.3}, {:.3})", p.x, p.y, p.z);
+        if !(0..3).all(|r| floor[r] <= p[r] && p[r] <= f.max[r]) {
+            return Some(format!(
+                "the vehicle stands at {here}, outside the fence {:?}..{:?}: is its origin {:?} right?",
+                f.min, f.max, self.cfg.origin.as_slice()
+            ));
+        }
+        let start = self.start?;
+        let off = (p.xy() - start.xy()).norm();
+        (off > START_OFFSET).then(|| {
+            format!(
+                "the vehicle stands at {here}, {off:.3} m from below its start ({:.3}, {:.3}, {:.3}), more than {START_OFFSET} m: is its origin {:?} right?",
+                start.x, start.y, start.z, self.cfg.origin.as_slice()
+            )
+        })
     }
 
     /// A pending command's answer; refused or unanswered, the error is out. Resent when
@@ -1170,13 +1355,33 @@ impl Sequence {
         let mut track = None;
         if let (None, Some(sp)) = (cause, setpoint) {
             let at = self.p.unwrap_or(pos);
-            match fence::guard(&self.cfg.fence, Target::Track(sp), &at) {
-                (t, None) => track = Some(t),
-                (_, Some(b)) => {
-                    self.fenced = true;
-                    cause = Some(Cause::Fence);
-                    let detail = b.describe(&self.cfg.fence);
-                    self.record(now, "fence_hold", detail);
+            let finite =
+                sp.p.iter()
+                    .chain(&sp.v)
+                    .all(|x| x.is_none_or(f64::is_finite))
+                    && sp.a.iter().all(|x| x.is_finite());
+            if !finite {
+                // the fence reads positions alone: a velocity or an acceleration that is
+                // not finite is stopped here, as a setpoint outside is
+                self.fenced = true;
+                cause = Some(Cause::Fence);
+                self.record(
+                    now,
+                    "fence_hold",
+                    format!(
+                        "setpoint not finite (p {:?}, v {:?}, a [{}, {}, {}]): holding at ({:.3}, {:.3}, {:.3})",
+                        sp.p, sp.v, sp.a.x, sp.a.y, sp.a.z, pos.x, pos.y, pos.z
+                    ),
+                );
+            } else {
+                match fence::guard(&self.cfg.fence, Target::Track(sp), &at) {
+                    (t, None) => track = Some(t),
+                    (_, Some(b)) => {
+                        self.fenced = true;
+                        cause = Some(Cause::Fence);
+                        let detail = b.describe(&self.cfg.fence);
+                        self.record(now, "fence_hold", detail);
+                    }
                 }
             }
         }
@@ -1273,12 +1478,20 @@ mod tests {
 
     /// A scripted vehicle: answers commands by `answer`, flies whatever position it is
     /// streamed exactly (while armed in the swarm's mode), climbs by itself on
-    /// NAV_TAKEOFF (ArduPilot), lands at 1 m/s and disarms on the ground.
+    /// NAV_TAKEOFF to its height above where it armed (ArduPilot), lands at `land_speed`
+    /// and disarms on the ground.
     struct Sim {
         autopilot: Autopilot,
         origin: Vector3<f64>,
         p: Vector3<f64>,
         v: Vector3<f64>,
+        /// the ground's height (world z)
+        ground: f64,
+        /// where it armed (ArduPilot's home), world z
+        home: f64,
+        land_speed: f64,
+        /// NAV_LANDs still to answer MAV_RESULT_TEMPORARILY_REJECTED
+        refuse_land: u32,
         armed: bool,
         custom_mode: u32,
         landing: bool,
@@ -1301,6 +1514,10 @@ mod tests {
                 origin: config(autopilot).origin,
                 p: Vector3::new(0.5, 1.0, 0.0),
                 v: Vector3::zeros(),
+                ground: 0.0,
+                home: 0.0,
+                land_speed: 1.0,
+                refuse_land: 0,
                 armed: false,
                 custom_mode: match autopilot {
                     Autopilot::Px4 => px4_custom_mode(3, 0),
@@ -1367,7 +1584,7 @@ mod tests {
                 });
                 inbox.extended = Some(EXTENDED_SYS_STATE_DATA {
                     vtol_state: MavVtolState::MAV_VTOL_STATE_MC,
-                    landed_state: if self.p.z <= 0.0 {
+                    landed_state: if self.p.z <= self.ground {
                         MavLandedState::MAV_LANDED_STATE_ON_GROUND
                     } else {
                         MavLandedState::MAV_LANDED_STATE_IN_AIR
@@ -1401,9 +1618,9 @@ mod tests {
                 self.p.z = (self.p.z + 1.0 * DT).min(z);
             }
             if self.landing {
-                self.p.z = (self.p.z - 1.0 * DT).max(0.0);
+                self.p.z = (self.p.z - self.land_speed * DT).max(self.ground);
                 self.v = Vector3::zeros();
-                if self.p.z == 0.0 {
+                if self.p.z == self.ground {
                     self.armed = false;
                 }
             }
@@ -1411,6 +1628,14 @@ mod tests {
 
         fn command(&mut self, c: &Command) {
             if self.silent {
+                return;
+            }
+            if c.command == MavCmd::MAV_CMD_NAV_LAND && self.refuse_land > 0 {
+                self.refuse_land -= 1;
+                self.acks.push(COMMAND_ACK_DATA {
+                    command: c.command,
+                    result: MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                });
                 return;
             }
             let Some(result) = (self.answer)(c) else {
@@ -1424,14 +1649,20 @@ mod tests {
                 return;
             }
             match c.command {
-                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => self.armed = c.params[0] == 1.0,
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                    self.armed = c.params[0] == 1.0;
+                    if self.armed {
+                        self.home = self.p.z;
+                    }
+                }
                 MavCmd::MAV_CMD_DO_SET_MODE if !self.stubborn => {
                     self.custom_mode = match self.autopilot {
                         Autopilot::Px4 => px4_custom_mode(c.params[1] as u8, c.params[2] as u8),
                         Autopilot::Ardupilot => c.params[1] as u32,
                     }
                 }
-                MavCmd::MAV_CMD_NAV_TAKEOFF => self.climb_to = Some(c.params[6] as f64),
+                // param7 is metres above home
+                MavCmd::MAV_CMD_NAV_TAKEOFF => self.climb_to = Some(self.home + c.params[6] as f64),
                 MavCmd::MAV_CMD_NAV_LAND => {
                     self.landing = true;
                     self.climb_to = None;
@@ -1452,6 +1683,8 @@ mod tests {
         sent: Vec<(f64, Command)>,
         fails: Vec<SequenceError>,
         stream: Option<Target>,
+        /// anything was ever streamed
+        streamed: bool,
     }
 
     impl Log {
@@ -1503,7 +1736,10 @@ mod tests {
                     Action::Send(c) => self.log.sent.push((self.t, *c)),
                     Action::Record(e) => self.log.events.push(e.clone()),
                     Action::Fail(e) => self.log.fails.push(e.clone()),
-                    Action::Stream(s) => self.log.stream = *s,
+                    Action::Stream(s) => {
+                        self.log.stream = *s;
+                        self.log.streamed |= s.is_some();
+                    }
                 }
             }
             self.sim.apply(&actions);
@@ -1607,7 +1843,8 @@ mod tests {
         let modes = r.log.sent(MavCmd::MAV_CMD_DO_SET_MODE);
         assert_eq!(modes[0].1.params[..2], [1.0, 4.0]);
         let takeoff = r.log.sent(MavCmd::MAV_CMD_NAV_TAKEOFF);
-        // the start's height above the vehicle's local origin
+        // the start's height above the vehicle's home, where it armed: the ground at z = 0
+        // (here also its local origin's height: see the test with both apart)
         assert_eq!(takeoff[0].1.params[6], 1.0);
         assert!(r.log.fails.is_empty());
     }
@@ -1949,5 +2186,318 @@ mod tests {
         assert!((b - Vector3::new(0.5, 0.0, 1.0)).norm() < 1e-12);
         assert_eq!(vb, Vector3::new(0.5, 0.0, 0.0));
         assert_eq!(p.at(5.0), (Vector3::new(1.0, 0.0, 1.0), Vector3::zeros()));
+    }
+
+    fn disarms(r: &Run) -> Vec<(f64, Command)> {
+        r.log
+            .sent(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)
+            .into_iter()
+            .filter(|(_, c)| c.params[0] == 0.0)
+            .collect()
+    }
+
+    #[test]
+    fn a_refused_landing_is_sent_again_holding_meanwhile_until_it_is_accepted() {
+        let mut r = Run::new(Autopilot::Px4);
+        r.take_off();
+        r.fly(0.5, at(1.0, 1.0, 1.0), false);
+        r.sim.refuse_land = 3;
+        r.until(0.5, Demand::Land, |_| false);
+        // refused: it holds where it was, in the air
+        assert_eq!(
+            r.log.stream,
+            Some(Target::Hold(Vector3::new(1.0, 1.0, 1.0)))
+        );
+        assert!(!r.seq.is_down() && !r.seq.failed());
+        assert!(r.until(20.0, Demand::Land, |r| r.seq.is_down()));
+        let lands = r.log.sent(MavCmd::MAV_CMD_NAV_LAND);
+        assert_eq!(lands.len(), 4, "{lands:?}");
+        for w in lands.windows(2) {
+            let gap = w[1].0 - w[0].0;
+            assert!((gap - ACK_TIMEOUT).abs() < 2.0 * DT, "{gap}");
+        }
+        // the refusal is told once, then the landing as usual
+        assert_eq!(&r.log.names()[6..], ["land", "land", "landed", "disarmed"]);
+        let refused = &r.log.events[7].detail;
+        assert!(
+            refused.contains("MAV_RESULT_TEMPORARILY_REJECTED"),
+            "{refused}"
+        );
+        assert!(r.log.fails.is_empty(), "{:?}", r.log.fails);
+        assert!(!r.sim.armed);
+    }
+
+    #[test]
+    fn a_landing_refused_past_its_time_is_an_error_and_the_vehicle_still_holds_and_is_sent_it() {
+        let mut r = Run::new(Autopilot::Px4);
+        r.take_off();
+        r.fly(0.5, at(1.0, 1.0, 1.0), false);
+        r.sim.refuse_land = u32::MAX;
+        let begun = r.t;
+        // 1 m at 0.2 m/s plus PHASE_MARGIN
+        let deadline = begun + 1.0 / LAND_SPEED_FLOOR + PHASE_MARGIN;
+        r.until(deadline - begun - 0.5, Demand::Land, |_| false);
+        assert!(r.log.fails.is_empty());
+        assert!(!r.seq.stuck());
+        r.until(1.0, Demand::Land, |_| false);
+        assert_eq!(r.log.fails.len(), 1);
+        let e = &r.log.fails[0];
+        assert_eq!(e.step, "land");
+        assert!(e.reason.contains("MAV_RESULT_TEMPORARILY_REJECTED"), "{e}");
+        assert!(e.reason.contains("SIGINT/SIGTERM"), "{e}");
+        let said = r.log.event("error").unwrap().t;
+        assert!((said - deadline).abs() < 2.0 * DT, "{said} {deadline}");
+        // reported once; it still holds, is sent the landing, and is not down
+        r.until(5.0, Demand::Land, |_| false);
+        assert_eq!(r.log.fails.len(), 1);
+        assert!(r.seq.stuck() && !r.seq.is_down());
+        assert_eq!(
+            r.log.stream,
+            Some(Target::Hold(Vector3::new(1.0, 1.0, 1.0)))
+        );
+        let after = r
+            .log
+            .sent(MavCmd::MAV_CMD_NAV_LAND)
+            .iter()
+            .filter(|(t, _)| *t > said)
+            .count();
+        assert!((4..=6).contains(&after), "{after}");
+        // Ctrl-C now changes nothing: it is landing
+        r.until(1.0, Demand::Stop, |_| false);
+        assert!(r.seq.stuck());
+        // accepted at last: it lands and disarms
+        r.sim.refuse_land = 0;
+        assert!(r.until(10.0, Demand::Land, |r| r.seq.is_down()));
+        assert!(!r.seq.stuck());
+        assert_eq!(r.log.events.last().unwrap().event, "disarmed");
+    }
+
+    #[test]
+    fn ctrl_c_after_a_failed_start_disarms_a_vehicle_armed_on_the_ground() {
+        let mut sim = Sim::new(Autopilot::Px4);
+        sim.answer = |c| {
+            Some(if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
+                MavResult::MAV_RESULT_DENIED
+            } else {
+                MavResult::MAV_RESULT_ACCEPTED
+            })
+        };
+        let mut r = Run::with(config(Autopilot::Px4), sim);
+        assert!(r.until(10.0, Demand::TakeOff(START), |r| !r.log.fails.is_empty()));
+        assert_eq!(r.log.fails[0].step, "offboard");
+        assert!(r.sim.armed && !r.seq.is_down());
+        assert!(disarms(&r).is_empty());
+        assert!(r.until(3.0, Demand::Stop, |r| r.seq.is_down()));
+        assert_eq!(disarms(&r).len(), 1);
+        assert!(!r.sim.armed);
+        assert_eq!(r.log.events.last().unwrap().event, "disarmed");
+        assert!(r.log.sent(MavCmd::MAV_CMD_NAV_LAND).is_empty());
+    }
+
+    #[test]
+    fn only_a_heartbeat_that_says_disarmed_ends_a_disarm_not_a_late_answer_to_the_arm() {
+        // the vehicle answers no arm or disarm; it armed without a word
+        let mut sim = Sim::new(Autopilot::Px4);
+        sim.answer = |c| {
+            (c.command != MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)
+                .then_some(MavResult::MAV_RESULT_ACCEPTED)
+        };
+        let mut r = Run::with(config(Autopilot::Px4), sim);
+        assert!(r.until(20.0, Demand::TakeOff(START), |r| !r.log.fails.is_empty()));
+        r.sim.armed = true;
+        r.step(Demand::Abort);
+        assert_eq!(disarms(&r).len(), 1);
+        // the arm's answer, late
+        r.sim.acks.push(COMMAND_ACK_DATA {
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            result: MavResult::MAV_RESULT_ACCEPTED,
+        });
+        r.step(Demand::Abort);
+        assert!(
+            !r.seq.is_down(),
+            "a late answer to the arm taken for the disarm"
+        );
+        // resent, and past DISARM_TIMEOUT an error; still armed, so not down
+        let fails = r.log.fails.len();
+        r.until(DISARM_TIMEOUT + 0.5, Demand::Abort, |_| false);
+        assert!(!r.seq.is_down() && r.seq.stuck());
+        let sent = disarms(&r);
+        assert!((5..=7).contains(&sent.len()), "{}", sent.len());
+        assert!((sent[1].0 - sent[0].0 - DISARM_RESEND).abs() < 2.0 * DT);
+        assert_eq!(r.log.fails.len(), fails + 1);
+        let e = r.log.fails.last().unwrap();
+        assert_eq!(e.step, "disarm");
+        assert!(
+            e.reason.contains("no COMMAND_ACK") || e.reason.contains("MAV_RESULT_ACCEPTED"),
+            "{e}"
+        );
+        // the vehicle takes the disarm at last: its heartbeat ends it
+        r.sim.answer = accept;
+        assert!(r.until(5.0, Demand::Abort, |r| r.seq.is_down()));
+        assert!(!r.sim.armed);
+        assert_eq!(r.log.events.last().unwrap().detail, "heartbeat");
+    }
+
+    #[test]
+    fn a_vehicle_standing_outside_the_fence_is_not_streamed_to_nor_armed() {
+        // x 5.3 in a fence to x = 5, 0.4 m from below its start
+        let start = Vector3::new(4.9, 1.0, 1.0);
+        let mut sim = Sim::new(Autopilot::Px4);
+        sim.p = Vector3::new(5.3, 1.0, 0.0);
+        let mut r = Run::with(config(Autopilot::Px4), sim);
+        assert!(r.until(5.0, Demand::TakeOff(start), |r| !r.log.fails.is_empty()));
+        let e = &r.log.fails[0];
+        assert_eq!(e.step, "stream");
+        let m = e.to_string();
+        assert!(
+            m.starts_with("agent 1 (px4, udpin:127.0.0.1:14541): stream: "),
+            "{m}"
+        );
+        assert!(m.contains("(5.300, 1.000, 0.000)"), "{m}");
+        assert!(m.contains("[-5.0, -5.0, 0.0]..[5.0, 5.0, 2.5]"), "{m}");
+        assert!(!r.log.streamed);
+        assert!(r.log.sent(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM).is_empty());
+        assert!(r.seq.is_down());
+        // below the floor: within GROUND_TOLERANCE it stands on the ground, not beyond
+        for (z, ok) in [(-0.05, true), (-0.15, false)] {
+            let mut sim = Sim::new(Autopilot::Px4);
+            sim.p.z = z;
+            sim.ground = z;
+            let mut r = Run::with(config(Autopilot::Px4), sim);
+            r.until(3.0, Demand::TakeOff(START), |r| {
+                !r.log.fails.is_empty() || r.log.event("armed").is_some()
+            });
+            assert_eq!(r.log.fails.is_empty(), ok, "z {z}: {:?}", r.log.fails);
+        }
+    }
+
+    #[test]
+    fn a_vehicle_standing_away_from_below_its_start_is_not_armed() {
+        let mut sim = Sim::new(Autopilot::Px4);
+        sim.p = Vector3::new(1.5, 1.0, 0.0);
+        let mut r = Run::with(config(Autopilot::Px4), sim);
+        assert!(r.until(5.0, Demand::TakeOff(START), |r| !r.log.fails.is_empty()));
+        let e = &r.log.fails[0];
+        assert_eq!(e.step, "stream");
+        assert!(e.reason.contains("(1.500, 1.000, 0.000)"), "{e}");
+        assert!(
+            e.reason
+                .contains("1.000 m from below its start (0.500, 1.000, 1.000)"),
+            "{e}"
+        );
+        assert!(e.reason.contains("origin"), "{e}");
+        assert!(!r.log.streamed);
+        assert!(r.log.sent(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM).is_empty());
+    }
+
+    #[test]
+    fn ardupilot_takes_off_to_the_starts_height_above_the_ground_it_armed_on() {
+        // its local origin 0.3 m up, the ground it stands on 0.08 m below the fence's
+        // floor: above the origin would be 0.7 m, above the ground brought into the fence
+        // 1.0 m; above its home, where it armed, 1.08 m
+        let mut cfg = config(Autopilot::Ardupilot);
+        cfg.origin.z = 0.3;
+        let mut sim = Sim::new(Autopilot::Ardupilot);
+        sim.origin = cfg.origin;
+        sim.p.z = -0.08;
+        sim.ground = -0.08;
+        let mut r = Run::with(cfg, sim);
+        r.take_off();
+        let takeoff = r.log.sent(MavCmd::MAV_CMD_NAV_TAKEOFF);
+        assert!(
+            (takeoff[0].1.params[6] - 1.08).abs() < 1e-5,
+            "{:?}",
+            takeoff[0]
+        );
+        let e = r.log.event("takeoff").unwrap();
+        assert!(e.detail.contains("1.08 m"), "{}", e.detail);
+        // the hold before arming was brought into the fence all the same
+        let s = r.log.event("streaming").unwrap();
+        assert!(s.detail.contains("(0.500, 1.000, 0.000)"), "{}", s.detail);
+        assert!((r.seq.state().unwrap().p - START).norm() < 0.05);
+    }
+
+    #[test]
+    fn a_pilot_who_takes_over_during_the_descent_gets_nothing_more_not_after_ctrl_c_either() {
+        let mut r = Run::new(Autopilot::Px4);
+        r.take_off();
+        r.sim.land_speed = 0.2;
+        r.until(1.5, Demand::Land, |_| false);
+        // landing in AUTO_LAND, seen in a heartbeat
+        assert_eq!(r.sim.custom_mode, px4_custom_mode(4, 6));
+        assert!(r.sim.p.z > 0.5);
+        r.sim.landing = false;
+        r.sim.custom_mode = px4_custom_mode(3, 0);
+        r.until(1.5, Demand::Land, |_| false);
+        let e = r.log.event("pilot_took_over").expect("no takeover seen");
+        assert!(e.detail.contains("POSCTL"), "{}", e.detail);
+        assert!(r.seq.is_down());
+        let sent = r.log.sent.len();
+        // past the landing's time, and Ctrl-C: nothing to it
+        r.until(40.0, Demand::Land, |_| false);
+        r.until(5.0, Demand::Stop, |_| false);
+        assert_eq!(r.log.sent.len(), sent);
+        assert_eq!(r.log.stream, None);
+        assert!(r.log.fails.is_empty());
+    }
+
+    #[test]
+    fn a_pilot_who_takes_over_while_the_landing_is_refused_gets_nothing_more() {
+        let mut r = Run::new(Autopilot::Ardupilot);
+        r.take_off();
+        r.sim.refuse_land = u32::MAX;
+        r.until(2.0, Demand::Land, |_| false);
+        assert!(r.log.sent(MavCmd::MAV_CMD_NAV_LAND).len() >= 2);
+        // LOITER on the pilot's switch
+        r.sim.custom_mode = 5;
+        r.until(1.5, Demand::Land, |_| false);
+        assert!(r.log.event("pilot_took_over").is_some());
+        assert!(r.seq.is_down());
+        let sent = r.log.sent.len();
+        r.until(40.0, Demand::Abort, |_| false);
+        r.until(5.0, Demand::Stop, |_| false);
+        assert_eq!(r.log.sent.len(), sent);
+        assert_eq!(r.log.stream, None);
+    }
+
+    #[test]
+    fn leaving_the_land_mode_for_ours_is_a_takeover_too() {
+        let mut r = Run::new(Autopilot::Px4);
+        r.take_off();
+        r.sim.land_speed = 0.2;
+        r.until(1.5, Demand::Land, |_| false);
+        r.sim.landing = false;
+        r.sim.custom_mode = px4_custom_mode(6, 0);
+        r.until(1.5, Demand::Land, |_| false);
+        assert!(r.log.event("pilot_took_over").is_some());
+        assert!(r.seq.is_down());
+    }
+
+    #[test]
+    fn a_setpoint_that_is_not_finite_is_held_as_one_outside_the_fence() {
+        for bad in ["velocity", "acceleration"] {
+            let mut r = Run::new(Autopilot::Px4);
+            r.take_off();
+            r.fly(0.5, at(1.0, 1.0, 1.0), false);
+            let mut sp = at(1.2, 1.0, 1.0);
+            match bad {
+                "velocity" => sp.v[0] = Some(f64::NAN),
+                _ => sp.a.y = f64::INFINITY,
+            }
+            r.step(Demand::Fly {
+                setpoint: sp,
+                hold: false,
+            });
+            let e = r.log.event("fence_hold").expect("no fence_hold");
+            assert!(e.detail.contains("not finite"), "{bad}: {}", e.detail);
+            assert_eq!(
+                r.log.stream,
+                Some(Target::Hold(Vector3::new(1.0, 1.0, 1.0))),
+                "{bad}"
+            );
+            // for good, as the fence's: it lands after command_timeout
+            r.fly(2.1, at(1.0, 1.0, 1.0), false);
+            assert_eq!(r.log.sent(MavCmd::MAV_CMD_NAV_LAND).len(), 1, "{bad}");
+        }
     }
 }

@@ -638,7 +638,7 @@ fn junk_on_the_port_before_the_vehicle_talks_changes_nothing() {
     }
     assert!(fleet.links().iter().all(|l| l.vehicle().is_none()));
     assert!(fleet.events().iter().all(Vec::is_empty));
-    let _fakes = [
+    let fakes = [
         Fake::start(
             ports[0],
             Script {
@@ -673,4 +673,70 @@ fn junk_on_the_port_before_the_vehicle_talks_changes_nothing() {
         .map(|l| l.vehicle().map(|a| a.system))
         .collect();
     assert_eq!(locked, [Some(1), Some(2)]);
+    // brought down while the vehicles still talk (a fleet dropped after them would wait
+    // for a disarm that no heartbeat can show)
+    fleet.finish(false);
+    assert!(fakes.iter().all(|f| !f.seen(|s| s.armed)));
+}
+
+#[test]
+fn two_links_that_hear_one_vehicle_stop_the_start_naming_both_before_anything_is_armed() {
+    // one system id on both ports, as a router sending every vehicle's traffic to every
+    // port would give
+    let ports = [free_port(), free_port()];
+    let swarm = swarm(ports);
+    let fakes = [
+        Fake::start(
+            ports[0],
+            Script {
+                ardupilot: true,
+                system: 1,
+                refuse_arm: false,
+            },
+            Vector3::zeros(),
+        ),
+        Fake::start(
+            ports[1],
+            Script {
+                ardupilot: false,
+                system: 1,
+                refuse_arm: false,
+            },
+            Vector3::zeros(),
+        ),
+    ];
+    let mut fleet = MavFleet::open(&swarm, options()).unwrap();
+    let mut states = vec![State::level(Vector3::zeros(), 0.0); 2];
+    let mut setpoints =
+        vec![Setpoint::full(Vector3::zeros(), Vector3::zeros(), Vector3::zeros()); 2];
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut k = 0;
+    let err = loop {
+        match fleet.take_off(k, &STARTS, &mut states, &mut setpoints) {
+            Err(e) => break e.to_string(),
+            Ok(done) => assert!(!done, "took off on one vehicle for two agents"),
+        }
+        assert!(Instant::now() < deadline, "no error: {:?}", fleet.events());
+        k += 1;
+    };
+    let both = format!(
+        "agent 0 (ardupilot, udpin:127.0.0.1:{}) and agent 1 (px4, udpin:127.0.0.1:{}) hear the same vehicle, system 1",
+        ports[0], ports[1]
+    );
+    assert!(err.starts_with(&both), "{err}");
+    for i in 0..2 {
+        assert_eq!(events(&fleet, i).last().map(String::as_str), Some("error"));
+    }
+    fleet.finish(false);
+    // nothing was armed or commanded; at most the hold before arming went out
+    for f in &fakes {
+        f.seen(|s| {
+            assert!(!s.armed);
+            assert!(s
+                .commands
+                .iter()
+                .all(|c| c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL));
+            assert!(s.setpoints.iter().all(|sp| sp.type_mask == MASK_HOLD));
+        });
+    }
 }
