@@ -153,15 +153,7 @@ fn run(args: &Cli) -> anyhow::Result<()> {
 /// Claims the swarm's name and opens the plant's link, as `plant-sim run` does; our
 /// SIGINT/SIGTERM handler goes in front of iceoryx2's once that is in place.
 fn connect(swarm: &Swarm) -> anyhow::Result<IoxPlant> {
-    let config = link_iceoryx2::config(&swarm.name)?;
-    let cleaned = link_iceoryx2::claim_swarm(&config, &swarm.name)?;
-    if cleaned > 0 {
-        tracing::warn!(
-            cleaned,
-            "removed resources of dead processes of an earlier run"
-        );
-    }
-    let node = link_iceoryx2::node(&config, link_iceoryx2::PLANT_NODE)?;
+    let (config, node) = plant_sim::run::claim_plant_node(swarm)?;
     // the node's first wait installs iceoryx2's handler, which ours then calls
     if link_iceoryx2::pause(&node, Duration::from_millis(1)) == Pause::Stop {
         return Err(FleetError::Interrupted.into());

@@ -181,12 +181,10 @@ pub struct Fleet {
     hold: Vec<Option<Vector3<f64>>>,
     /// the vehicles are flown elsewhere (see [`Remote`]); `None`: simulated here
     remote: Option<RemoteHandle>,
-    /// formation ticks per new setpoint: 1, or under `[mavlink]` the ticks of its
-    /// `setpoint_rate`, so that a simulation of a MAVLink swarm holds each vehicle's
-    /// setpoint as long as the link would (the controller still runs every tick)
-    setpoint_every: u64,
-    /// ticks of the setpoint period under `[mavlink]` (1 without): see `accel_window`
-    period: u64,
+    /// ticks of the setpoint period under `[mavlink]` (1 without): a simulated fleet
+    /// holds each setpoint that long, as the link would (the controller still runs every
+    /// tick), and a setpoint carries the period's mean acceleration (`accel_window`)
+    period: usize,
     /// formation ticks commanded so far
     commanded: u64,
     /// per vehicle, `sat(u_i)` of the last setpoint period (under `[mavlink]`): a setpoint
@@ -231,7 +229,7 @@ impl Fleet {
         }
         let hold = Setpoint::full(Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
         let period = swarm.mavlink.as_ref().map_or(1, |m| {
-            ((1.0 / (m.setpoint_rate * swarm.dt)).round() as u64).max(1)
+            ((1.0 / (m.setpoint_rate * swarm.dt)).round() as usize).max(1)
         });
         Ok(Some(Self {
             spec: spec.clone(),
@@ -242,7 +240,6 @@ impl Fleet {
             eta_c: vec![Vector4::zeros(); n + 1],
             hold: vec![None; n + 1],
             remote: None,
-            setpoint_every: period,
             period,
             commanded: 0,
             accel_window: vec![std::collections::VecDeque::new(); n + 1],
@@ -260,7 +257,6 @@ impl Fleet {
     /// The remote sends at its own rate: every tick's setpoint goes to it.
     pub fn set_remote(&mut self, remote: RemoteHandle) {
         self.remote = Some(remote);
-        self.setpoint_every = 1;
     }
 
     /// The remote flying the vehicles, if they are flown elsewhere.
@@ -315,9 +311,10 @@ impl Fleet {
         applied: &[SVector<f64, D>],
     ) {
         self.phase = Phase::Formation;
-        let fresh = self.commanded.is_multiple_of(self.setpoint_every);
+        // a remote fleet gets every tick's setpoint and sends at its own rate
+        let fresh = self.remote.is_some() || self.commanded.is_multiple_of(self.period as u64);
         self.commanded += 1;
-        let period = self.period_ticks();
+        let period = self.period;
         for i in 0..self.states.len() {
             let mut sp = self.setpoint(&x[i], &applied[i]);
             if period > 1 {
@@ -335,12 +332,6 @@ impl Fleet {
             };
             self.set(i, sp);
         }
-    }
-
-    /// Ticks of a MAVLink setpoint period (1 without `[mavlink]`): the window of the mean
-    /// acceleration a setpoint carries, for a simulated and a remote fleet alike.
-    fn period_ticks(&self) -> usize {
-        self.period as usize
     }
 
     /// Agent `i` is given up (`on`) or back. Under `feedback = "reference"` nothing

@@ -331,15 +331,7 @@ fn sitl(args: &SitlArgs) -> anyhow::Result<()> {
 /// Claims the swarm's name (refusing a second live plant of it, cleaning what dead
 /// processes of an earlier run left) and opens the plant's link.
 fn connect(swarm: &Swarm, wait: WaitMode) -> anyhow::Result<IoxPlant> {
-    let config = link_iceoryx2::config(&swarm.name)?;
-    let cleaned = link_iceoryx2::claim_swarm(&config, &swarm.name)?;
-    if cleaned > 0 {
-        tracing::warn!(
-            cleaned,
-            "removed resources of dead processes of an earlier run"
-        );
-    }
-    let node = link_iceoryx2::node(&config, link_iceoryx2::PLANT_NODE)?;
+    let (config, node) = plant_sim::run::claim_plant_node(swarm)?;
     link_iceoryx2::restrict_to_owner(&swarm.name);
     Ok(IoxPlant::open(node, config, swarm, wait)?)
 }

@@ -56,6 +56,25 @@ pub struct RunOptions {
     pub remote: Option<crate::fleet::RemoteHandle>,
 }
 
+/// The first steps of every plant process (`plant-sim run`, `mavlink-plant`): claims
+/// `swarm`'s name (refusing a second live plant of it, cleaning what dead processes of
+/// an earlier run left) and creates the plant's node, from which the caller opens its
+/// link.
+pub fn claim_plant_node(
+    swarm: &Swarm,
+) -> Result<(link_iceoryx2::SwarmConfig, link_iceoryx2::SwarmNode), link_iceoryx2::IoxError> {
+    let config = link_iceoryx2::config(&swarm.name)?;
+    let cleaned = link_iceoryx2::claim_swarm(&config, &swarm.name)?;
+    if cleaned > 0 {
+        tracing::warn!(
+            cleaned,
+            "removed resources of dead processes of an earlier run"
+        );
+    }
+    let node = link_iceoryx2::node(&config, link_iceoryx2::PLANT_NODE)?;
+    Ok((config, node))
+}
+
 /// Runs the plant of `swarm` on `link` and writes the run directory `out`.
 pub fn run_plant<L: PlantLink>(
     swarm: &Swarm,
