@@ -6,8 +6,9 @@
 //!   `zenoh-hop iox-ping` / `iox-pong` (scripts/bench-iox2-tunnel.sh). Unlike a swarm's
 //!   services these use iceoryx2's default configuration, no swarm prefix: the tunnel,
 //!   started by hand, must find them as they are.
-//! - [`neighbour`]: the neighbour channel `out/<j>` as the link opens it, for the
-//!   `neighbour_read.pubsub` row of `bench` (scripts/bench-latency.sh).
+//! - [`neighbour`]: the neighbour channel `out/<j>` as the link opens it, and the
+//!   publish-subscribe service it was before, for the `neighbour_read` rows of `bench`
+//!   (scripts/bench-latency.sh).
 
 use std::time::Instant;
 
@@ -97,14 +98,16 @@ impl PingEnd {
 }
 
 /// The neighbour channel `out/<j>` of a swarm of `n` followers, opened as the swarm's link
-/// opens it (the same service settings, the same send and receive code), for the bench's
-/// `neighbour_read.pubsub` rows (scripts/bench-latency.sh): what a neighbour read costs
-/// today, measured on the production path rather than on a copy of its settings. The
+/// opens it (the same service settings, the same write and read code), for the bench's
+/// `neighbour_read` rows (scripts/bench-latency.sh): what a neighbour read costs, measured
+/// on the production path rather than on a copy of its settings, next to the
+/// publish-subscribe service the channel was before (the `pubsub` row's baseline). The
 /// latch's rings, which the link adds after a publish, are no part of it.
 pub mod neighbour {
     use wire::msg::NeighbourMsg;
 
     use crate::link::{send, Keep, Pub, Services, Sub, BUFFER};
+    use crate::neighbour::{OutReader, OutWriter};
     use crate::node::{ice, IoxError, SwarmNode};
 
     /// The services of swarm `swarm` (`n` followers) on `node`, as the link opens them.
@@ -116,17 +119,74 @@ pub mod neighbour {
         }
     }
 
-    /// Member `j`'s end of `out/<j>`: its one publisher.
-    pub struct Writer {
+    /// Member `j`'s end of `out/<j>`: its one writer.
+    pub struct Writer(OutWriter);
+
+    impl Writer {
+        /// Opens (or creates) `out/<j>` of swarm `swarm` with `n` followers and its
+        /// writer, as a member does when it starts.
+        pub fn open(node: &SwarmNode, swarm: &str, n: usize, j: usize) -> Result<Self, IoxError> {
+            Ok(Self(OutWriter::open(&services(node, swarm, n), j)?))
+        }
+
+        /// Writes `msg` for every child, as the link's `publish` does before it rings
+        /// the latch.
+        pub fn publish(&self, msg: &NeighbourMsg) {
+            self.0.write(msg)
+        }
+    }
+
+    /// A child's end of `out/<j>`: one reader.
+    pub struct Reader(OutReader);
+
+    impl Reader {
+        /// Opens `out/<j>` of swarm `swarm` with `n` followers, written by process
+        /// `writer`, to read, as a member does when it gains parent `j`.
+        pub fn open(
+            node: &SwarmNode,
+            swarm: &str,
+            n: usize,
+            j: usize,
+            writer: u32,
+        ) -> Result<Self, IoxError> {
+            let mut r = OutReader::new(j);
+            r.follow(&services(node, swarm, n), Some(writer as i32))?;
+            if !r.is_open() {
+                return Err(IoxError::Iceoryx {
+                    what: format!("out/{j}/{writer}"),
+                    detail: format!("process {writer} has not created its channel"),
+                });
+            }
+            Ok(Self(r))
+        }
+
+        /// The newest message when it is new, copied out: what the link's `recv_parent`
+        /// does per parent and tick. None is the empty poll.
+        pub fn receive(&mut self) -> Option<NeighbourMsg> {
+            self.0.read()
+        }
+    }
+
+    /// The former `out/<j>`, publish-subscribe with the swarm's settings (one publisher,
+    /// room for every follower and the bridge as subscribers, [`BUFFER`] samples each, no
+    /// history): the baseline of the `pubsub` row.
+    fn former(
+        s: &Services<'_>,
+        j: usize,
+    ) -> Result<crate::link::PubSub<crate::payload::Shm<NeighbourMsg>>, IoxError> {
+        s.pubsub(&format!("out/{j}"), s.n + 1, BUFFER)
+    }
+
+    /// The former channel's publisher.
+    pub struct PubSubWriter {
         publ: Pub<NeighbourMsg>,
         _svc: Keep,
     }
 
-    impl Writer {
-        /// Opens (or creates) `out/<j>` of swarm `swarm` with `n` followers and its
-        /// publisher, as a member does when it starts.
+    impl PubSubWriter {
+        /// Opens (or creates) the former `out/<j>` and its publisher.
         pub fn open(node: &SwarmNode, swarm: &str, n: usize, j: usize) -> Result<Self, IoxError> {
-            let svc = services(node, swarm, n).out(j)?;
+            let svc = former(&services(node, swarm, n), j)?;
             let publ = svc
                 .publisher_builder()
                 .create()
@@ -137,24 +197,22 @@ pub mod neighbour {
             })
         }
 
-        /// Publishes `msg` to every child, as the link's `publish` does before it rings
-        /// the latch: loan, write in place, send.
+        /// Publishes `msg`: loan, write in place, send.
         pub fn publish(&self, msg: &NeighbourMsg) -> Result<(), wire::link::LinkError> {
             send(&self.publ, msg, "publishing to children")
         }
     }
 
-    /// A child's end of `out/<j>`: one subscriber.
-    pub struct Reader {
+    /// A subscriber of the former channel.
+    pub struct PubSubReader {
         sub: Sub<NeighbourMsg>,
         _svc: Keep,
     }
 
-    impl Reader {
-        /// Subscribes to `out/<j>` of swarm `swarm` with `n` followers, as a member does
-        /// when it gains parent `j`.
+    impl PubSubReader {
+        /// Subscribes to the former `out/<j>`.
         pub fn open(node: &SwarmNode, swarm: &str, n: usize, j: usize) -> Result<Self, IoxError> {
-            let svc = services(node, swarm, n).out(j)?;
+            let svc = former(&services(node, swarm, n), j)?;
             let sub = svc
                 .subscriber_builder()
                 .buffer_size(BUFFER)
@@ -167,7 +225,7 @@ pub mod neighbour {
         }
 
         /// The next message, copied out of its sample, which goes back to the publisher
-        /// at once: what the link's `recv_parent` does per parent and tick.
+        /// at once.
         pub fn receive(&self) -> Result<Option<NeighbourMsg>, wire::link::LinkError> {
             Ok(self
                 .sub

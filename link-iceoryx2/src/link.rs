@@ -16,6 +16,7 @@ use wire::msg::{
 };
 
 use crate::latch::Latch;
+use crate::neighbour::{OutReader, OutWriter};
 use crate::node::{
     alive_nodes, ice, retrying, IoxError, SwarmConfig, SwarmNode, BRIDGE_NODE, PLANT_NODE,
 };
@@ -25,7 +26,7 @@ pub(crate) type Svc = ipc::Service;
 pub(crate) type Pub<T> = Publisher<Svc, Shm<T>, ()>;
 pub(crate) type Sub<T> = Subscriber<Svc, Shm<T>, ()>;
 pub(crate) type Keep = Box<dyn Any>;
-type PubSub<T> = publish_subscribe::PortFactory<Svc, T, ()>;
+pub(crate) type PubSub<T> = publish_subscribe::PortFactory<Svc, T, ()>;
 
 /// How long opening a service may keep failing while another process creates it.
 const OPEN_LIMIT: Duration = Duration::from_secs(10);
@@ -95,7 +96,7 @@ impl Services<'_> {
 
     /// A publish-subscribe service of one publisher, `subscribers` subscribers that keep
     /// `buffer` samples each, and no history (a late joiner starts from the next tick).
-    fn pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    pub(crate) fn pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         rest: &str,
         subscribers: usize,
@@ -135,12 +136,6 @@ impl Services<'_> {
         })
     }
 
-    pub(crate) fn out(&self, j: usize) -> Result<PubSub<Shm<NeighbourMsg>>, IoxError> {
-        // any follower may become a child of j after a live graph edit, so the service is
-        // sized for all of them, and one more: the bridge, when children are on other hosts
-        self.pubsub(&format!("out/{j}"), self.n + 1, BUFFER)
-    }
-
     pub(crate) fn cmd(&self, i: usize) -> Result<PubSub<Shm<CommandMsg>>, IoxError> {
         // a command, a hello and a heartbeat may be in flight
         self.pubsub(&format!("cmd/{i}"), 1, 2 * BUFFER)
@@ -152,7 +147,7 @@ impl Services<'_> {
 /// Reading the node list touches every node's files; with a hundred processes asking at
 /// once (a slow tick makes every child suspicious) it took long enough to stall the
 /// swarm, while a look at `/proc/<pid>` costs a few microseconds.
-struct NodeList {
+pub(crate) struct NodeList {
     config: SwarmConfig,
     read_at: Option<Instant>,
     pids: Vec<(String, i32)>,
@@ -172,7 +167,7 @@ fn pid_runs(pid: i32) -> bool {
 }
 
 impl NodeList {
-    fn new(config: SwarmConfig) -> Self {
+    pub(crate) fn new(config: SwarmConfig) -> Self {
         Self {
             config,
             read_at: None,
@@ -217,6 +212,21 @@ impl NodeList {
             Peer::Member(j) => member_name(j),
         };
         self.view_named(&name)
+    }
+
+    /// The id of the running process of node `name`, if one runs: by the pid known while
+    /// that runs, else by the node list.
+    pub(crate) fn pid_of(&mut self, name: &str) -> Option<i32> {
+        let known = |pids: &[(String, i32)]| pids.iter().find(|(n, _)| *n == name).map(|p| p.1);
+        if let Some(pid) = known(&self.pids) {
+            if pid_runs(pid) {
+                return Some(pid);
+            }
+        }
+        if !self.read() {
+            return None;
+        }
+        known(&self.pids).filter(|&pid| pid_runs(pid))
     }
 
     /// The process of node `name`, by its pid while that runs, else by the node list.
@@ -363,8 +373,8 @@ pub struct IoxMember {
     state_sub: Sub<StateMsg>,
     epoch_sub: Option<Subscriber<Svc, [u8], ()>>,
     /// by increasing id
-    parents: Vec<(usize, Sub<NeighbourMsg>, Keep)>,
-    out_pub: Pub<NeighbourMsg>,
+    parents: Vec<(usize, OutReader)>,
+    out: OutWriter,
     children: Vec<usize>,
     cmd_pub: Pub<CommandMsg>,
     nodes: NodeList,
@@ -417,12 +427,7 @@ impl IoxMember {
         } else {
             None
         };
-        let out = s.out(id)?;
-        let out_pub = out
-            .publisher_builder()
-            .create()
-            .map_err(ice(format!("publisher out/{id}")))?;
-        keep.push(Box::new(out));
+        let out = OutWriter::open(&s, id)?;
         let cmd = s.cmd(id)?;
         let cmd_pub = cmd.publisher_builder().create().map_err(ice(format!(
             "publisher cmd/{id} (is another agent {id} running?)"
@@ -439,7 +444,7 @@ impl IoxMember {
             state_sub,
             epoch_sub,
             parents: Vec::new(),
-            out_pub,
+            out,
             children: Vec::new(),
             cmd_pub,
             id,
@@ -462,12 +467,38 @@ impl IoxMember {
         self.latch.as_ref().is_none_or(|l| l.arrive(to, k))
     }
 
-    fn services(&self) -> Services<'_> {
-        Services {
+    /// Whether a parent's channel is not open yet.
+    fn unopened(&self) -> bool {
+        self.parents.iter().any(|(_, r)| !r.is_open())
+    }
+
+    /// Makes parent `pos`'s reader follow the process that writes its channel on this
+    /// host: the parent's own, or this host's bridge when the parent runs on another.
+    fn follow_parent(&mut self, pos: usize) -> Result<(), LinkError> {
+        let j = self.parents[pos].0;
+        let writer = if self.remote[j] {
+            BRIDGE_NODE.to_string()
+        } else {
+            member_name(j)
+        };
+        let pid = self.nodes.pid_of(&writer);
+        let s = Services {
             node: &self.node,
             swarm: self.swarm.clone(),
             n: self.n,
+        };
+        self.parents[pos].1.follow(&s, pid).map_err(link_err)
+    }
+
+    /// Opens the channels of the parents whose writers had none yet (a parent that starts
+    /// after its child); called before every sleep while one is missing.
+    fn follow_unopened(&mut self) -> Result<(), LinkError> {
+        for pos in 0..self.parents.len() {
+            if !self.parents[pos].1.is_open() {
+                self.follow_parent(pos)?;
+            }
         }
+        Ok(())
     }
 }
 
@@ -491,18 +522,22 @@ impl MemberLink for IoxMember {
     }
 
     fn recv_parent(&mut self, j: usize) -> Result<Option<NeighbourMsg>, LinkError> {
-        let Ok(pos) = self.parents.binary_search_by_key(&j, |(p, _, _)| *p) else {
+        let Ok(pos) = self.parents.binary_search_by_key(&j, |(p, _)| *p) else {
             return Ok(None);
         };
-        let sub = &self.parents[pos].1;
-        Ok(sub
-            .receive()
-            .map_err(tx("receiving a neighbour"))?
-            .map(|s| s.payload().0))
+        if let Some(m) = self.parents[pos].1.read() {
+            return Ok(Some(m));
+        }
+        if !self.parents[pos].1.should_look() {
+            return Ok(None);
+        }
+        // nothing new for a while: the writer may be another process now (a restart)
+        self.follow_parent(pos)?;
+        Ok(self.parents[pos].1.read())
     }
 
     fn publish(&mut self, msg: &NeighbourMsg) -> Result<(), LinkError> {
-        send(&self.out_pub, msg, "publishing to children")?;
+        self.out.write(msg);
         let mut bridge = false;
         for &c in &self.children {
             if self.remote[c] {
@@ -536,27 +571,21 @@ impl MemberLink for IoxMember {
     }
 
     fn open_parent(&mut self, j: usize) -> Result<(), LinkError> {
-        let Err(pos) = self.parents.binary_search_by_key(&j, |(p, _, _)| *p) else {
+        let Err(pos) = self.parents.binary_search_by_key(&j, |(p, _)| *p) else {
             return Ok(());
         };
-        let svc = self.services().out(j).map_err(link_err)?;
-        let sub = svc
-            .subscriber_builder()
-            .buffer_size(BUFFER)
-            .create()
-            .map_err(tx("subscribing to a neighbour"))?;
         // kept sorted by id: recv_parent, called per parent per tick, finds it by halving
-        self.parents.insert(pos, (j, sub, Box::new(svc)));
-        Ok(())
+        self.parents.insert(pos, (j, OutReader::new(j)));
+        self.follow_parent(pos)
     }
 
     fn close_parent(&mut self, j: usize) {
-        self.parents.retain(|(p, _, _)| *p != j);
+        self.parents.retain(|(p, _)| *p != j);
     }
 
     fn open_child(&mut self, c: usize) -> Result<(), LinkError> {
-        // iceoryx2 delivers to every subscriber of this member's service; the child only
-        // needs ringing
+        // every reader of this member's channel sees its message; the child only needs
+        // ringing
         if !self.children.contains(&c) {
             self.children.push(c);
         }
@@ -594,6 +623,9 @@ impl MemberLink for IoxMember {
                     return Ok(());
                 }
             }
+        }
+        if self.unopened() {
+            self.follow_unopened()?;
         }
         let l = self.latch.as_ref().expect("opened above");
         // stored before every sleep: cheap next to it, and right even if the plant reset

@@ -23,16 +23,18 @@ use wire::remote::{Route, Routes};
 
 use crate::latch::{self, Latch};
 use crate::link::{
-    is_signal, send, sleep_on, tx, Keep, Pub, Services, Sub, Svc, Termination, WaitMode, BUFFER,
-    EPOCH_BYTES,
+    is_signal, send, sleep_on, tx, Keep, NodeList, Pub, Services, Sub, Svc, Termination, WaitMode,
+    BUFFER, EPOCH_BYTES,
 };
+use crate::neighbour::{OutReader, OutWriter};
 use crate::node::{alive_nodes, ice, IoxError, SwarmConfig, SwarmNode, PLANT_NODE};
 
 /// A local subscriber whose messages leave the host.
 enum Export {
     State(Sub<StateMsg>),
     Cmd(Sub<CommandMsg>),
-    Out(Sub<NeighbourMsg>),
+    /// parent j's channel, which follows j's process here
+    Out(usize, OutReader),
     Epoch(Subscriber<Svc, [u8], ()>),
 }
 
@@ -43,7 +45,7 @@ enum Import {
     /// from agent i to the plant
     Cmd(usize, Pub<CommandMsg>),
     /// from parent j to these local children
-    Out(usize, Vec<usize>, Pub<NeighbourMsg>),
+    Out(usize, Vec<usize>, Box<OutWriter>),
     Epoch(Publisher<Svc, [u8], ()>),
 }
 
@@ -163,8 +165,11 @@ pub struct LocalView {
 /// The bridge's iceoryx2 side.
 pub struct IoxRelay {
     n: usize,
+    swarm: String,
     _node: SwarmNode,
     config: SwarmConfig,
+    /// the local writers of exported neighbour channels, by process
+    nodes: NodeList,
     latch: Arc<Latch>,
     exports: Vec<(Route, Export)>,
     imports: Vec<(Route, Import)>,
@@ -242,16 +247,7 @@ impl IoxRelay {
                     keep.push(Box::new(f));
                     Export::Cmd(sub)
                 }
-                Route::Out { j, .. } => {
-                    let f = s.out(*j)?;
-                    let sub = f
-                        .subscriber_builder()
-                        .buffer_size(BUFFER)
-                        .create()
-                        .map_err(ice(what))?;
-                    keep.push(Box::new(f));
-                    Export::Out(sub)
-                }
+                Route::Out { j, .. } => Export::Out(*j, OutReader::new(*j)),
                 Route::LeaderEpoch => {
                     let f = s.leader_epoch()?;
                     let sub = f
@@ -282,10 +278,7 @@ impl IoxRelay {
                     Import::Cmd(*i, p)
                 }
                 Route::Out { j, children } => {
-                    let f = s.out(*j)?;
-                    let p = f.publisher_builder().create().map_err(ice(what))?;
-                    keep.push(Box::new(f));
-                    Import::Out(*j, children.clone(), p)
+                    Import::Out(*j, children.clone(), Box::new(OutWriter::open(&s, *j)?))
                 }
                 Route::LeaderEpoch => {
                     let f = s.leader_epoch()?;
@@ -305,7 +298,9 @@ impl IoxRelay {
         let seen = latch.bell(latch::bridge_slot(n));
         Ok(Self {
             n,
+            swarm: swarm.name.clone(),
             _node: node,
+            nodes: NodeList::new(config.clone()),
             config,
             latch,
             exports,
@@ -339,17 +334,37 @@ impl IoxRelay {
     }
 
     /// Every message waiting to leave the host, as `(export index, bytes, signal)`, oldest
-    /// first per channel. `signal` marks the messages sent once that a run cannot do
+    /// first per channel (a neighbour channel holds only its newest). `signal` marks the messages sent once that a run cannot do
     /// without (hellos, heartbeats, stops, reports, leader epochs): a real-time bridge may
     /// drop a state or a neighbour message to a congested link (the next one replaces it)
     /// but must deliver these.
     pub fn drain(&mut self, mut out: impl FnMut(usize, &[u8], bool)) -> Result<(), LinkError> {
-        for (idx, (_, e)) in self.exports.iter().enumerate() {
+        let s = Services {
+            node: &self._node,
+            swarm: self.swarm.clone(),
+            n: self.n,
+        };
+        for (idx, (_, e)) in self.exports.iter_mut().enumerate() {
             let mut out = |b: &[u8], signal: bool| out(idx, b, signal);
             match e {
                 Export::State(sub) => drain_fixed(sub, "a state", |m| m.flags, out)?,
                 Export::Cmd(sub) => drain_fixed(sub, "a command", |m| m.flags, out)?,
-                Export::Out(sub) => drain_fixed(sub, "a neighbour", |m| m.flags, out)?,
+                Export::Out(j, reader) => {
+                    // only the newest: a channel that holds one message, written by
+                    // whichever process is member j here now
+                    let mut m = reader.read();
+                    if m.is_none() && reader.should_look() {
+                        let pid = self.nodes.pid_of(&member_name(*j));
+                        reader.follow(&s, pid).map_err(|e| LinkError::Transport {
+                            what: format!("bridge reading out/{j}"),
+                            detail: e.to_string(),
+                        })?;
+                        m = reader.read();
+                    }
+                    if let Some(m) = m {
+                        out(bytemuck::bytes_of(&m), is_signal(m.flags));
+                    }
+                }
                 Export::Epoch(sub) => {
                     while let Some(s) = sub
                         .receive()
@@ -422,7 +437,7 @@ impl IoxRelay {
                 if let Err(e) = sender_is(&service, *j as u32, m.sender) {
                     return Ok(Err(e));
                 }
-                send(publ, &m, "bridge publishing a neighbour")?;
+                publ.write(&m);
                 for &c in children {
                     ring(c, m.tick, m.flags);
                 }

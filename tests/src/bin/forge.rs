@@ -2,11 +2,12 @@
 //! swarm's own iceoryx2 services with the payload types of the wire contract (the type
 //! names and byte layouts of `wire::msg`, as any outside program could) and
 //!
-//! - `try-all`: tries to publish on every service of the swarm whose publisher is alive,
-//!   and prints, per service, whether iceoryx2 let it (every service has one publisher,
-//!   the member it names, so it must not);
-//! - `flood --as I`: takes the place of absent follower I (its command and neighbour
-//!   channels), says hello for it during its first second (the plant starts a swarm only
+//! - `try-all`: tries to publish on every service of the swarm whose publisher is alive
+//!   (to write, on the neighbour channels, which are blackboards), and prints, per
+//!   service, whether iceoryx2 let it (every service has one publisher or writer, the
+//!   member it names, so it must not);
+//! - `flood --as I`: takes the place of absent follower I (its node name, its command
+//!   channel and a neighbour channel of its own, which I's children then read), says hello for it during its first second (the plant starts a swarm only
 //!   when every member has joined) and publishes garbage at full rate for `--seconds`: NaN and infinite
 //!   numbers, wrong and impossible senders, stale and far-future ticks, another layout.
 //!
@@ -98,6 +99,26 @@ fn can_publish<T: std::fmt::Debug + ZeroCopySend + 'static>(
     })
 }
 
+/// Whether a second writer of the neighbour channel `rest` (a blackboard of one entry,
+/// key 0) could be created.
+fn can_write(node: &Node<ipc::Service>, swarm: &str, rest: &str) -> Result<String> {
+    let svc = match node
+        .service_builder(&name(swarm, rest)?)
+        .blackboard_opener::<u64>()
+        .open()
+    {
+        Ok(s) => s,
+        Err(e) => return Ok(format!("open refused: {e:?}")),
+    };
+    Ok(match svc.writer_builder().create() {
+        Ok(w) => match w.entry::<Out>(&0) {
+            Ok(_) => "PUBLISHED".to_string(),
+            Err(e) => format!("entry refused: {e:?}"),
+        },
+        Err(e) => format!("writer refused: {e:?}"),
+    })
+}
+
 /// The garbage of round `r`: each a message no receiver may take.
 fn garbage_command(id: usize, n: usize, r: u64) -> CommandMsg {
     let mut c = CommandMsg::new(id, 1, [3.0; MAX_INPUT], 1.0, None);
@@ -140,22 +161,32 @@ fn retry<T>(mut f: impl FnMut() -> Result<T>) -> Result<T> {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     let config = link_iceoryx2::config(&cli.swarm)?;
+    // flooding, it takes the absent follower's name too: a child reads the neighbour
+    // channel of whichever process its parent's node names
+    let me = match &cli.cmd {
+        Cmd::Flood { id, .. } => wire::member_name(*id),
+        Cmd::TryAll => "forger".to_string(),
+    };
     let node = NodeBuilder::new()
-        .name(&NodeName::new("forger").map_err(|e| anyhow::anyhow!("{e:?}"))?)
+        .name(&NodeName::new(&me).map_err(|e| anyhow::anyhow!("{e:?}"))?)
         .config(&config)
         .create::<ipc::Service>()
         .map_err(|e| anyhow::anyhow!("node: {e:?}"))?;
     match cli.cmd {
         Cmd::TryAll => {
+            let nodes = link_iceoryx2::alive_nodes(&config)?;
             for i in 0..=cli.n {
+                let writer = nodes.iter().find(|(n, _)| *n == wire::member_name(i));
                 println!(
                     "cmd/{i}: {}",
                     can_publish::<Command>(&node, &cli.swarm, &format!("cmd/{i}"))?
                 );
-                println!(
-                    "out/{i}: {}",
-                    can_publish::<Out>(&node, &cli.swarm, &format!("out/{i}"))?
-                );
+                // the neighbour channel of the process that writes it now
+                let out = match writer {
+                    Some((_, pid)) => can_write(&node, &cli.swarm, &format!("out/{i}/{pid}"))?,
+                    None => "no writer running".to_string(),
+                };
+                println!("out/{i}: {out}");
                 println!(
                     "state/{i}: {}",
                     can_publish::<State>(&node, &cli.swarm, &format!("state/{i}"))?
@@ -177,16 +208,24 @@ fn main() -> Result<()> {
                 .publisher_builder()
                 .create()
                 .map_err(|e| anyhow::anyhow!("publisher cmd/{id}: {e:?}"))?;
-            let out_svc = retry(|| {
-                node.service_builder(&name(&cli.swarm, &format!("out/{id}"))?)
-                    .publish_subscribe::<Out>()
-                    .open()
-                    .map_err(|e| anyhow::anyhow!("out/{id}: {e:?}"))
-            })?;
-            let out = out_svc
-                .publisher_builder()
+            // the neighbour channel, a blackboard of this process's own, as a member
+            // creates it (one entry, key 0, room for every follower and the bridge)
+            let out_name = format!("out/{id}/{}", std::process::id());
+            let out_svc = node
+                .service_builder(&name(&cli.swarm, &out_name)?)
+                .blackboard_creator::<u64>()
+                .max_readers(cli.n + 1)
+                .max_nodes(cli.n + 2)
+                .add::<Out>(0, Out(garbage_neighbour(id, cli.n, 0)))
                 .create()
-                .map_err(|e| anyhow::anyhow!("publisher out/{id}: {e:?}"))?;
+                .map_err(|e| anyhow::anyhow!("{out_name}: {e:?}"))?;
+            let out_writer = out_svc
+                .writer_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("writer out/{id}: {e:?}"))?;
+            let out = out_writer
+                .entry::<Out>(&0)
+                .map_err(|e| anyhow::anyhow!("entry of out/{id}: {e:?}"))?;
             let start = Instant::now();
             let until = start + Duration::from_secs_f64(seconds);
             let mut sent = 0u64;
@@ -200,8 +239,7 @@ fn main() -> Result<()> {
                 }
                 cmd.send_copy(Command(garbage_command(id, cli.n, sent)))
                     .map_err(|e| anyhow::anyhow!("send cmd/{id}: {e:?}"))?;
-                out.send_copy(Out(garbage_neighbour(id, cli.n, sent)))
-                    .map_err(|e| anyhow::anyhow!("send out/{id}: {e:?}"))?;
+                out.update_with_copy(Out(garbage_neighbour(id, cli.n, sent)));
                 sent += 1;
             }
             println!("flooded {sent} commands and {sent} neighbour messages as follower {id}");

@@ -22,9 +22,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use hdrhistogram::Histogram;
-use iceoryx2::port::reader::{BlackboardValue, EntryHandle};
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::writer::EntryHandleMut;
 use iceoryx2::prelude::*;
 use link_iceoryx2 as iox;
 use link_iceoryx2::bench::neighbour as link;
@@ -36,7 +34,8 @@ use crate::shm::{map_zeroed, Line};
 
 /// Readers of one channel: a follower's parents at N = 128 (1788 edges / 128 followers).
 pub const READERS: usize = 14;
-/// The swarm size whose `out/J` the `pubsub` row opens (its service is sized by it).
+/// The swarm size whose `out/J` the `pubsub` and `blackboard` rows open (their services
+/// are sized by it).
 const SWARM_N: usize = 128;
 /// The member whose channel is read.
 const J: usize = 1;
@@ -44,16 +43,17 @@ const J: usize = 1;
 /// A channel for `out/J`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Channel {
-    /// today's: the link's own `out/J` (publish-subscribe, its service settings, its send
-    /// and receive code), read by a subscriber's receive and a copy out of the sample
+    /// the former `out/J`: publish-subscribe with the settings the link gave it (one
+    /// publisher, a subscriber for every follower and the bridge, 4-sample buffers), read
+    /// by a subscriber's receive and a copy out of the sample: the baseline
     PubSub,
     /// publish-subscribe with iceoryx2's default config and a buffer of one sample (safe
     /// overflow: the newest replaces the unread one), the setting for "only the newest
     /// matters"
     PubSubNewest,
-    /// iceoryx2 0.10's blackboard: one entry (key 0u64, the message) that the one writer
-    /// updates by copy and each reader copies out with `EntryHandle::get`; nothing-new is
-    /// `is_up_to_date`
+    /// today's `out/J`: the link's own channel, iceoryx2 0.10's blackboard of one entry
+    /// (key 0u64, the message) that the one writer updates by copy and each reader copies
+    /// out with `EntryHandle::get`; nothing-new is `is_up_to_date` (its write and read code)
     Blackboard,
     /// not iceoryx2: a seqlock in raw shared memory (a sequence number and the message,
     /// two cache lines), the floor of any "newest value" channel on this machine
@@ -91,9 +91,9 @@ impl Channel {
     /// What the row measures, for the report.
     pub fn what(self) -> &'static str {
         match self {
-            Channel::PubSub => "today's `out/J`: the link's publish-subscribe service (one publisher, 129 subscribers allowed, 4-sample buffers, the swarm's config), loan-write-send; a read is `receive` and a copy out of the sample (`recv_parent`)",
+            Channel::PubSub => "the former `out/J`: publish-subscribe as the link opened it (one publisher, 129 subscribers allowed, 4-sample buffers, the swarm's config), loan-write-send; a read is `receive` and a copy out of the sample",
             Channel::PubSubNewest => "publish-subscribe, iceoryx2's default config, buffer 1, safe overflow (only the newest kept); the same send and receive",
-            Channel::Blackboard => "iceoryx2 0.10's blackboard: one `u64` key, the message its value; `update_with_copy` by the one writer, `get` (a copy out under the entry's generation counter) by each reader; the empty poll is `is_up_to_date`",
+            Channel::Blackboard => "today's `out/J`, the link's own: iceoryx2 0.10's blackboard, one `u64` key, the message its value; `update_with_copy` by the one writer, `get` (a copy out under the entry's generation counter) by each reader (`recv_parent`); the empty poll is `is_up_to_date`",
             Channel::SeqLock => "not iceoryx2: a seqlock in raw shared memory (sequence number and message, two cache lines), the floor",
             Channel::Clock => "nothing: an empty timed region, the clock's own cost, included in every figure above",
         }
@@ -162,7 +162,6 @@ fn ctl(name: &str, create: bool) -> Result<&'static Ctl> {
 }
 
 type Svc = ipc::Service;
-type BbFactory = iceoryx2::service::port_factory::blackboard::PortFactory<Svc, u64>;
 type PsFactory = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, Msg, ()>;
 
 /// The `pubsub_newest` service, the same on both sides.
@@ -193,19 +192,17 @@ fn config(name: &str, channel: Channel) -> Result<iceoryx2::config::Config> {
 
 /// The readers' ends of a channel.
 enum Ends {
-    PubSub(Vec<link::Reader>),
+    PubSub(Vec<link::PubSubReader>),
     Newest(Vec<Subscriber<Svc, Msg, ()>>),
-    Blackboard(Vec<EntryHandle<Svc, u64, Msg>>),
+    Blackboard(Vec<link::Reader>),
     SeqLock(&'static SeqLock),
 }
 
 /// The readers of a channel, and what each of them read last.
 struct Readers {
     ends: Ends,
-    /// the tick (blackboard) or sequence number (seqlock) each reader read last
+    /// the sequence number each reader read last (seqlock)
     last: [u64; READERS],
-    /// the blackboard value each reader read last, for `is_up_to_date`
-    values: Vec<Option<BlackboardValue<Msg>>>,
 }
 
 impl Readers {
@@ -213,7 +210,6 @@ impl Readers {
         Self {
             ends,
             last: [0; READERS],
-            values: (0..READERS).map(|_| None).collect(),
         }
     }
 
@@ -221,21 +217,13 @@ impl Readers {
     /// there was nothing new.
     fn read(&mut self, r: usize) -> Result<Option<u64>> {
         let last = &mut self.last[r];
-        Ok(match &self.ends {
+        Ok(match &mut self.ends {
             Ends::PubSub(v) => v[r].receive().or_debug()?.map(|m| black_box(m).tick),
             Ends::Newest(v) => v[r]
                 .receive()
                 .or_debug()?
                 .map(|s| black_box(s.payload().0).tick),
-            Ends::Blackboard(v) => {
-                let value = v[r].get();
-                let tick = black_box(value.0).tick;
-                self.values[r] = Some(value);
-                (tick != *last).then(|| {
-                    *last = tick;
-                    tick
-                })
-            }
+            Ends::Blackboard(v) => v[r].receive().map(|m| black_box(m).tick),
             Ends::SeqLock(l) => {
                 let (s, m) = l.read();
                 let tick = black_box(m).tick;
@@ -248,12 +236,10 @@ impl Readers {
     }
 
     /// Whether reader `r`, polling for a message it has not read yet, finds one: the
-    /// cheapest way each channel has to say "nothing new".
+    /// cheapest way each channel has to say "nothing new" (the blackboard's read begins
+    /// with `is_up_to_date`).
     fn poll(&mut self, r: usize) -> Result<bool> {
         Ok(match &self.ends {
-            Ends::Blackboard(v) => self.values[r]
-                .as_ref()
-                .is_none_or(|value| !v[r].is_up_to_date(value)),
             Ends::SeqLock(l) => l.seq.load(Ordering::Acquire) != self.last[r],
             _ => self.read(r)?.is_some(),
         })
@@ -300,7 +286,7 @@ pub fn neighbour_read(channel: Channel, warmup: usize, samples: usize) -> Result
     let ends = match channel {
         Channel::PubSub => Ends::PubSub(
             (0..READERS)
-                .map(|_| link::Reader::open(&node, &name, SWARM_N, J))
+                .map(|_| link::PubSubReader::open(&node, &name, SWARM_N, J))
                 .collect::<Result<_, _>>()?,
         ),
         Channel::PubSubNewest => {
@@ -311,24 +297,8 @@ pub fn neighbour_read(channel: Channel, warmup: usize, samples: usize) -> Result
             keep.push(Box::new(svc));
             Ends::Newest(subs)
         }
-        Channel::Blackboard => {
-            let svc: BbFactory = node
-                .service_builder(&ServiceName::new(&format!("bench/out-{J}"))?)
-                .blackboard_creator::<u64>()
-                .max_readers(SWARM_N + 1)
-                .max_nodes(SWARM_N + 2)
-                .add::<Msg>(0, msg(0))
-                .create()
-                .or_debug()?;
-            let mut entries = Vec::new();
-            for _ in 0..READERS {
-                let reader = svc.reader_builder().create().or_debug()?;
-                entries.push(reader.entry::<Msg>(&0).or_debug()?);
-                keep.push(Box::new(reader));
-            }
-            keep.push(Box::new(svc));
-            Ends::Blackboard(entries)
-        }
+        // a blackboard's readers open the channel of the writer's process, once it runs
+        Channel::Blackboard => Ends::Blackboard(Vec::new()),
         Channel::SeqLock => Ends::SeqLock(&ctl.seqlock),
         Channel::Clock => unreachable!("handled above"),
     };
@@ -351,6 +321,12 @@ pub fn neighbour_read(channel: Channel, warmup: usize, samples: usize) -> Result
             bail!("the {} writer never opened its channel", channel.name());
         }
         std::thread::sleep(Duration::from_millis(1));
+    }
+    if let Ends::Blackboard(v) = &mut readers.ends {
+        let writer = child.0[0].id();
+        *v = (0..READERS)
+            .map(|_| link::Reader::open(&node, &name, SWARM_N, J, writer))
+            .collect::<Result<_, _>>()?;
     }
     let mut f = Figures {
         read: hist(),
@@ -436,9 +412,9 @@ fn clock(count: usize) -> Result<Figures> {
 
 /// The writer's end of a channel.
 enum Writer {
-    PubSub(link::Writer),
+    PubSub(link::PubSubWriter),
     Newest(iceoryx2::port::publisher::Publisher<Svc, Msg, ()>),
-    Blackboard(EntryHandleMut<Svc, u64, Msg>),
+    Blackboard(Box<link::Writer>),
     SeqLock(&'static SeqLock),
 }
 
@@ -453,7 +429,7 @@ impl Writer {
                     .send()
                     .or_debug()?;
             }
-            Writer::Blackboard(e) => e.update_with_copy(m),
+            Writer::Blackboard(w) => w.publish(&m.0),
             Writer::SeqLock(l) => l.write(&m.0),
         }
         Ok(())
@@ -468,7 +444,7 @@ pub fn neighbour_writer(channel: Channel, name: &str, out: &Path) -> Result<()> 
     let node = iox::node(&config, "writer")?;
     let mut keep: Vec<Box<dyn Any>> = Vec::new();
     let writer = match channel {
-        Channel::PubSub => Writer::PubSub(link::Writer::open(&node, name, SWARM_N, J)?),
+        Channel::PubSub => Writer::PubSub(link::PubSubWriter::open(&node, name, SWARM_N, J)?),
         Channel::PubSubNewest => {
             let svc = newest_service(&node)?;
             let p = svc.publisher_builder().create().or_debug()?;
@@ -476,16 +452,7 @@ pub fn neighbour_writer(channel: Channel, name: &str, out: &Path) -> Result<()> 
             Writer::Newest(p)
         }
         Channel::Blackboard => {
-            let svc: BbFactory = node
-                .service_builder(&ServiceName::new(&format!("bench/out-{J}"))?)
-                .blackboard_opener::<u64>()
-                .open()
-                .or_debug()?;
-            let w = svc.writer_builder().create().or_debug()?;
-            let e = w.entry::<Msg>(&0).or_debug()?;
-            keep.push(Box::new(w));
-            keep.push(Box::new(svc));
-            Writer::Blackboard(e)
+            Writer::Blackboard(Box::new(link::Writer::open(&node, name, SWARM_N, J)?))
         }
         Channel::SeqLock => Writer::SeqLock(&ctl.seqlock),
         Channel::Clock => bail!("the clock row has no writer"),
