@@ -27,6 +27,7 @@ mod shm;
 mod socket;
 mod swarm;
 mod vehicle;
+mod wakes;
 
 use std::path::PathBuf;
 
@@ -139,6 +140,19 @@ enum Role {
         #[arg(long)]
         out: PathBuf,
     },
+    /// (internal) one member of the wake-up floor
+    WakeMember {
+        #[arg(long)]
+        name: String,
+        #[arg(long)]
+        n: usize,
+        #[arg(long)]
+        seed: u64,
+        #[arg(long)]
+        id: usize,
+        #[arg(long)]
+        ticks: u64,
+    },
     /// (internal) one subscriber of the fan-out benchmark
     FanoutSub {
         #[arg(long)]
@@ -173,6 +187,13 @@ fn main() -> Result<()> {
             return neighbour_writer(c, name, out);
         }
         Some(Role::FanoutSub { name, k, out }) => return fanout_sub(name, *k, out),
+        Some(Role::WakeMember {
+            name,
+            n,
+            seed,
+            id,
+            ticks,
+        }) => return wakes::wake_member(name, *n, *seed, *id, *ticks),
         Some(Role::ControlPeriod { n, seconds, period }) => {
             return control_period(*n, *seconds, *period)
         }

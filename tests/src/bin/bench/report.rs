@@ -37,7 +37,17 @@ fn seed(g: &Value) -> String {
     g["seed"].as_u64().map_or("-".into(), |s| s.to_string())
 }
 
-/// The targets of issue "The tick at the limit", each met or missed as this run measured it.
+/// A graph's wake-up floor as "x real time" beside a figure, when its row has one.
+fn floor_x(g: &Value) -> String {
+    g["wake_floor_ticks_per_s"]
+        .as_f64()
+        .map_or(String::new(), |t| {
+            format!(" (wake-up floor {:.2}x)", t * 0.001)
+        })
+}
+
+/// The targets of issues "The tick at the limit" and "The neighbour channel at memory
+/// speed", each met or missed as this run measured it.
 fn targets(r: &Value) -> String {
     let p50 = |t: &str| f(&r["one_hop"][t]["p50_ns"]);
     let verdict = |ok: bool| if ok { "met" } else { "missed" };
@@ -74,10 +84,32 @@ fn targets(r: &Value) -> String {
             (format!("{x:.1}x"), x >= 30.0)
         },
     );
-    line("lockstep, N = 128, at least 1x real time", 128, &|w| {
-        let x = f(&w["realtime_factor"]);
-        (format!("{x:.2}x"), x >= 1.0)
-    });
+    for (n, want) in [(64, 3.0), (128, 1.0)] {
+        line(
+            &format!("lockstep, N = {n}, at least {want}x real time"),
+            n,
+            &|w| {
+                let x = f(&w["realtime_factor"]);
+                (format!("{x:.2}x{}", floor_x(w)), x >= want)
+            },
+        );
+    }
+    line(
+        "in-process / lockstep ticks per second, N = 128, at most 100",
+        128,
+        &|w| {
+            let x = f(&w["in_process_ticks_per_s"]) / f(&w["lockstep_ticks_per_s"]);
+            let fl = w["wake_floor_ticks_per_s"]
+                .as_f64()
+                .map_or(String::new(), |t| {
+                    format!(
+                        " (over the wake-up floor {:.0})",
+                        f(&w["in_process_ticks_per_s"]) / t
+                    )
+                });
+            (format!("{x:.0}{fl}"), x <= 100.0)
+        },
+    );
     line(
         "context switches per process per tick, N = 128, at most 2",
         128,
@@ -300,13 +332,17 @@ pub fn markdown(r: &Value, command: &str) -> String {
     }
     s.push_str("\nWith K subscriber processes on 2 cores the later subscribers wait for a core: the tail grows with K/cores.\n\n");
     s.push_str("## The swarm's tick: lockstep processes vs the in-process reference (random directed graphs, adaptive protocol, dt = 1 ms)\n\n");
-    s.push_str("| N | seed | placement | ticks | lockstep ticks/s | x real time | tick p50 us | tick p99 us | context switches / tick | per process | in-process ticks/s | in-process / lockstep | trajectory identical |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| N | seed | placement | ticks | lockstep ticks/s | x real time | tick p50 us | tick p99 us | context switches / tick | per process | in-process ticks/s | in-process / lockstep | wake-up floor ticks/s | lockstep / floor | trajectory identical |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for w in r["swarm"].as_array().into_iter().flatten() {
         for g in graphs(w) {
             let l = f(&g["lockstep_ticks_per_s"]);
             let i = f(&g["in_process_ticks_per_s"]);
+            let (floor, of_floor) = match g["wake_floor_ticks_per_s"].as_f64() {
+                Some(t) => (format!("{t:.0}"), format!("{:.2}", l / t)),
+                None => (String::new(), String::new()),
+            };
             s.push_str(&format!(
-                "| {} | {} | {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {:.2} | {:.0} | {:.0} | {} |\n",
+                "| {} | {} | {} | {} | {:.0} | {:.2} | {:.1} | {:.1} | {:.0} | {:.2} | {:.0} | {:.0} | {floor} | {of_floor} | {} |\n",
                 w["n"],
                 seed(g),
                 g["placement"].as_str().unwrap_or("?"),
@@ -324,7 +360,7 @@ pub fn markdown(r: &Value, command: &str) -> String {
         }
     }
     s.push_str(&spread(r));
-    s.push_str("\nN = 4 is the size of the paper's cases (a leader and four followers, 5 processes and the plant).\nPlacement is `swarm.sh`'s default (`--cpus auto`): one core up to 24 followers, every core above.\nContext switches are the machine's, from the moment every agent joined to the plant's exit.\n");
+    s.push_str("\nN = 4 is the size of the paper's cases (a leader and four followers, 5 processes and the plant).\nPlacement is `swarm.sh`'s default (`--cpus auto`): one core up to 24 followers, every core above.\nContext switches are the machine's, from the moment every agent joined to the plant's exit.\nThe wake-up floor (from N = 25, where the swarm takes every core) is the same graph's lockstep\npattern of sleeps and rings on the swarm's latch, one process per member and a plant, with no\nmessage, law or record (`bench wake-member`): no channel can make a lockstep tick cheaper than\nthat on this machine.\n");
     s.push_str(&targets(r));
     s.push_str("\n## The same graphs in real time\n\n");
     s.push_str("A missed tick is an agent-tick whose command was not at the plant by the tick's deadline (the\nprevious command was held); the age is that of the oldest neighbour message behind a command, in\nms with microsecond resolution. At 1 kHz followers act on the freshest data (`[realtime]\nparent_wait = \"auto\"` waits only at periods of 2 ms and longer); at 200 Hz they wait up to half a\nperiod for their parents' messages of the tick, as lockstep does, and the final error is next to\nthe in-process run of the same graph at that period.\n\n");

@@ -86,6 +86,21 @@ fn run_graph(n: usize, seed: u64, seconds: f64, dir: &Path) -> Result<Value> {
         row.insert("seed".into(), json!(seed));
         row.extend(rt);
     }
+    if n >= FLOOR_FROM {
+        // the same graph's wake-ups alone, placed as the lockstep run (every core)
+        let ticks = (seconds / G_DT).round() as u64;
+        let floor = crate::wakes::wake_floor(n, seed, ticks)?;
+        if let Some(row) = row.as_object_mut() {
+            row.insert(
+                "wake_floor_ticks_per_s".into(),
+                floor["ticks_per_s"].clone(),
+            );
+            row.insert(
+                "wake_floor_context_switches_per_process_per_tick".into(),
+                floor["context_switches_per_process_per_tick"].clone(),
+            );
+        }
+    }
     Ok(row)
 }
 
@@ -116,6 +131,10 @@ fn lockstep(n: usize, graph: &Path, ip: &Path, ip_s: &Value, dir: &Path) -> Resu
         "lockstep_context_switches_per_process_per_tick": ctxt as f64 / ticks / (n as f64 + 2.0),
     }))
 }
+
+/// The smallest swarm whose row has the wake-up floor ([`crate::wakes`]): from here on
+/// `swarm.sh` places a swarm on every core, as the floor's processes are.
+const FLOOR_FROM: usize = 25;
 
 /// The period of the random graphs (`RandomSwarm`'s dt), s.
 const G_DT: f64 = 0.001;
@@ -185,7 +204,7 @@ pub fn run_processes(graph: &Path, out: &Path, realtime: bool) -> Result<u64> {
 }
 
 /// Context switches of the whole machine so far (`ctxt` of /proc/stat).
-fn context_switches() -> u64 {
+pub fn context_switches() -> u64 {
     std::fs::read_to_string("/proc/stat")
         .ok()
         .and_then(|t| {
