@@ -63,16 +63,6 @@ pub(crate) fn is_signal(flags: u16) -> bool {
     flags & (FLAG_HELLO | FLAG_HEARTBEAT | FLAG_STOP | FLAG_REPORT) != 0
 }
 
-fn link_err(e: IoxError) -> LinkError {
-    match e {
-        IoxError::Iceoryx { what, detail } => LinkError::Transport { what, detail },
-        other => LinkError::Transport {
-            what: "iceoryx2".into(),
-            detail: other.to_string(),
-        },
-    }
-}
-
 pub(crate) fn tx<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> LinkError {
     move |e| LinkError::Transport {
         what: what.to_string(),
@@ -214,19 +204,29 @@ impl NodeList {
         self.view_named(&name)
     }
 
-    /// The id of the running process of node `name`, if one runs: by the pid known while
-    /// that runs, else by the node list.
+    /// The id of the running process of node `name`, if exactly one runs: by the pids
+    /// known while they run, else by the node list. Two processes of one name (an
+    /// impostor beside a member, or a restart racing its predecessor) give none: a reader
+    /// then keeps the channel it has rather than guess.
     pub(crate) fn pid_of(&mut self, name: &str) -> Option<i32> {
-        let known = |pids: &[(String, i32)]| pids.iter().find(|(n, _)| *n == name).map(|p| p.1);
-        if let Some(pid) = known(&self.pids) {
-            if pid_runs(pid) {
-                return Some(pid);
+        let running = |pids: &[(String, i32)]| -> Vec<i32> {
+            pids.iter()
+                .filter(|(n, _)| n == name)
+                .map(|p| p.1)
+                .filter(|&pid| pid_runs(pid))
+                .collect()
+        };
+        let mut found = running(&self.pids);
+        if found.len() != 1 {
+            if !self.read() {
+                return None;
             }
+            found = running(&self.pids);
         }
-        if !self.read() {
-            return None;
+        match found[..] {
+            [pid] => Some(pid),
+            _ => None,
         }
-        known(&self.pids).filter(|&pid| pid_runs(pid))
     }
 
     /// The process of node `name`, by its pid while that runs, else by the node list.
@@ -474,7 +474,7 @@ impl IoxMember {
 
     /// Makes parent `pos`'s reader follow the process that writes its channel on this
     /// host: the parent's own, or this host's bridge when the parent runs on another.
-    fn follow_parent(&mut self, pos: usize) -> Result<(), LinkError> {
+    fn follow_parent(&mut self, pos: usize) {
         let j = self.parents[pos].0;
         let writer = if self.remote[j] {
             BRIDGE_NODE.to_string()
@@ -487,18 +487,29 @@ impl IoxMember {
             swarm: self.swarm.clone(),
             n: self.n,
         };
-        self.parents[pos].1.follow(&s, pid).map_err(link_err)
+        let reader = &mut self.parents[pos].1;
+        if let Err(e) = reader.follow(&s, pid) {
+            // not this member's fault, and no reason to stop: the parent is not heard
+            // (the fault policy decides) until a channel it can read comes
+            let why = e.to_string();
+            if reader.refusal_is_new(&why) {
+                tracing::warn!(
+                    neighbour = j,
+                    "cannot read {}'s channel (process {pid:?}): {why}",
+                    member_name(j)
+                );
+            }
+        }
     }
 
     /// Opens the channels of the parents whose writers had none yet (a parent that starts
     /// after its child); called before every sleep while one is missing.
-    fn follow_unopened(&mut self) -> Result<(), LinkError> {
+    fn follow_unopened(&mut self) {
         for pos in 0..self.parents.len() {
             if !self.parents[pos].1.is_open() {
-                self.follow_parent(pos)?;
+                self.follow_parent(pos);
             }
         }
-        Ok(())
     }
 }
 
@@ -532,7 +543,7 @@ impl MemberLink for IoxMember {
             return Ok(None);
         }
         // nothing new for a while: the writer may be another process now (a restart)
-        self.follow_parent(pos)?;
+        self.follow_parent(pos);
         Ok(self.parents[pos].1.read())
     }
 
@@ -576,7 +587,8 @@ impl MemberLink for IoxMember {
         };
         // kept sorted by id: recv_parent, called per parent per tick, finds it by halving
         self.parents.insert(pos, (j, OutReader::new(j)));
-        self.follow_parent(pos)
+        self.follow_parent(pos);
+        Ok(())
     }
 
     fn close_parent(&mut self, j: usize) {
@@ -625,7 +637,7 @@ impl MemberLink for IoxMember {
             }
         }
         if self.unopened() {
-            self.follow_unopened()?;
+            self.follow_unopened();
         }
         let l = self.latch.as_ref().expect("opened above");
         // stored before every sleep: cheap next to it, and right even if the plant reset

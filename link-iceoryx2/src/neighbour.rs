@@ -25,7 +25,7 @@
 //! process changes (a restart after a kill), the reader opens the new service and lets
 //! the old one go.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use iceoryx2::port::reader::{BlackboardValue, EntryHandle, Reader};
 use iceoryx2::port::writer::{EntryHandleMut, Writer};
@@ -46,6 +46,9 @@ const CREATE_LIMIT: Duration = Duration::from_secs(10);
 /// A reader of an open channel looks whether the writer's process changed once in this
 /// many reads that found nothing new: a look is a `/proc` read, a new writer a restart.
 const LOOK_EVERY: u32 = 128;
+/// A writer process whose channel could not be opened (not created yet, or refused) is
+/// tried again after this long, not on every read: an attempt touches the file system.
+const RETRY_AFTER: Duration = Duration::from_millis(20);
 
 type Board = PortFactory<Svc, u64>;
 type Msg = Shm<NeighbourMsg>;
@@ -204,6 +207,10 @@ pub(crate) struct OutReader {
     writer: Option<(i32, Option<Open>)>,
     /// reads since the last look at the writer's process
     polls: u32,
+    /// the last writer process whose channel could not be opened, and when
+    tried: Option<(i32, Instant)>,
+    /// the last refusal reported ([`OutReader::refusal_is_new`])
+    refused: Option<String>,
 }
 
 impl OutReader {
@@ -213,7 +220,20 @@ impl OutReader {
             j,
             writer: None,
             polls: 0,
+            tried: None,
+            refused: None,
         }
+    }
+
+    /// Whether `why`, a reason [`OutReader::follow`] failed, differs from the last one
+    /// reported: a channel refused (a process of another wire layout, a forger) is
+    /// reported once, not on every try.
+    pub(crate) fn refusal_is_new(&mut self, why: &str) -> bool {
+        if self.refused.as_deref() == Some(why) {
+            return false;
+        }
+        self.refused = Some(why.to_string());
+        true
     }
 
     /// Whether a writer's channel is open.
@@ -235,7 +255,8 @@ impl OutReader {
     }
 
     /// Follows writer process `pid` (None: nobody writes j's channel on this host now):
-    /// opens its channel, when it has one, and lets go of a former writer's.
+    /// opens its channel, when it has one, and lets go of a former writer's. An error
+    /// leaves the reader without a channel, to try again later; the caller reports it.
     pub(crate) fn follow(&mut self, s: &Services<'_>, pid: Option<i32>) -> Result<(), IoxError> {
         let Some(pid) = pid else {
             // keep the last writer's channel: a stopped (SIGSTOP) process is still there,
@@ -245,6 +266,11 @@ impl OutReader {
         if matches!(self.writer, Some((p, Some(_))) if p == pid) {
             return Ok(());
         }
+        if matches!(self.tried, Some((p, at)) if p == pid && at.elapsed() < RETRY_AFTER) {
+            return Ok(());
+        }
+        self.tried = Some((pid, Instant::now()));
+        self.writer = Some((pid, None));
         let open = match s.open_out(self.j, pid as u32)? {
             Some(board) => {
                 let reader = board
@@ -265,8 +291,18 @@ impl OutReader {
             None => None,
         };
         self.polls = 0;
+        if open.is_some() {
+            self.tried = None;
+            self.refused = None;
+        }
         self.writer = Some((pid, open));
         Ok(())
+    }
+
+    /// Forgets the last failed attempt, as if [`RETRY_AFTER`] had passed.
+    #[cfg(test)]
+    fn expire_retry(&mut self) {
+        self.tried = None;
     }
 
     /// The channel's message when it is one this reader has not read yet.
@@ -318,6 +354,12 @@ mod tests {
             early.should_look(),
             "a reader with nothing open looks every time"
         );
+        early.follow(&s, me).unwrap();
+        assert!(
+            !early.is_open(),
+            "the same process is tried again only after a while"
+        );
+        early.expire_retry();
         early.follow(&s, me).unwrap();
         assert!(early.is_open());
         assert_eq!(early.read(), None, "the empty message is no message");
@@ -380,6 +422,40 @@ mod tests {
         assert_eq!(child.read(), Some(msg(9)));
         assert_eq!(child.read(), None);
         drop((second, child));
+        drop(s);
+        drop(nd);
+        assert!(crate::release_swarm(&c, &swarm).unwrap());
+    }
+
+    #[test]
+    fn a_channel_of_another_type_is_refused_once_and_not_fatal() {
+        let swarm = format!("nb-forged-{}", std::process::id());
+        let c = config(&swarm).unwrap();
+        let nd = node(&c, "t").unwrap();
+        let s = services(&nd, &swarm);
+        let pid = 1_000_003u32;
+        // what another wire layout (or a forger) would create under the channel's name
+        let forged = nd
+            .service_builder(&s.out_name(5, pid).unwrap())
+            .blackboard_creator::<u64>()
+            .add::<u64>(KEY, 7)
+            .create()
+            .unwrap();
+        let mut child = OutReader::new(5);
+        let err = child.follow(&s, Some(pid as i32)).expect_err("refused");
+        assert!(err.to_string().contains("another wire layout"), "{err}");
+        assert!(!child.is_open());
+        assert_eq!(child.read(), None);
+        let why = err.to_string();
+        assert!(child.refusal_is_new(&why), "reported once");
+        assert!(!child.refusal_is_new(&why), "and not again");
+        drop(forged);
+        // the restarted writer's own channel is read as if nothing had happened
+        let w = OutWriter::open_as(&s, 5, pid + 1).unwrap();
+        w.write(&msg(4));
+        child.follow(&s, Some(pid as i32 + 1)).unwrap();
+        assert_eq!(child.read(), Some(msg(4)));
+        drop((w, child));
         drop(s);
         drop(nd);
         assert!(crate::release_swarm(&c, &swarm).unwrap());

@@ -355,10 +355,16 @@ impl IoxRelay {
                     let mut m = reader.read();
                     if m.is_none() && reader.should_look() {
                         let pid = self.nodes.pid_of(&member_name(*j));
-                        reader.follow(&s, pid).map_err(|e| LinkError::Transport {
-                            what: format!("bridge reading out/{j}"),
-                            detail: e.to_string(),
-                        })?;
+                        if let Err(e) = reader.follow(&s, pid) {
+                            let why = e.to_string();
+                            if reader.refusal_is_new(&why) {
+                                tracing::warn!(
+                                    neighbour = j,
+                                    "the bridge cannot read {}'s channel: {why}",
+                                    member_name(*j)
+                                );
+                            }
+                        }
                         m = reader.read();
                     }
                     if let Some(m) = m {
