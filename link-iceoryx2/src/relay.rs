@@ -334,10 +334,10 @@ impl IoxRelay {
     }
 
     /// Every message waiting to leave the host, as `(export index, bytes, signal)`, oldest
-    /// first per channel (a neighbour channel holds only its newest). `signal` marks the messages sent once that a run cannot do
-    /// without (hellos, heartbeats, stops, reports, leader epochs): a real-time bridge may
-    /// drop a state or a neighbour message to a congested link (the next one replaces it)
-    /// but must deliver these.
+    /// first per channel (a neighbour channel holds only its newest). `signal` marks the
+    /// messages sent once that a run cannot do without (hellos, heartbeats, stops, reports,
+    /// leader epochs): a real-time bridge may drop a state or a neighbour message to a
+    /// congested link (the next one replaces it) but must deliver these.
     pub fn drain(&mut self, mut out: impl FnMut(usize, &[u8], bool)) -> Result<(), LinkError> {
         let s = Services {
             node: &self._node,

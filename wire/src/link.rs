@@ -127,6 +127,8 @@ pub trait MemberLink {
     /// The next leader-epoch message ([`crate::msg::LeaderEpoch`] bytes); the leader only.
     fn recv_leader_epoch(&mut self) -> Result<Option<Vec<u8>>, LinkError>;
     /// The next message on parent `j`'s channel (opened with [`MemberLink::open_parent`]).
+    /// A link that keeps only a channel's newest message (iceoryx2's blackboard) gives, on
+    /// a newly opened channel, first the message its writer sent last, however old.
     fn recv_parent(&mut self, j: usize) -> Result<Option<NeighbourMsg>, LinkError>;
     /// Sends this member's message to every open child.
     fn publish(&mut self, msg: &NeighbourMsg) -> Result<(), LinkError>;

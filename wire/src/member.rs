@@ -468,7 +468,12 @@ impl<L: MemberLink> Member<L> {
                     None => p.slot.is_none_or(|old| m.tick > old.tick),
                 };
                 if !fresh {
-                    self.rejected.add(Reason::StaleTick);
+                    // the first message heard from a parent may be what it said before
+                    // this member came (a link shows a newly opened channel's newest
+                    // message): no fault of the sender's; later ones are
+                    if p.last.is_some() {
+                        self.rejected.add(Reason::StaleTick);
+                    }
                     continue;
                 }
                 if p.lost {

@@ -7,9 +7,11 @@
 //!   service, whether iceoryx2 let it (every service has one publisher or writer, the
 //!   member it names, so it must not);
 //! - `flood --as I`: takes the place of absent follower I (its node name, its command
-//!   channel and a neighbour channel of its own, which I's children then read), says hello for it during its first second (the plant starts a swarm only
-//!   when every member has joined) and publishes garbage at full rate for `--seconds`: NaN and infinite
-//!   numbers, wrong and impossible senders, stale and far-future ticks, another layout.
+//!   channel and a neighbour channel of its own, which I's children then read), says
+//!   hello for it during its first second (the plant starts a swarm only when every
+//!   member has joined) and publishes garbage at full rate for `--seconds`: NaN and
+//!   infinite numbers, wrong and impossible senders, stale and far-future ticks, another
+//!   layout.
 //!
 //! Not part of the swarm; never started by `swarm.sh`.
 
