@@ -49,6 +49,11 @@ struct Slot {
     /// a host slot: the age of that host's data on arrival here, µs (p50, p99, max; 0:
     /// none yet), as this host's bridge measures it
     age: [AtomicU32; 3],
+    /// a member slot: the id of the process that writes the member's neighbour channel on
+    /// this host (the member, or the bridge in its place; 0: none yet), so that its
+    /// children follow a restarted writer at their next read instead of at their next
+    /// look at the node list
+    writer: AtomicU32,
 }
 
 /// [`Latch::view`]: nothing known (a local peer, or no word from its host yet).
@@ -218,6 +223,16 @@ impl Latch {
     /// Sets what is known of receiver `r`'s process (or of a host): the bridge's part.
     pub fn set_view(&self, r: usize, view: u32) {
         self.slot(r).view.store(view, Ordering::Release);
+    }
+
+    /// Says that process `pid` writes member `r`'s neighbour channel on this host.
+    pub fn set_writer(&self, r: usize, pid: u32) {
+        self.slot(r).writer.store(pid, Ordering::Release);
+    }
+
+    /// The process that last said it writes member `r`'s neighbour channel (0: none).
+    pub fn writer(&self, r: usize) -> u32 {
+        self.slot(r).writer.load(Ordering::Acquire)
     }
 
     /// Sets the age figures of host slot `r` (p50, p99, max, µs).

@@ -229,6 +229,14 @@ impl NodeList {
         }
     }
 
+    /// Whether process `pid` is the one running process of node `name`, by a fresh read
+    /// of the node list: for a writer announced in the latch, which any process of the
+    /// user could write, so that a child follows only the node its parent's name names.
+    pub(crate) fn confirm(&mut self, name: &str, pid: i32) -> bool {
+        self.read_at = None;
+        self.pid_of(name) == Some(pid)
+    }
+
     /// The process of node `name`, by its pid while that runs, else by the node list.
     fn view_named(&mut self, name: &str) -> PeerView {
         let known = |pids: &[(String, i32)]| pids.iter().find(|(n, _)| *n == name).map(|p| p.1);
@@ -434,6 +442,9 @@ impl IoxMember {
         )))?;
         keep.push(Box::new(cmd));
         let latch = Latch::open(&swarm.name, swarm.n());
+        if let Some(l) = &latch {
+            l.set_writer(id, std::process::id());
+        }
         let seen = latch.as_ref().map_or(0, |l| l.bell(id));
         Ok(Self {
             n: swarm.n(),
@@ -502,6 +513,44 @@ impl IoxMember {
         }
     }
 
+    /// Follows the writer the latch announces for parent `pos` when it is another process
+    /// than the one followed (a restart) and the node list confirms it; true when the
+    /// reader now follows it. One atomic load when nothing changed.
+    fn follow_announced(&mut self, pos: usize) -> bool {
+        let j = self.parents[pos].0;
+        let Some(w) = self.latch.as_ref().map(|l| l.writer(j) as i32) else {
+            return false;
+        };
+        if w == 0 || !self.parents[pos].1.is_announcement_new(w) {
+            return false;
+        }
+        let name = if self.remote[j] {
+            BRIDGE_NODE.to_string()
+        } else {
+            member_name(j)
+        };
+        if !self.nodes.confirm(&name, w) {
+            return false;
+        }
+        let s = Services {
+            node: &self.node,
+            swarm: self.swarm.clone(),
+            n: self.n,
+        };
+        let reader = &mut self.parents[pos].1;
+        if let Err(e) = reader.follow(&s, Some(w)) {
+            let why = e.to_string();
+            if reader.refusal_is_new(&why) {
+                tracing::warn!(
+                    neighbour = j,
+                    "cannot read {}'s channel (process {w}): {why}",
+                    member_name(j)
+                );
+            }
+        }
+        reader.is_open()
+    }
+
     /// Opens the channels of the parents whose writers had none yet (a parent that starts
     /// after its child); called before every sleep while one is missing.
     fn follow_unopened(&mut self) {
@@ -538,6 +587,9 @@ impl MemberLink for IoxMember {
         };
         if let Some(m) = self.parents[pos].1.read() {
             return Ok(Some(m));
+        }
+        if self.follow_announced(pos) {
+            return Ok(self.parents[pos].1.read());
         }
         if !self.parents[pos].1.should_look() {
             return Ok(None);
@@ -625,6 +677,7 @@ impl MemberLink for IoxMember {
             self.latch = Latch::open(&self.swarm, self.n);
             match &self.latch {
                 Some(l) => {
+                    l.set_writer(self.id, std::process::id());
                     self.seen = l.bell(self.id);
                     return Ok(());
                 }

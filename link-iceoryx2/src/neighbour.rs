@@ -211,6 +211,8 @@ pub(crate) struct OutReader {
     tried: Option<(i32, Instant)>,
     /// the last refusal reported ([`OutReader::refusal_is_new`])
     refused: Option<String>,
+    /// the last writer process announced in the latch ([`OutReader::is_announcement_new`])
+    announced: Option<i32>,
 }
 
 impl OutReader {
@@ -222,7 +224,19 @@ impl OutReader {
             polls: 0,
             tried: None,
             refused: None,
+            announced: None,
         }
+    }
+
+    /// Whether writer process `pid`, as the latch announces it, is one this reader has
+    /// not followed nor been told of before: each announcement is checked once.
+    pub(crate) fn is_announcement_new(&mut self, pid: i32) -> bool {
+        let followed = matches!(self.writer, Some((p, Some(_))) if p == pid);
+        if followed || self.announced == Some(pid) {
+            return false;
+        }
+        self.announced = Some(pid);
+        true
     }
 
     /// Whether `why`, a reason [`OutReader::follow`] failed, differs from the last one
@@ -404,6 +418,11 @@ mod tests {
             "{err}"
         );
         let mut child = OutReader::new(1);
+        assert!(child.is_announcement_new(old as i32));
+        assert!(
+            !child.is_announcement_new(old as i32),
+            "each announcement checked once"
+        );
         child.follow(&s, Some(old as i32)).unwrap();
         first.write(&msg(7));
         assert_eq!(child.read(), Some(msg(7)));
@@ -418,7 +437,12 @@ mod tests {
             None,
             "no writer known: the old channel is kept"
         );
+        assert!(child.is_announcement_new(new as i32), "a restart is news");
         child.follow(&s, Some(new as i32)).unwrap();
+        assert!(
+            !child.is_announcement_new(new as i32),
+            "the writer followed is not"
+        );
         assert_eq!(child.read(), Some(msg(9)));
         assert_eq!(child.read(), None);
         drop((second, child));

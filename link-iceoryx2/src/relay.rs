@@ -34,7 +34,7 @@ enum Export {
     State(Sub<StateMsg>),
     Cmd(Sub<CommandMsg>),
     /// parent j's channel, which follows j's process here
-    Out(usize, OutReader),
+    Out(usize, Box<OutReader>),
     Epoch(Subscriber<Svc, [u8], ()>),
 }
 
@@ -247,7 +247,7 @@ impl IoxRelay {
                     keep.push(Box::new(f));
                     Export::Cmd(sub)
                 }
-                Route::Out { j, .. } => Export::Out(*j, OutReader::new(*j)),
+                Route::Out { j, .. } => Export::Out(*j, Box::new(OutReader::new(*j))),
                 Route::LeaderEpoch => {
                     let f = s.leader_epoch()?;
                     let sub = f
@@ -295,6 +295,12 @@ impl IoxRelay {
             imports.push((r.clone(), p));
         }
         let latch = Arc::new(latch);
+        // the bridge writes the channels of the remote parents here: their children follow it
+        for r in &routes.imports {
+            if let Route::Out { j, .. } = r {
+                latch.set_writer(*j, std::process::id());
+            }
+        }
         let seen = latch.bell(latch::bridge_slot(n));
         Ok(Self {
             n,
@@ -353,8 +359,18 @@ impl IoxRelay {
                     // only the newest: a channel that holds one message, written by
                     // whichever process is member j here now
                     let mut m = reader.read();
-                    if m.is_none() && reader.should_look() {
-                        let pid = self.nodes.pid_of(&member_name(*j));
+                    // a restarted member says so in the latch; the node list confirms it
+                    let w = self.latch.writer(*j) as i32;
+                    let announced = m.is_none()
+                        && w != 0
+                        && reader.is_announcement_new(w)
+                        && self.nodes.confirm(&member_name(*j), w);
+                    if announced || (m.is_none() && reader.should_look()) {
+                        let pid = if announced {
+                            Some(w)
+                        } else {
+                            self.nodes.pid_of(&member_name(*j))
+                        };
                         if let Err(e) = reader.follow(&s, pid) {
                             let why = e.to_string();
                             if reader.refusal_is_new(&why) {

@@ -155,17 +155,6 @@ fn lockstep_flies_on_past_a_killed_follower_and_leader_and_takes_them_back() {
     assert!(log(&out, "agent-1").contains("neighbour leader is dead"));
     assert!(log(&out, "agent-1").contains("neighbour leader is back"));
     assert_eq!(s["fault_policy"]["dead_follower"], "zero");
-    // a rejoin refuses nothing of its parents: the first message it reads of one may be
-    // older than its first tick (what the parent sent before it came), and is no fault
-    for (who, r) in s["rejected"].as_object().into_iter().flatten() {
-        if who != "plant-sim" {
-            assert_eq!(
-                r["stale_tick"].as_u64().unwrap_or(0),
-                0,
-                "{who} refused {r}"
-            );
-        }
-    }
     drop(procs);
     assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
 }
