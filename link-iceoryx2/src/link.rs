@@ -486,31 +486,28 @@ impl IoxMember {
     /// Makes parent `pos`'s reader follow the process that writes its channel on this
     /// host: the parent's own, or this host's bridge when the parent runs on another.
     fn follow_parent(&mut self, pos: usize) {
-        let j = self.parents[pos].0;
-        let writer = if self.remote[j] {
+        let pid = self.nodes.pid_of(&self.writer_name(self.parents[pos].0));
+        self.follow_writer(pos, pid);
+    }
+
+    /// The node that writes parent `j`'s channel on this host: the parent itself, or this
+    /// host's bridge when the parent runs on another.
+    fn writer_name(&self, j: usize) -> String {
+        if self.remote[j] {
             BRIDGE_NODE.to_string()
         } else {
             member_name(j)
-        };
-        let pid = self.nodes.pid_of(&writer);
+        }
+    }
+
+    /// Makes parent `pos`'s reader follow writer process `pid`.
+    fn follow_writer(&mut self, pos: usize, pid: Option<i32>) {
         let s = Services {
             node: &self.node,
             swarm: self.swarm.clone(),
             n: self.n,
         };
-        let reader = &mut self.parents[pos].1;
-        if let Err(e) = reader.follow(&s, pid) {
-            // not this member's fault, and no reason to stop: the parent is not heard
-            // (the fault policy decides) until a channel it can read comes
-            let why = e.to_string();
-            if reader.refusal_is_new(&why) {
-                tracing::warn!(
-                    neighbour = j,
-                    "cannot read {}'s channel (process {pid:?}): {why}",
-                    member_name(j)
-                );
-            }
-        }
+        self.parents[pos].1.follow_or_report(&s, pid);
     }
 
     /// Follows the writer the latch announces for parent `pos` when it is another process
@@ -524,31 +521,11 @@ impl IoxMember {
         if w == 0 || !self.parents[pos].1.is_announcement_new(w) {
             return false;
         }
-        let name = if self.remote[j] {
-            BRIDGE_NODE.to_string()
-        } else {
-            member_name(j)
-        };
-        if !self.nodes.confirm(&name, w) {
+        if !self.nodes.confirm(&self.writer_name(j), w) {
             return false;
         }
-        let s = Services {
-            node: &self.node,
-            swarm: self.swarm.clone(),
-            n: self.n,
-        };
-        let reader = &mut self.parents[pos].1;
-        if let Err(e) = reader.follow(&s, Some(w)) {
-            let why = e.to_string();
-            if reader.refusal_is_new(&why) {
-                tracing::warn!(
-                    neighbour = j,
-                    "cannot read {}'s channel (process {w}): {why}",
-                    member_name(j)
-                );
-            }
-        }
-        reader.is_open()
+        self.follow_writer(pos, Some(w));
+        self.parents[pos].1.is_open()
     }
 
     /// Opens the channels of the parents whose writers had none yet (a parent that starts

@@ -242,7 +242,7 @@ impl OutReader {
     /// Whether `why`, a reason [`OutReader::follow`] failed, differs from the last one
     /// reported: a channel refused (a process of another wire layout, a forger) is
     /// reported once, not on every try.
-    pub(crate) fn refusal_is_new(&mut self, why: &str) -> bool {
+    fn refusal_is_new(&mut self, why: &str) -> bool {
         if self.refused.as_deref() == Some(why) {
             return false;
         }
@@ -311,6 +311,23 @@ impl OutReader {
         }
         self.writer = Some((pid, open));
         Ok(())
+    }
+
+    /// [`OutReader::follow`], reporting a failure once per reason instead of returning it:
+    /// a channel this reader cannot open is not its process's fault and no reason to
+    /// stop (the parent is not heard, and the fault policy decides, until a channel it
+    /// can read comes).
+    pub(crate) fn follow_or_report(&mut self, s: &Services<'_>, pid: Option<i32>) {
+        if let Err(e) = self.follow(s, pid) {
+            let why = e.to_string();
+            if self.refusal_is_new(&why) {
+                tracing::warn!(
+                    neighbour = self.j,
+                    "cannot read {}'s channel (process {pid:?}): {why}",
+                    wire::member_name(self.j)
+                );
+            }
+        }
     }
 
     /// Forgets the last failed attempt, as if [`RETRY_AFTER`] had passed.

@@ -371,16 +371,7 @@ impl IoxRelay {
                         } else {
                             self.nodes.pid_of(&member_name(*j))
                         };
-                        if let Err(e) = reader.follow(&s, pid) {
-                            let why = e.to_string();
-                            if reader.refusal_is_new(&why) {
-                                tracing::warn!(
-                                    neighbour = j,
-                                    "the bridge cannot read {}'s channel: {why}",
-                                    member_name(*j)
-                                );
-                            }
-                        }
+                        reader.follow_or_report(&s, pid);
                         m = reader.read();
                     }
                     if let Some(m) = m {
