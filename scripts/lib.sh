@@ -11,7 +11,8 @@ bin="$here/target/release"
 # The binaries of each part, by the name a script asks for.
 declare -A SWARM_BINS=(
   [swarm]="plant-sim agent leader topology"
-  [vehicles]="mavlink-plant"
+  [vehicles]="vehicle-plant"
+  [sitl]="vehicle-sim topology"
   [view]="swarm-view"
   [bridge]="swarm-bridge"
   [hop]="zenoh-hop"

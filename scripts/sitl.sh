@@ -32,14 +32,14 @@ done
 [ -n "$graph" ] || usage
 [ -f "$graph" ] || { echo "sitl.sh: $graph: no such graph file" >&2; exit 2; }
 
-# plant-sim serves the vehicles; topology checks the file first (lib.sh builds both)
+# vehicle-sim serves the vehicles; topology checks the file first (lib.sh builds both)
 if [ "${SWARM_NO_BUILD:-0}" != 1 ]; then
   "$here/scripts/setup.sh" >&2
-  built swarm || echo "sitl.sh: building the swarm's programs in release mode, once (BENCHMARKS.md \"First run\" has how long it takes; later runs start at once)" >&2
-  build swarm
+  built sitl || echo "sitl.sh: building the simulated vehicles's programs in release mode, once (BENCHMARKS.md \"First run\" has how long it takes; later runs start at once)" >&2
+  build sitl
 fi
 
 # Validate first: a bad file is reported with file:line:col before anything starts.
 "$bin/topology" check "$graph" > /dev/null
-# exec: Ctrl-C (and a kill) reaches plant-sim itself
-exec "$bin/plant-sim" sitl "$graph" ${args[@]+"${args[@]}"}
+# exec: Ctrl-C (and a kill) reaches vehicle-sim itself
+exec "$bin/vehicle-sim" "$graph" ${args[@]+"${args[@]}"}

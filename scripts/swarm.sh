@@ -28,7 +28,7 @@
 # plant's host, and its bridge (swarm-bridge), which relays the edges that cross hosts
 # over Zenoh. The plant's host writes the run directory; the others their logs.
 # A graph file whose agents have MAVLink vehicles (`vehicle = { mavlink = ... }`, a
-# `[mavlink]` table) flies them in real time: mavlink-plant stands in for the plant toward
+# `[mavlink]` table) flies them in real time: vehicle-plant stands in for the plant toward
 # the agents, takes the vehicles off, streams their setpoints and lands them
 # (docs/real-vehicles.md; scripts/sitl.sh GRAPH serves simulated ones).
 # --startup-timeout S: how long the plant waits for every member to join (default 30 s);
@@ -81,7 +81,7 @@ name=$("$bin/topology" name "$graph")
 # MAVLink vehicles: the vehicle link in the plant's place, in real time
 vehicles=$("$bin/topology" vehicles "$graph")
 plant_bin=plant-sim
-[ -z "$vehicles" ] || plant_bin=mavlink-plant
+[ -z "$vehicles" ] || plant_bin=vehicle-plant
 # Which part of the swarm runs here: all of it, or host $host's part.
 hosts=$("$bin/topology" hosts "$graph" | cut -d' ' -f1)
 plant_here=1 members=""
@@ -190,7 +190,7 @@ if [ ${#observe[@]} -gt 0 ]; then
 fi
 if [ "$plant_here" = 1 ] && [ -n "$vehicles" ]; then
   echo "swarm.sh: flying $(wc -l <<< "$vehicles") MAVLink vehicle(s) in real time; Ctrl-C makes every vehicle hold, then land" >&2
-  "$bin/mavlink-plant" "$graph" --out "$out" --log "$out/mavlink-plant.log" "${progress[@]}" ${observers[@]+"${observers[@]}"} ${startup[@]+"${startup[@]}"} > "$out/mavlink-plant.out" &
+  "$bin/vehicle-plant" "$graph" --out "$out" --log "$out/vehicle-plant.log" --cpus "$cpus" "${progress[@]}" ${observers[@]+"${observers[@]}"} ${startup[@]+"${startup[@]}"} > "$out/vehicle-plant.out" &
   plant=$!
   pids+=("$plant")
 elif [ "$plant_here" = 1 ]; then

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use agent::member::FollowerMember;
 use clap::Parser;
-use link_iceoryx2::shell::{member_main, MemberArgs};
+use swarm_shell::member::{member_main, MemberArgs};
 use topology::process::{self, Sigpipe};
 use wire::member::Controller;
 

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use leader::member::LeaderMember;
-use link_iceoryx2::shell::{member_main, MemberArgs};
+use swarm_shell::member::{member_main, MemberArgs};
 use topology::process::{self, Sigpipe};
 use wire::member::Controller;
 

@@ -11,7 +11,7 @@
 //! flown by the plant alone, before the protocol's first tick and after its last.
 //!
 //! The vehicles may also be flown elsewhere, by a [`Remote`] (real vehicles over MAVLink:
-//! the `link-mavlink` crate): the fleet computes their setpoints exactly as for its own
+//! the `vehicle-plant` crate): the fleet computes their setpoints exactly as for its own
 //! and the remote side sends them and reports back what the vehicles do.
 //!
 //! Pure code: no process, no I/O (a [`Remote`] does its own).

@@ -1,11 +1,11 @@
 //! The plant simulator: the exact zero-order-hold integration of every agent under its
 //! own saturation ([`plant`]), the run directory every mode writes ([`record`]) and the
 //! schema of its `summary.json` ([`summary`]), the quadrotors of `model = "quadrotor"` ([`fleet`]), the single-process reference run
-//! ([`reference`]), the plant of a swarm of processes on any link ([`run`]), live edits of
+//! ([`reference`]), the plant of a swarm of processes on any link ([`run`]) and the shell of every plant
+//! process ([`shell`]), live edits of
 //! the graph file ([`live`]), the telemetry stream ([`telemetry`]), the figures ([`plot`]),
 //! the summary of a crashed run ([`summarize`]), the percentiles of what the plant
-//! times ([`samples`]), the study beyond the paper's ideal law
-//! ([`study`]) and the simulated MAVLink vehicles of `plant-sim sitl` ([`sitl`]).
+//! times ([`samples`]) and the study beyond the paper's ideal law ([`study`]).
 
 #![warn(missing_docs)]
 
@@ -17,7 +17,7 @@ pub mod record;
 pub mod reference;
 pub mod run;
 pub mod samples;
-pub mod sitl;
+pub mod shell;
 pub mod study;
 pub mod summarize;
 pub mod summary;

@@ -5,11 +5,10 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
-use link_iceoryx2::placement::{allowed_cpus, pin, place, CpuSpec};
-use link_iceoryx2::shell::init_logging;
-use link_iceoryx2::{IoxPlant, WaitMode};
+use link_iceoryx2::WaitMode;
+use plant_sim::shell::{plant_main, PlantArgs, PlantRun};
 use topology::process::{self, Sigpipe};
-use topology::{Mode, Swarm};
+use topology::Swarm;
 
 #[derive(Parser)]
 #[command(version, about = "The plant simulator of a formation swarm")]
@@ -61,10 +60,6 @@ enum Cmd {
         #[arg(long, default_value = ".")]
         dir: PathBuf,
     },
-    /// Serve every agent's simulated quadrotor of GRAPH as a MAVLink vehicle (PX4 or
-    /// ArduPilot, as its `vehicle` says), on the UDP ports of PX4 SITL instance i, in real
-    /// time, until Ctrl-C.
-    Sitl(SitlArgs),
     /// Run the whole swarm in this process (the reference every mode is checked against).
     InProcess {
         /// the graph file
@@ -79,54 +74,18 @@ enum Cmd {
 // function that takes them); no doc comment, which clap would take for the subcommand's.
 #[derive(Args)]
 struct RunArgs {
-    /// the graph file
-    graph: PathBuf,
-    /// the run directory to write
-    #[arg(long, default_value = "runs/latest")]
-    out: PathBuf,
+    #[command(flatten)]
+    plant: PlantArgs,
     /// busy-poll instead of blocking on events (latency runs only)
     #[arg(long)]
     spin: bool,
     /// step against the wall clock (also `mode = "realtime"` in the graph file)
     #[arg(long)]
     realtime: bool,
-    /// seconds to wait for every process to join
-    #[arg(long, default_value_t = 30.0)]
-    startup_timeout: f64,
     /// lockstep at most this many times real time (e.g. 1 to follow a run by hand);
     /// the trajectory is the same, only slower
     #[arg(long, value_parser = positive_pace)]
     pace: Option<f64>,
-    /// no progress bar
-    #[arg(long)]
-    no_progress: bool,
-    /// write the log here instead of stderr
-    #[arg(long)]
-    log: Option<PathBuf>,
-    /// CPUs to run on: auto (one core for a small swarm, all for a large one), none,
-    /// or a list such as 0 or 0,1 or 0-3; give every process of a swarm the same
-    #[arg(long, default_value = "auto")]
-    cpus: CpuSpec,
-    /// telemetry observers (recorders) to wait for before the first tick, so that
-    /// their recordings start at t = 0
-    #[arg(long, default_value_t = 0)]
-    observers: usize,
-}
-
-// The flags of `plant-sim sitl`; no doc comment (clap would take it for the subcommand's).
-#[derive(Args)]
-struct SitlArgs {
-    /// the graph file (model = "quadrotor")
-    graph: PathBuf,
-    /// agent i sends to port BASE + i and listens on BASE + 40 + i (PX4 SITL: 14540)
-    #[arg(long, default_value_t = plant_sim::sitl::DEFAULT_BASE_PORT)]
-    base_port: u16,
-    /// serve only these agents (0 = the leader), e.g. 2,3
-    #[arg(long, value_delimiter = ',')]
-    only: Option<Vec<usize>>,
-    /// the ground's host (an address or a name) instead of 127.0.0.1
-    #[arg(long, default_value = "127.0.0.1")]
-    gcs: String,
 }
 
 fn main() -> ExitCode {
@@ -138,7 +97,6 @@ fn main() -> ExitCode {
         Cmd::Study { graphs, doc } => study(&graphs, &doc),
         Cmd::Iox2Config { graph, dir } => iox2_config(&graph, &dir),
         Cmd::InProcess { graph, out } => in_process(&graph, &out),
-        Cmd::Sitl(args) => sitl(&args),
     })
 }
 
@@ -247,53 +205,19 @@ fn iox2_config(graph: &Path, dir: &Path) -> anyhow::Result<()> {
 
 /// `run`: the plant of a swarm of processes, from claiming the swarm's name to the summary.
 fn run(args: &RunArgs) -> anyhow::Result<()> {
-    init_logging(args.log.as_deref()).context("opening the log file")?;
-    let swarm = Swarm::load(&args.graph)?;
-    // the log keeps them; the console has them from `topology check` (swarm.sh)
-    for w in &swarm.warnings {
-        tracing::warn!("{w}");
-    }
-    raise_fd_limit();
-    let mode = if args.realtime || swarm.mode == Mode::Realtime {
-        Mode::Realtime
-    } else {
-        Mode::Lockstep
-    };
-    if mode == Mode::Realtime {
-        clock_first();
-    }
-    let placement = place(&args.cpus, &swarm.name, swarm.n(), &allowed_cpus());
-    pin(&placement.plant).map_err(anyhow::Error::msg)?;
-    let opts = plant_sim::run::RunOptions {
-        placement: Some(placement),
-        mode,
-        startup_timeout: std::time::Duration::from_secs_f64(args.startup_timeout),
-        progress: !args.no_progress,
-        pace: args.pace,
-        observers: args.observers,
-        remote: None,
-    };
-    let wait = if args.spin {
-        WaitMode::Spin
-    } else {
-        WaitMode::Blocking
-    };
-    let summary = connect(&swarm, wait).and_then(|link| {
-        let mut telemetry = link.telemetry(&swarm)?;
-        plant_sim::run::run_plant_observed(&swarm, link, &mut telemetry, &args.out, &opts)
-    });
-    // the link (and the plant's node) is gone: the last of the swarm to leave frees
-    // its shared memory, whoever that is (the agents do the same)
-    if let Ok(config) = link_iceoryx2::config(&swarm.name) {
-        let _ = link_iceoryx2::release_swarm(&config, &swarm.name);
-    }
-    let summary = summary
-        .inspect_err(|e| tracing::error!("{e:#}"))
-        .with_context(|| format!("{mode} run of {}", args.graph.display()))?;
-    tracing::info!("run finished");
-    print!("{}", plant_sim::describe(&summary));
-    println!("  run directory: {}", args.out.display());
-    Ok(())
+    plant_main(
+        &PlantRun {
+            args: &args.plant,
+            realtime: args.realtime,
+            wait: if args.spin {
+                WaitMode::Spin
+            } else {
+                WaitMode::Blocking
+            },
+            pace: args.pace,
+        },
+        None,
+    )
 }
 
 /// `in-process`: the whole swarm in this process, the reference of every other mode.
@@ -307,65 +231,6 @@ fn in_process(graph: &Path, out: &Path) -> anyhow::Result<()> {
     print!("{}", plant_sim::describe(&summary));
     println!("  run directory: {}", out.display());
     Ok(())
-}
-
-/// `sitl`: the simulated MAVLink vehicles of a graph file, until killed.
-fn sitl(args: &SitlArgs) -> anyhow::Result<()> {
-    let swarm = Swarm::load(&args.graph)?;
-    let gcs = std::net::ToSocketAddrs::to_socket_addrs(&(args.gcs.as_str(), 0))
-        .with_context(|| format!("--gcs {}: not an address or a known host", args.gcs))?
-        .map(|a| a.ip())
-        .find(|ip| ip.is_ipv4())
-        .with_context(|| format!("--gcs {}: no IPv4 address", args.gcs))?;
-    let opts = plant_sim::sitl::serve::Options {
-        base: args.base_port,
-        only: args.only.clone(),
-        gcs,
-        geo: plant_sim::sitl::frames::Geodetic::default(),
-        run_for: None,
-    };
-    // the errors name the file or the agent and port themselves
-    Ok(plant_sim::sitl::serve::serve(&swarm, &opts)?)
-}
-
-/// Claims the swarm's name (refusing a second live plant of it, cleaning what dead
-/// processes of an earlier run left) and opens the plant's link.
-fn connect(swarm: &Swarm, wait: WaitMode) -> anyhow::Result<IoxPlant> {
-    let (config, node) = plant_sim::run::claim_plant_node(swarm)?;
-    link_iceoryx2::restrict_to_owner(&swarm.name);
-    Ok(IoxPlant::open(node, config, swarm, wait)?)
-}
-
-/// In real time the plant is the clock: its ticks must start on time however busy the
-/// agents keep the cores. It asks for precise timer wake-ups (1 us of slack instead of
-/// the default 50 us) and, where allowed (root, or CAP_SYS_NICE), a higher scheduling
-/// priority than the agents; elsewhere it runs on at the default, and says so.
-fn clock_first() {
-    // SAFETY: prctl and setpriority only change this process's scheduling parameters.
-    unsafe {
-        libc::prctl(libc::PR_SET_TIMERSLACK, 1000 as libc::c_ulong, 0, 0, 0);
-        if libc::setpriority(libc::PRIO_PROCESS, 0, -10) != 0 {
-            tracing::info!(
-                "running at the default priority (raising it needs root or CAP_SYS_NICE)"
-            );
-        }
-    }
-}
-
-/// Each port costs a few file descriptors and the plant has two per agent: lift the soft
-/// limit to the hard one so that 128 agents fit.
-fn raise_fd_limit() {
-    // SAFETY: getrlimit/setrlimit only read and write the struct we pass.
-    unsafe {
-        let mut lim = libc::rlimit {
-            rlim_cur: 0,
-            rlim_max: 0,
-        };
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
-            lim.rlim_cur = lim.rlim_max;
-            libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
-        }
-    }
 }
 
 /// `--pace X`: a finite number greater than 0.

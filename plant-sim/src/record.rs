@@ -10,8 +10,8 @@ use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use link_iceoryx2::placement::Placement;
 use nalgebra::SVector;
+use swarm_shell::placement::Placement;
 use topology::math::dynamics;
 use topology::{Mode, Protocol, Swarm};
 use wire::faults::FaultEvent;

@@ -20,7 +20,7 @@ use wire::faults::Input;
 use wire::plant::PlantSide;
 use wire::{CommandMsg, PlantLink, MAX_STATE};
 
-use link_iceoryx2::placement::Placement;
+use swarm_shell::placement::Placement;
 
 use crate::live::{Change, LiveGraph};
 use crate::plant::Plant;
@@ -56,7 +56,7 @@ pub struct RunOptions {
     pub remote: Option<crate::fleet::RemoteHandle>,
 }
 
-/// The first steps of every plant process (`plant-sim run`, `mavlink-plant`): claims
+/// The first steps of every plant process (`plant-sim run`, `vehicle-plant`): claims
 /// `swarm`'s name (refusing a second live plant of it, cleaning what dead processes of
 /// an earlier run left) and creates the plant's node, from which the caller opens its
 /// link.

@@ -8,8 +8,8 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use link_iceoryx2::placement::Placement;
 use serde::{Deserialize, Serialize};
+use swarm_shell::placement::Placement;
 use topology::Mode;
 use wire::faults::FaultEvent;
 use wire::reject::Rejected;

@@ -1,6 +1,6 @@
 """pymavlink on the wire between the swarm and one vehicle: what the swarm sends it.
 
-A UDP relay between a MAVLink vehicle and the ground side that flies it (mavlink-plant):
+A UDP relay between a MAVLink vehicle and the ground side that flies it (vehicle-plant):
 the vehicle sends to --listen, the relay forwards to --ground, and what the ground answers
 goes back to the vehicle's address. Every datagram is forwarded unchanged; the ones from
 the ground are parsed with ArduPilot's pymavlink (MAVLink 2, the common dialect) and

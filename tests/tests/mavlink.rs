@@ -1,5 +1,5 @@
-//! The hardware path end to end: the swarm flies simulated MAVLink vehicles (`plant-sim
-//! sitl`, PX4 and ArduPilot) over UDP through `scripts/swarm.sh`, with `mavlink-plant` in
+//! The hardware path end to end: the swarm flies simulated MAVLink vehicles (`vehicle-sim`,
+//! PX4 and ArduPilot) over UDP through `scripts/swarm.sh`, with `vehicle-plant` in
 //! the plant's place, while ArduPilot's pymavlink sits on the wire of one vehicle and
 //! checks what the swarm sends it (`tests/readers/mavlink_tap.py`). The paper's adaptive
 //! flight must take off, converge and land with tracking errors within 2x of the same
@@ -82,9 +82,8 @@ fn spawn_sitl(
     only: Option<&str>,
     log: &Path,
 ) -> u32 {
-    let mut c = Command::new(bin("plant-sim"));
-    c.arg("sitl")
-        .arg(graph)
+    let mut c = Command::new(bin("vehicle-sim"));
+    c.arg(graph)
         .args(["--base-port", &base.to_string()]);
     if let Some(o) = only {
         c.args(["--only", o]);
@@ -317,7 +316,7 @@ fn every_safety_rule_holds_in_one_flight() {
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(dir.join("swarm.err")).unwrap()),
     );
-    let log = out.join("mavlink-plant.log");
+    let log = out.join("vehicle-plant.log");
     await_log(&log, "sim time 5 s", Duration::from_secs(90));
     kill9(member_pid(&out, "agent-3"));
     signal(sitl1, libc::SIGSTOP);
@@ -335,7 +334,7 @@ fn every_safety_rule_holds_in_one_flight() {
     );
     await_log(&log, "sim time 20 s", Duration::from_secs(40));
     signal(sitl1, libc::SIGCONT);
-    signal(member_pid(&out, "mavlink-plant"), libc::SIGINT);
+    signal(member_pid(&out, "vehicle-plant"), libc::SIGINT);
     let status = procs.wait("swarm.sh", Duration::from_secs(90));
     assert!(!status.success(), "an interrupted flight is no success");
     let tap = tap_report(&mut procs, "tap", &dir);
@@ -536,14 +535,13 @@ fn a_vehicle_behind_its_onboard_computers_router_flies_from_another_host() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let sitl_args: Vec<String> = vec![
-        "sitl".into(),
         graph.display().to_string(),
         format!("--base-port={base}"),
         "--only=1".into(),
     ];
     procs.spawn(
         "sitl-air",
-        air.exec(&bin("plant-sim"), &sitl_args)
+        air.exec(&bin("vehicle-sim"), &sitl_args)
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(dir.join("sitl-air.log")).unwrap()),
     );

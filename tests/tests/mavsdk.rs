@@ -1,6 +1,6 @@
 //! MAVLink code nobody here wrote flies the simulated vehicles: MAVSDK-Python 4.1.0 (its
 //! C++ core through ctypes; `tests/readers/mavsdk_flight.py`) connects to one vehicle of
-//! `plant-sim sitl`, sees it as a PX4 (or an ArduPilot) quadrotor, reads its position,
+//! `vehicle-sim`, sees it as a PX4 (or an ArduPilot) quadrotor, reads its position,
 //! arms it, starts offboard with a position setpoint, flies it there and lands it, as it
 //! would a real one. Each test has its own graph file, swarm name and UDP ports; every
 //! process is reaped.
@@ -106,8 +106,7 @@ fn fly_with_mavsdk(autopilot: &str) -> (serde_json::Value, String) {
     );
     procs.spawn(
         "sitl",
-        Command::new(bin("plant-sim"))
-            .arg("sitl")
+        Command::new(bin("vehicle-sim"))
             .arg(&g)
             .args(["--base-port", &base.to_string(), "--only", "1"])
             .stdout(std::fs::File::create(&sitl_out).unwrap())
@@ -130,7 +129,7 @@ fn fly_with_mavsdk(autopilot: &str) -> (serde_json::Value, String) {
     }
     assert!(
         !procs.running("mavsdk"),
-        "MAVSDK's flight of the {autopilot} vehicle took more than {LIMIT:?}:\n{}\nplant-sim sitl:\n{}",
+        "MAVSDK's flight of the {autopilot} vehicle took more than {LIMIT:?}:\n{}\nvehicle-sim:\n{}",
         read(&log),
         read(&sitl_out)
     );
@@ -138,11 +137,11 @@ fn fly_with_mavsdk(autopilot: &str) -> (serde_json::Value, String) {
     let (console, said, printed) = (read(&sitl_out), read(&log), read(&report));
     assert!(
         status.success(),
-        "MAVSDK did not fly the {autopilot} vehicle ({status}):\n{said}\n{printed}\nplant-sim sitl:\n{console}"
+        "MAVSDK did not fly the {autopilot} vehicle ({status}):\n{said}\n{printed}\nvehicle-sim:\n{console}"
     );
     assert!(
         procs.running("sitl"),
-        "plant-sim sitl exited during the flight:\n{console}"
+        "vehicle-sim exited during the flight:\n{console}"
     );
     eprintln!(
         "MAVSDK flew the {autopilot} vehicle in {:.1} s:\n{said}",

@@ -6,7 +6,7 @@
 //! links: `topology` itself, whose command cannot depend on `link-iceoryx2` (that crate
 //! depends on this one), as well as the swarm's processes. The logging set-up is not part
 //! of it: it needs the parsed command line (`--log`) and the `tracing` subscriber, so the
-//! process bodies call `link_iceoryx2::shell::init_logging` themselves.
+//! process bodies call `swarm_shell::init_logging` themselves.
 
 use std::fmt::Display;
 use std::process::{ExitCode, Termination};

@@ -574,7 +574,7 @@ impl Fence {
 }
 
 /// `[mavlink]` with every agent's `vehicle`: the swarm flies real (or MAVLink-simulated)
-/// vehicles through a stand-in of the plant (`mavlink-plant`).
+/// vehicles through a stand-in of the plant (`vehicle-plant`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MavlinkSpec {
     /// the ground side's MAVLink system id
@@ -662,6 +662,18 @@ pub struct Swarm {
 }
 
 impl Swarm {
+    /// The mode a process of this swarm runs in: real time when its command line says
+    /// `--realtime` or the file says `mode = "realtime"`, lockstep otherwise. Decided here
+    /// once for every process (the plant, the members, the bridge), so that no two of a
+    /// swarm can disagree about it.
+    pub fn run_mode(&self, realtime_flag: bool) -> Mode {
+        if realtime_flag || self.mode == Mode::Realtime {
+            Mode::Realtime
+        } else {
+            Mode::Lockstep
+        }
+    }
+
     /// Number of followers `N`.
     pub fn n(&self) -> usize {
         self.followers.len()

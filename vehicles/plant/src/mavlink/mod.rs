@@ -1,0 +1,25 @@
+//! PX4 and ArduPilot vehicles over MAVLink 2: what the plant's stand-in says to them, and
+//! how it flies them through their flight sequence.
+//!
+//! A pure core, tested without sockets or clocks (the frames are `vehicle::frame`, shared
+//! with the simulated vehicles):
+//! - [`setpoint`]: a `vehicle::Setpoint` as `SET_POSITION_TARGET_LOCAL_NED`, its type
+//!   mask, and the hold;
+//! - [`fence`]: what is sent instead of a setpoint outside the fence;
+//! - [`mode`]: PX4's and ArduCopter's modes in a heartbeat, and the mode switch;
+//! - [`command`]: the commands sent and how their answers are awaited;
+//! - [`sequence`]: one vehicle's flight sequence and safety rules as a state machine.
+//!
+//! And the shell: [`link`] (one vehicle's connection: a receiver and a sender thread) and
+//! [`fleet`] (every agent's vehicle as the plant's `Remote`, which `vehicle-plant` hands
+//! to the plant's loop).
+
+pub mod command;
+pub mod fence;
+pub mod fleet;
+pub mod link;
+pub mod mode;
+pub mod sequence;
+pub mod setpoint;
+
+pub use fleet::{FleetError, FleetOptions, MavFleet};
