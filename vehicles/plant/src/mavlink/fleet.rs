@@ -186,7 +186,7 @@ impl MavFleet {
                 eprintln!("vehicle-plant: {}", e.detail);
             } else {
                 let name = self.links[i].sequence.config().name();
-                eprintln!("mavlink-plant: {name}: {} ({})", e.event, e.detail);
+                eprintln!("vehicle-plant: {name}: {} ({})", e.event, e.detail);
             }
         }
         tracing::info!(agent = i, event = %e.event, "{}", e.detail);
@@ -242,7 +242,7 @@ impl MavFleet {
                         VehicleEvent {
                             t,
                             event: "error".into(),
-                            detail: format!("{name}: given up: its landing or disarm ran out of time and mavlink-plant was told to stop; left to its autopilot's own failsafe"),
+                            detail: format!("{name}: given up: its landing or disarm ran out of time and vehicle-plant was told to stop; left to its autopilot's own failsafe"),
                         },
                     );
                 }
