@@ -283,6 +283,30 @@ impl Path {
     }
 }
 
+/// [`Phase::Landing`]'s state: its own type, as the phase's step takes it whole.
+#[derive(Debug, Clone, PartialEq)]
+struct Landing {
+    pending: Pending,
+    at: Vector3<f64>,
+    deadline: f64,
+    /// the last refusal recorded
+    refused: Option<MavResult>,
+    /// the deadline passed (reported)
+    late: bool,
+}
+
+/// [`Phase::Disarming`]'s state: its own type, as the phase's step takes it whole.
+#[derive(Debug, Clone, PartialEq)]
+struct Disarming {
+    command: Command,
+    since: f64,
+    sent: f64,
+    /// the last answer to an arm or disarm command
+    answer: Option<MavResult>,
+    /// [`DISARM_TIMEOUT`] passed (reported)
+    late: bool,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 enum Phase {
     /// waiting for the first heartbeat
@@ -315,15 +339,7 @@ enum Phase {
     AtStart,
     Flying,
     /// `MAV_CMD_NAV_LAND` sent, holding until it is accepted (sent again while it is not)
-    Landing {
-        pending: Pending,
-        at: Vector3<f64>,
-        deadline: f64,
-        /// the last refusal recorded
-        refused: Option<MavResult>,
-        /// the deadline passed (reported)
-        late: bool,
-    },
+    Landing(Landing),
     Descending {
         deadline: f64,
         late: bool,
@@ -332,15 +348,7 @@ enum Phase {
         since: f64,
     },
     /// `MAV_CMD_COMPONENT_ARM_DISARM` disarm sent, until a heartbeat says disarmed
-    Disarming {
-        command: Command,
-        since: f64,
-        sent: f64,
-        /// the last answer to an arm or disarm command
-        answer: Option<MavResult>,
-        /// [`DISARM_TIMEOUT`] passed (reported)
-        late: bool,
-    },
+    Disarming(Disarming),
     /// disarmed, or never armed
     Down,
     /// the pilot (or the vehicle's own failsafe) has it
@@ -464,9 +472,9 @@ impl Sequence {
     pub fn stuck(&self) -> bool {
         matches!(
             self.phase,
-            Phase::Landing { late: true, .. }
+            Phase::Landing(Landing { late: true, .. })
                 | Phase::Descending { late: true, .. }
-                | Phase::Disarming { late: true, .. }
+                | Phase::Disarming(Disarming { late: true, .. })
         )
     }
 
@@ -478,7 +486,7 @@ impl Sequence {
             | Phase::Climb { .. }
             | Phase::AtStart
             | Phase::Flying
-            | Phase::Landing { .. }
+            | Phase::Landing(_)
             | Phase::Descending { .. } => true,
             Phase::Failed { airborne, .. } => airborne,
             _ => false,
@@ -490,10 +498,7 @@ impl Sequence {
     fn armed_on_ground(&self) -> bool {
         matches!(
             self.phase,
-            Phase::Arming(_)
-                | Phase::SettingMode(_)
-                | Phase::OnGround { .. }
-                | Phase::Disarming { .. }
+            Phase::Arming(_) | Phase::SettingMode(_) | Phase::OnGround { .. } | Phase::Disarming(_)
         )
     }
 
@@ -636,7 +641,7 @@ impl Sequence {
                 | Phase::Flying
                 | Phase::Failed { airborne: true, .. }
         );
-        let landing = matches!(self.phase, Phase::Landing { .. } | Phase::Descending { .. });
+        let landing = matches!(self.phase, Phase::Landing(_) | Phase::Descending { .. });
         if !flying && !landing {
             return;
         }
@@ -699,7 +704,7 @@ impl Sequence {
             };
             return;
         }
-        let detail = if matches!(self.phase, Phase::Landing { .. }) {
+        let detail = if matches!(self.phase, Phase::Landing(_)) {
             format!(
                 "the heartbeat says disarmed (mode {}) before MAV_CMD_NAV_LAND was accepted",
                 d.mode
@@ -752,8 +757,8 @@ impl Sequence {
             | Phase::AutoClimb { .. }
             | Phase::Climb { .. }
             | Phase::AtStart => "takeoff",
-            Phase::Landing { .. } | Phase::Descending { .. } | Phase::OnGround { .. } => "land",
-            Phase::Disarming { .. } => "disarm",
+            Phase::Landing(_) | Phase::Descending { .. } | Phase::OnGround { .. } => "land",
+            Phase::Disarming(_) => "disarm",
             Phase::Flying => "fly",
             Phase::Down | Phase::PilotHas | Phase::Failed { .. } => "stopped",
         }
@@ -816,13 +821,13 @@ impl Sequence {
         let command = Command::disarm();
         self.send(command);
         self.stream = None;
-        self.phase = Phase::Disarming {
+        self.phase = Phase::Disarming(Disarming {
             command,
             since: now,
             sent: now,
             answer: None,
             late: false,
-        };
+        });
     }
 
     fn land_now(&mut self, now: f64, why: String) {
@@ -835,301 +840,380 @@ impl Sequence {
         self.land_seen = false;
         self.hold = None;
         self.stream = Some(Target::Hold(at));
-        self.phase = Phase::Landing {
+        self.phase = Phase::Landing(Landing {
             pending: Pending::until_answered(Command::land(), now),
             at,
             deadline,
             refused: None,
             late: false,
-        };
+        });
     }
 
+    /// Moves the phase on: each phase's step is a method of its own, named for it.
     fn advance(&mut self, now: f64, inbox: &Inbox, demand: &Demand) {
         let acks = &inbox.acks;
         let taking_off = matches!(demand, Demand::TakeOff(_));
         match self.phase.clone() {
-            Phase::Connecting { since } => {
-                if !taking_off {
-                    return;
-                }
-                if let Some(hb) = &inbox.heartbeat {
-                    self.connected(now, hb, inbox.from);
-                } else if now - since > self.cfg.connect_timeout {
-                    self.fail(
-                        now,
-                        "connect",
-                        format!(
-                            "no HEARTBEAT from the vehicle in {:.0} s",
-                            self.cfg.connect_timeout
-                        ),
-                    );
-                }
-            }
+            Phase::Connecting { since } => self.advance_connecting(now, inbox, taking_off, since),
             Phase::Telemetry { since, asked } => {
-                if !taking_off {
-                    return;
-                }
-                if let Some(p) = self.p {
-                    if let Some(why) = self.misplaced(&p) {
-                        self.fail(now, "stream", why);
-                        return;
-                    }
-                    // the home's height is where it stands; only the hold is in the fence
-                    self.ground = Some(p);
-                    let at = fence::clamp(&self.cfg.fence, &p);
-                    self.stream = Some(Target::Hold(at));
-                    self.record(
-                        now,
-                        "streaming",
-                        format!(
-                            "holding at ({:.3}, {:.3}, {:.3}) at {} Hz before arming",
-                            at.x, at.y, at.z, self.cfg.setpoint_rate
-                        ),
-                    );
-                    self.phase = Phase::Streaming { since: now };
-                } else if now - since > POSITION_TIMEOUT {
-                    self.fail(
-                        now,
-                        "telemetry",
-                        format!("no LOCAL_POSITION_NED in {POSITION_TIMEOUT} s after its heartbeat (no position estimate?)"),
-                    );
-                } else if now - asked >= INTERVAL_RESEND {
-                    self.ask_telemetry();
-                    self.phase = Phase::Telemetry { since, asked: now };
-                }
+                self.advance_telemetry(now, taking_off, since, asked)
             }
-            Phase::Streaming { since } => {
-                if !taking_off || self.take_off_silent(now) {
-                    return;
-                }
-                if now - since > STREAM_BEFORE_ARM {
-                    self.send(Command::arm());
-                    self.phase = Phase::Arming(Pending::new(Command::arm(), now));
-                }
-            }
-            Phase::Arming(mut p) => {
-                if !taking_off || self.take_off_silent(now) {
-                    return;
-                }
-                match self.answer(now, &mut p, acks, "arm") {
-                    Outcome::Accepted => {
-                        self.record(now, "armed", "COMMAND_ACK accepted".into());
-                        let c = Command::set_mode(self.cfg.autopilot);
-                        self.send(c);
-                        self.phase = Phase::SettingMode(Pending::new(c, now));
-                    }
-                    // refused, it is not armed; unanswered, it may be (disarmed on abort)
-                    Outcome::Refused => {
-                        self.phase = Phase::Failed {
-                            airborne: false,
-                            armed: false,
-                        }
-                    }
-                    Outcome::Unanswered => {}
-                    Outcome::Waiting => self.phase = Phase::Arming(p),
-                }
-            }
-            Phase::SettingMode(mut p) => {
-                if !taking_off || self.take_off_silent(now) {
-                    return;
-                }
-                let step = self.mode_step();
-                match self.answer(now, &mut p, acks, step) {
-                    Outcome::Accepted => self.mode_accepted(now),
-                    Outcome::Refused | Outcome::Unanswered => {}
-                    Outcome::Waiting => self.phase = Phase::SettingMode(p),
-                }
-            }
-            Phase::TakeoffCommand(mut p) => {
-                if !taking_off || self.take_off_silent(now) {
-                    return;
-                }
-                match self.answer(now, &mut p, acks, "takeoff") {
-                    Outcome::Accepted => {
-                        let start = self.start.unwrap_or_default();
-                        let climb = (start.z - self.p.map_or(0.0, |p| p.z)).abs();
-                        self.record(
-                            now,
-                            "takeoff",
-                            format!(
-                                "MAV_CMD_NAV_TAKEOFF to {:.2} m accepted; ArduCopter climbs",
-                                start.z - self.home_height()
-                            ),
-                        );
-                        self.phase = Phase::AutoClimb {
-                            since: now,
-                            deadline: now + climb / self.cfg.takeoff_speed + PHASE_MARGIN,
-                        };
-                    }
-                    Outcome::Refused | Outcome::Unanswered => {}
-                    Outcome::Waiting => self.phase = Phase::TakeoffCommand(p),
-                }
-            }
+            Phase::Streaming { since } => self.advance_streaming(now, taking_off, since),
+            Phase::Arming(p) => self.advance_arming(now, acks, taking_off, p),
+            Phase::SettingMode(p) => self.advance_setting_mode(now, acks, taking_off, p),
+            Phase::TakeoffCommand(p) => self.advance_takeoff_command(now, acks, taking_off, p),
             Phase::AutoClimb { since, deadline } => {
-                if !taking_off || self.take_off_silent(now) {
-                    return;
-                }
-                let start = self.start.unwrap_or_default();
-                let p = self.p.unwrap_or_default();
-                if (p.z - start.z).abs() <= AUTO_CLIMB_TOLERANCE {
-                    let from = fence::clamp(&self.cfg.fence, &p);
-                    self.phase = Phase::Climb {
-                        path: Path::new(from, start, self.cfg.takeoff_speed),
-                        since: now,
-                    };
-                    self.climb(now);
-                } else if now > deadline {
-                    self.fail(
-                        now,
-                        "takeoff",
-                        format!(
-                            "at {:.3} m after {:.1} s of ArduCopter's climb to {:.3} m",
-                            p.z,
-                            now - since,
-                            start.z
-                        ),
-                    );
-                }
+                self.advance_auto_climb(now, taking_off, since, deadline)
             }
-            Phase::Climb { .. } => {
-                if taking_off && !self.take_off_silent(now) {
-                    self.climb(now);
-                }
-            }
-            Phase::AtStart => match demand {
-                Demand::TakeOff(_) if !self.take_off_silent(now) => {
-                    let start = self.start.unwrap_or_default();
-                    self.stream = Some(Target::Track(Setpoint::full(
-                        start,
-                        Vector3::zeros(),
-                        Vector3::zeros(),
-                    )));
-                }
-                Demand::Fly { setpoint, hold } => {
-                    self.phase = Phase::Flying;
-                    self.fly(now, Some(*setpoint), *hold);
-                }
-                _ => {}
-            },
-            Phase::Flying => match demand {
-                Demand::Fly { setpoint, hold } => self.fly(now, Some(*setpoint), *hold),
-                Demand::Stop | Demand::TakeOff(_) => self.fly(now, None, false),
-                Demand::Land | Demand::Abort => {}
-            },
-            Phase::Landing {
-                mut pending,
-                at,
-                deadline,
-                mut refused,
-                late,
-            } => {
-                // the landing mode in the heartbeat is the landing under way, answer or not
-                let reply = pending.poll(now, acks);
-                if self.land_seen || reply == Reply::Accepted {
-                    self.stream = None;
-                    self.phase = Phase::Descending { deadline, late };
-                    return;
-                }
-                match reply {
-                    Reply::Refused(r) => {
-                        if refused != Some(r) {
-                            refused = Some(r);
-                            self.record(
-                                now,
-                                "land",
-                                format!("MAV_CMD_NAV_LAND refused: {r:?}: sent again every {ACK_TIMEOUT} s until it is accepted, holding meanwhile"),
-                            );
-                        }
-                    }
-                    Reply::Resend(c) => self.send(c),
-                    Reply::Accepted | Reply::Waiting | Reply::NoAnswer(_) => {}
-                }
-                let late = late || self.land_late(now, deadline, refused);
-                self.phase = Phase::Landing {
-                    pending,
-                    at,
-                    deadline,
-                    refused,
-                    late,
-                };
-            }
+            Phase::Climb { .. } => self.advance_climb(now, taking_off),
+            Phase::AtStart => self.advance_at_start(now, demand),
+            Phase::Flying => self.advance_flying(now, demand),
+            Phase::Landing(landing) => self.advance_landing(now, acks, landing),
             Phase::Descending { deadline, late } => {
-                let disarmed = self.armed_seen && self.fresh_disarmed(inbox);
-                if self.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND) || disarmed {
-                    let how = if disarmed
-                        && self.landed != Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
-                    {
-                        "the heartbeat says disarmed"
-                    } else {
-                        "EXTENDED_SYS_STATE MAV_LANDED_STATE_ON_GROUND"
-                    };
-                    self.record(now, "landed", how.into());
-                    if disarmed || self.fresh_disarmed(inbox) {
-                        self.record(now, "disarmed", "heartbeat".into());
-                        self.phase = Phase::Down;
-                    } else {
-                        self.phase = Phase::OnGround { since: now };
-                    }
-                } else {
-                    let late = late || self.land_late(now, deadline, None);
-                    self.phase = Phase::Descending { deadline, late };
-                }
+                self.advance_descending(now, inbox, deadline, late)
             }
-            Phase::OnGround { since } => {
-                if self.fresh_disarmed(inbox) {
-                    self.record(now, "disarmed", "heartbeat".into());
-                    self.phase = Phase::Down;
-                } else if now - since > DISARM_WAIT {
-                    self.disarm_now(now);
-                }
-            }
-            Phase::Disarming {
-                mut command,
-                since,
-                mut sent,
-                mut answer,
-                mut late,
-            } => {
-                // only the heartbeat: an answer may be the arm's, late
-                if self.fresh_disarmed(inbox) {
-                    self.record(now, "disarmed", "heartbeat".into());
-                    self.phase = Phase::Down;
-                    return;
-                }
-                for a in acks
-                    .iter()
-                    .filter(|a| a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)
-                {
-                    answer = Some(a.result);
-                }
-                if now - sent >= DISARM_RESEND {
-                    command.confirmation = command.confirmation.saturating_add(1);
-                    self.send(command);
-                    sent = now;
-                }
-                if !late && now - since > DISARM_TIMEOUT {
-                    late = true;
-                    let said = answer.map_or("no COMMAND_ACK".to_string(), |r| {
-                        format!("the last COMMAND_ACK said {r:?}")
-                    });
-                    self.error(
-                        now,
-                        "disarm",
-                        format!(
-                            "no heartbeat says disarmed {DISARM_TIMEOUT} s after MAV_CMD_COMPONENT_ARM_DISARM ({said}): sending it again every {DISARM_RESEND} s; disarm the vehicle by hand, or SIGINT/SIGTERM ends mavlink-plant"
-                        ),
-                    );
-                }
-                self.phase = Phase::Disarming {
-                    command,
-                    since,
-                    sent,
-                    answer,
-                    late,
-                };
-            }
+            Phase::OnGround { since } => self.advance_on_ground(now, inbox, since),
+            Phase::Disarming(disarming) => self.advance_disarming(now, inbox, disarming),
+            // nothing ends these: they wait for the swarm (or the process) to end
             Phase::Down | Phase::PilotHas | Phase::Failed { .. } => {}
         }
+    }
+
+    /// Whether a step of the take-off goes on: the swarm asks for the take-off and the
+    /// link is not silent (a silent one fails the step: [`Sequence::take_off_silent`]).
+    fn take_off_goes_on(&mut self, now: f64, taking_off: bool) -> bool {
+        taking_off && !self.take_off_silent(now)
+    }
+
+    /// Ended by the first heartbeat (its autopilot checked, the telemetry asked for), or
+    /// by `connect_timeout` without one.
+    fn advance_connecting(&mut self, now: f64, inbox: &Inbox, taking_off: bool, since: f64) {
+        if !taking_off {
+            return;
+        }
+        if let Some(hb) = &inbox.heartbeat {
+            self.connected(now, hb, inbox.from);
+        } else if now - since > self.cfg.connect_timeout {
+            self.fail(
+                now,
+                "connect",
+                format!(
+                    "no HEARTBEAT from the vehicle in {:.0} s",
+                    self.cfg.connect_timeout
+                ),
+            );
+        }
+    }
+
+    /// Ended by the first position (the hold streamed, unless the vehicle stands where it
+    /// should not), or by [`POSITION_TIMEOUT`] without one.
+    fn advance_telemetry(&mut self, now: f64, taking_off: bool, since: f64, asked: f64) {
+        if !taking_off {
+            return;
+        }
+        if let Some(p) = self.p {
+            if let Some(why) = self.misplaced(&p) {
+                self.fail(now, "stream", why);
+                return;
+            }
+            // the home's height is where it stands; only the hold is in the fence
+            self.ground = Some(p);
+            let at = fence::clamp(&self.cfg.fence, &p);
+            self.stream = Some(Target::Hold(at));
+            self.record(
+                now,
+                "streaming",
+                format!(
+                    "holding at ({:.3}, {:.3}, {:.3}) at {} Hz before arming",
+                    at.x, at.y, at.z, self.cfg.setpoint_rate
+                ),
+            );
+            self.phase = Phase::Streaming { since: now };
+        } else if now - since > POSITION_TIMEOUT {
+            self.fail(
+                now,
+                "telemetry",
+                format!("no LOCAL_POSITION_NED in {POSITION_TIMEOUT} s after its heartbeat (no position estimate?)"),
+            );
+        } else if now - asked >= INTERVAL_RESEND {
+            self.ask_telemetry();
+            self.phase = Phase::Telemetry { since, asked: now };
+        }
+    }
+
+    /// Ended [`STREAM_BEFORE_ARM`] after the hold began, by the arm command.
+    fn advance_streaming(&mut self, now: f64, taking_off: bool, since: f64) {
+        if !self.take_off_goes_on(now, taking_off) {
+            return;
+        }
+        if now - since > STREAM_BEFORE_ARM {
+            self.send(Command::arm());
+            self.phase = Phase::Arming(Pending::new(Command::arm(), now));
+        }
+    }
+
+    /// Ended by the arm's answer: accepted, the mode switch; refused or unanswered,
+    /// `Failed`.
+    fn advance_arming(
+        &mut self,
+        now: f64,
+        acks: &[COMMAND_ACK_DATA],
+        taking_off: bool,
+        p: Pending,
+    ) {
+        if !self.take_off_goes_on(now, taking_off) {
+            return;
+        }
+        match self.answer(now, p, acks, "arm", Phase::Arming) {
+            Outcome::Accepted => {
+                self.record(now, "armed", "COMMAND_ACK accepted".into());
+                let c = Command::set_mode(self.cfg.autopilot);
+                self.send(c);
+                self.phase = Phase::SettingMode(Pending::new(c, now));
+            }
+            // refused, it is not armed; unanswered, it may be (disarmed on abort)
+            Outcome::Refused => {
+                self.phase = Phase::Failed {
+                    airborne: false,
+                    armed: false,
+                }
+            }
+            Outcome::Unanswered | Outcome::Waiting => {}
+        }
+    }
+
+    /// Ended by the mode switch's answer: accepted, the climb (PX4) or the take-off
+    /// command (ArduPilot); refused or unanswered, `Failed`.
+    fn advance_setting_mode(
+        &mut self,
+        now: f64,
+        acks: &[COMMAND_ACK_DATA],
+        taking_off: bool,
+        p: Pending,
+    ) {
+        if !self.take_off_goes_on(now, taking_off) {
+            return;
+        }
+        let step = self.mode_step();
+        if self.answer(now, p, acks, step, Phase::SettingMode) == Outcome::Accepted {
+            self.mode_accepted(now);
+        }
+    }
+
+    /// Ended by `MAV_CMD_NAV_TAKEOFF`'s answer: accepted, ArduCopter's own climb; refused
+    /// or unanswered, `Failed`.
+    fn advance_takeoff_command(
+        &mut self,
+        now: f64,
+        acks: &[COMMAND_ACK_DATA],
+        taking_off: bool,
+        p: Pending,
+    ) {
+        if !self.take_off_goes_on(now, taking_off) {
+            return;
+        }
+        if self.answer(now, p, acks, "takeoff", Phase::TakeoffCommand) == Outcome::Accepted {
+            let start = self.start.unwrap_or_default();
+            let climb = (start.z - self.p.map_or(0.0, |p| p.z)).abs();
+            self.record(
+                now,
+                "takeoff",
+                format!(
+                    "MAV_CMD_NAV_TAKEOFF to {:.2} m accepted; ArduCopter climbs",
+                    start.z - self.home_height()
+                ),
+            );
+            self.phase = Phase::AutoClimb {
+                since: now,
+                deadline: now + climb / self.cfg.takeoff_speed + PHASE_MARGIN,
+            };
+        }
+    }
+
+    /// Ended within [`AUTO_CLIMB_TOLERANCE`] of the start's height (the reference takes
+    /// over), or by its `deadline` (`Failed`).
+    fn advance_auto_climb(&mut self, now: f64, taking_off: bool, since: f64, deadline: f64) {
+        if !self.take_off_goes_on(now, taking_off) {
+            return;
+        }
+        let start = self.start.unwrap_or_default();
+        let p = self.p.unwrap_or_default();
+        if (p.z - start.z).abs() <= AUTO_CLIMB_TOLERANCE {
+            let from = fence::clamp(&self.cfg.fence, &p);
+            self.phase = Phase::Climb {
+                path: Path::new(from, start, self.cfg.takeoff_speed),
+                since: now,
+            };
+            self.climb(now);
+        } else if now > deadline {
+            self.fail(
+                now,
+                "takeoff",
+                format!(
+                    "at {:.3} m after {:.1} s of ArduCopter's climb to {:.3} m",
+                    p.z,
+                    now - since,
+                    start.z
+                ),
+            );
+        }
+    }
+
+    /// Ended at the start, or past the climb's time (`Failed`): [`Sequence::climb`].
+    fn advance_climb(&mut self, now: f64, taking_off: bool) {
+        if self.take_off_goes_on(now, taking_off) {
+            self.climb(now);
+        }
+    }
+
+    /// Ended by the swarm's first setpoint (`Flying`); holds at the start until then.
+    fn advance_at_start(&mut self, now: f64, demand: &Demand) {
+        match demand {
+            Demand::TakeOff(_) if !self.take_off_silent(now) => self.stream_start(),
+            Demand::Fly { setpoint, hold } => {
+                self.phase = Phase::Flying;
+                self.fly(now, Some(*setpoint), *hold);
+            }
+            _ => {}
+        }
+    }
+
+    /// Ended by a landing: the swarm's ([`Sequence::begin_land`]), or one after
+    /// `command_timeout` of hold ([`Sequence::fly`]).
+    fn advance_flying(&mut self, now: f64, demand: &Demand) {
+        match demand {
+            Demand::Fly { setpoint, hold } => self.fly(now, Some(*setpoint), *hold),
+            Demand::Stop | Demand::TakeOff(_) => self.fly(now, None, false),
+            Demand::Land | Demand::Abort => {}
+        }
+    }
+
+    /// Ended by `MAV_CMD_NAV_LAND` accepted, or by the landing mode in the heartbeat
+    /// (`Descending`); a refusal only has it sent again.
+    fn advance_landing(&mut self, now: f64, acks: &[COMMAND_ACK_DATA], landing: Landing) {
+        let Landing {
+            mut pending,
+            at,
+            deadline,
+            mut refused,
+            late,
+        } = landing;
+        // the landing mode in the heartbeat is the landing under way, answer or not
+        let reply = pending.poll(now, acks);
+        if self.land_seen || reply == Reply::Accepted {
+            self.stream = None;
+            self.phase = Phase::Descending { deadline, late };
+            return;
+        }
+        match reply {
+            Reply::Refused(r) => {
+                if refused != Some(r) {
+                    refused = Some(r);
+                    self.record(
+                        now,
+                        "land",
+                        format!("MAV_CMD_NAV_LAND refused: {r:?}: sent again every {ACK_TIMEOUT} s until it is accepted, holding meanwhile"),
+                    );
+                }
+            }
+            Reply::Resend(c) => self.send(c),
+            Reply::Accepted | Reply::Waiting | Reply::NoAnswer(_) => {}
+        }
+        let late = late || self.land_late(now, deadline, refused);
+        self.phase = Phase::Landing(Landing {
+            pending,
+            at,
+            deadline,
+            refused,
+            late,
+        });
+    }
+
+    /// Ended on the ground (`MAV_LANDED_STATE_ON_GROUND`, or a heartbeat that says
+    /// disarmed): `Down` if disarmed, `OnGround` if not.
+    fn advance_descending(&mut self, now: f64, inbox: &Inbox, deadline: f64, late: bool) {
+        let on_ground = self.landed == Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND);
+        let disarmed = self.armed_seen && self.fresh_disarmed(inbox);
+        if on_ground || disarmed {
+            let how = if disarmed && !on_ground {
+                "the heartbeat says disarmed"
+            } else {
+                "EXTENDED_SYS_STATE MAV_LANDED_STATE_ON_GROUND"
+            };
+            self.record(now, "landed", how.into());
+            if !self.disarmed_by_heartbeat(now, inbox) {
+                self.phase = Phase::OnGround { since: now };
+            }
+        } else {
+            let late = late || self.land_late(now, deadline, None);
+            self.phase = Phase::Descending { deadline, late };
+        }
+    }
+
+    /// Ended by a heartbeat that says disarmed (`Down`), or [`DISARM_WAIT`] after the
+    /// landing by the disarm command.
+    fn advance_on_ground(&mut self, now: f64, inbox: &Inbox, since: f64) {
+        if !self.disarmed_by_heartbeat(now, inbox) && now - since > DISARM_WAIT {
+            self.disarm_now(now);
+        }
+    }
+
+    /// Ended by a heartbeat that says disarmed (`Down`) and nothing else: an answer may be
+    /// the arm's, late.
+    fn advance_disarming(&mut self, now: f64, inbox: &Inbox, disarming: Disarming) {
+        if self.disarmed_by_heartbeat(now, inbox) {
+            return;
+        }
+        let Disarming {
+            mut command,
+            since,
+            mut sent,
+            mut answer,
+            mut late,
+        } = disarming;
+        for a in inbox
+            .acks
+            .iter()
+            .filter(|a| a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM)
+        {
+            answer = Some(a.result);
+        }
+        if now - sent >= DISARM_RESEND {
+            command.confirmation = command.confirmation.saturating_add(1);
+            self.send(command);
+            sent = now;
+        }
+        if !late && now - since > DISARM_TIMEOUT {
+            late = true;
+            let said = answer.map_or("no COMMAND_ACK".to_string(), |r| {
+                format!("the last COMMAND_ACK said {r:?}")
+            });
+            self.error(
+                now,
+                "disarm",
+                format!(
+                    "no heartbeat says disarmed {DISARM_TIMEOUT} s after MAV_CMD_COMPONENT_ARM_DISARM ({said}): sending it again every {DISARM_RESEND} s; disarm the vehicle by hand, or SIGINT/SIGTERM ends mavlink-plant"
+                ),
+            );
+        }
+        self.phase = Phase::Disarming(Disarming {
+            command,
+            since,
+            sent,
+            answer,
+            late,
+        });
+    }
+
+    /// A heartbeat of this step that says disarmed ends the sequence (`Down`, recorded);
+    /// whether one did.
+    fn disarmed_by_heartbeat(&mut self, now: f64, inbox: &Inbox) -> bool {
+        if !self.fresh_disarmed(inbox) {
+            return false;
+        }
+        self.record(now, "disarmed", "heartbeat".into());
+        self.phase = Phase::Down;
+        true
     }
 
     /// A heartbeat of this step that says disarmed.
@@ -1144,7 +1228,7 @@ impl Sequence {
             return false;
         }
         let z = self.p.map_or(f64::NAN, |p| p.z);
-        let reason = if matches!(self.phase, Phase::Landing { .. }) {
+        let reason = if matches!(self.phase, Phase::Landing(_)) {
             let said = refused.map_or("no answer".to_string(), |r| format!("refused: {r:?}"));
             let at = self.hold_point();
             format!(
@@ -1182,15 +1266,17 @@ impl Sequence {
     }
 
     /// A pending command's answer; refused or unanswered, the error is out. Resent when
-    /// due.
+    /// due; while it is awaited, the phase goes on waiting on it (`phase` makes it again
+    /// with the command's new state).
     fn answer(
         &mut self,
         now: f64,
-        p: &mut Pending,
+        mut p: Pending,
         acks: &[COMMAND_ACK_DATA],
         step: &'static str,
+        phase: fn(Pending) -> Phase,
     ) -> Outcome {
-        match p.poll(now, acks) {
+        let outcome = match p.poll(now, acks) {
             Reply::Accepted => Outcome::Accepted,
             Reply::Refused(r) => {
                 self.fail(now, step, format!("{} refused: {r:?}", p.command.name()));
@@ -1205,7 +1291,11 @@ impl Sequence {
                 Outcome::Waiting
             }
             Reply::Waiting => Outcome::Waiting,
+        };
+        if outcome == Outcome::Waiting {
+            self.phase = phase(p);
         }
+        outcome
     }
 
     /// From connect to the start a silent link stops the sequence.
@@ -1319,11 +1409,7 @@ impl Sequence {
                     start.x, start.y, start.z
                 ),
             );
-            self.stream = Some(Target::Track(Setpoint::full(
-                start,
-                Vector3::zeros(),
-                Vector3::zeros(),
-            )));
+            self.stream_start();
             self.phase = Phase::AtStart;
         } else if now - since > path.length() / path.speed + PHASE_MARGIN {
             self.fail(
@@ -1335,6 +1421,16 @@ impl Sequence {
                 ),
             );
         }
+    }
+
+    /// At the start, and until the formation flies: its start, still.
+    fn stream_start(&mut self) {
+        let start = self.start.unwrap_or_default();
+        self.stream = Some(Target::Track(Setpoint::full(
+            start,
+            Vector3::zeros(),
+            Vector3::zeros(),
+        )));
     }
 
     /// A formation step: the swarm's setpoint through the fence, or a hold, and after
