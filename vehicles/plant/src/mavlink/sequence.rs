@@ -1192,7 +1192,7 @@ impl Sequence {
                 now,
                 "disarm",
                 format!(
-                    "no heartbeat says disarmed {DISARM_TIMEOUT} s after MAV_CMD_COMPONENT_ARM_DISARM ({said}): sending it again every {DISARM_RESEND} s; disarm the vehicle by hand, or SIGINT/SIGTERM ends mavlink-plant"
+                    "no heartbeat says disarmed {DISARM_TIMEOUT} s after MAV_CMD_COMPONENT_ARM_DISARM ({said}): sending it again every {DISARM_RESEND} s; disarm the vehicle by hand, or SIGINT/SIGTERM ends vehicle-plant"
                 ),
             );
         }
@@ -1232,11 +1232,11 @@ impl Sequence {
             let said = refused.map_or("no answer".to_string(), |r| format!("refused: {r:?}"));
             let at = self.hold_point();
             format!(
-                "MAV_CMD_NAV_LAND still not accepted ({said}) at {z:.3} m when the landing's time ran out: holding at ({:.3}, {:.3}, {:.3}) and sending it again; land the vehicle by hand, or SIGINT/SIGTERM ends mavlink-plant and leaves it to its autopilot's failsafe",
+                "MAV_CMD_NAV_LAND still not accepted ({said}) at {z:.3} m when the landing's time ran out: holding at ({:.3}, {:.3}, {:.3}) and sending it again; land the vehicle by hand, or SIGINT/SIGTERM ends vehicle-plant and leaves it to its autopilot's failsafe",
                 at.x, at.y, at.z
             )
         } else {
-            format!("still not on the ground (at {z:.3} m) when the landing's time ran out: waiting for it; land the vehicle by hand, or SIGINT/SIGTERM ends mavlink-plant and leaves it to its autopilot")
+            format!("still not on the ground (at {z:.3} m) when the landing's time ran out: waiting for it; land the vehicle by hand, or SIGINT/SIGTERM ends vehicle-plant and leaves it to its autopilot")
         };
         self.error(now, "land", reason);
         true
