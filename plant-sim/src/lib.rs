@@ -2,7 +2,8 @@
 //! own saturation ([`plant`]), the run directory every mode writes ([`record`]) and the
 //! schema of its `summary.json` ([`summary`]), the quadrotors of `model = "quadrotor"` ([`fleet`]), the single-process reference run
 //! ([`reference`]), the plant of a swarm of processes on any link ([`run`]), live edits of
-//! the graph file ([`live`]), the telemetry stream ([`telemetry`]), the figures ([`plot`]),
+//! the graph file ([`live`]), the telemetry stream ([`telemetry`]), the figures (the
+//! `figures` crate draws them, [`plot`] hands it the summary and the ideal run),
 //! the summary of a crashed run ([`summarize`]), the percentiles of what the plant
 //! times ([`samples`]), the study beyond the paper's ideal law
 //! ([`study`]) and the simulated MAVLink vehicles of `plant-sim sitl` ([`sitl`]).

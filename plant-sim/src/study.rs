@@ -6,13 +6,11 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use plotters::coord::ranged1d::Ranged;
-use plotters::coord::Shift;
-use plotters::prelude::*;
+use figures::study::Sweep;
+use figures::PlotError;
 use serde::Serialize;
 use topology::Swarm;
 
-use crate::plot::{both, color, register_font, PlotError, FONT};
 use crate::summary::Summary;
 
 /// Why the study stopped.
@@ -372,178 +370,14 @@ pub fn markdown(r: &Results) -> String {
     s
 }
 
-/// One line per (case, dt) of `v` over the swept `x`, on log axes where asked; a zero x
-/// is drawn at `zero_at` and labelled 0.
-#[allow(clippy::too_many_arguments)]
-fn sweep_chart<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    title: &str,
-    x_desc: &str,
-    y_desc: &str,
-    lines: &[(String, Vec<(f64, f64)>)],
-    zero_at: f64,
-    log_y: bool,
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    let xs = lines.iter().flat_map(|l| l.1.iter().map(|p| p.0));
-    let (x_lo, x_hi) = xs.fold((f64::INFINITY, 0.0f64), |(a, b), x| {
-        let x = if x == 0.0 { zero_at } else { x };
-        (a.min(x), b.max(x))
-    });
-    let ys = lines.iter().flat_map(|l| l.1.iter().map(|p| p.1));
-    let (y_lo, y_hi) = ys
-        .filter(|y| y.is_finite() && (!log_y || *y > 0.0))
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
-            (a.min(y), b.max(y))
-        });
-    let (y_lo, y_hi) = if log_y {
-        (y_lo / 2.0, y_hi * 2.0)
-    } else {
-        (0.0, y_hi * 1.1 + 1e-9)
-    };
-    let mut b = ChartBuilder::on(root);
-    b.caption(title, (FONT, 18))
-        .margin(12)
-        .margin_right(30)
-        .x_label_area_size(42)
-        .y_label_area_size(70);
-    let fmt_x = move |x: &f64| {
-        if (*x - zero_at).abs() < zero_at * 1e-6 {
-            "0".to_string()
-        } else {
-            format!("{x:.0e}")
-        }
-    };
-    let xr = (x_lo / 1.5..x_hi * 1.5).log_scale();
-    if log_y {
-        let mut chart = b
-            .build_cartesian_2d(xr, (y_lo..y_hi).log_scale())
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_desc)
-            .y_desc(y_desc)
-            .x_label_formatter(&fmt_x)
-            .y_label_formatter(&|y| format!("{y:.0e}"))
-            .label_style((FONT, 13))
-            .draw()
-            .map_err(e)?;
-        draw_lines(&mut chart, lines, zero_at, log_y)
-    } else {
-        let mut chart = b.build_cartesian_2d(xr, y_lo..y_hi).map_err(e)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_desc)
-            .y_desc(y_desc)
-            .x_label_formatter(&fmt_x)
-            .label_style((FONT, 13))
-            .draw()
-            .map_err(e)?;
-        draw_lines(&mut chart, lines, zero_at, log_y)
-    }
-}
-
-/// The lines and points of [`sweep_chart`], whatever its y axis.
-fn draw_lines<'a, DB: DrawingBackend + 'a, Y: Ranged<ValueType = f64>>(
-    chart: &mut ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, Y>>,
-    lines: &[(String, Vec<(f64, f64)>)],
-    zero_at: f64,
-    log_y: bool,
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    for (i, (label, pts)) in lines.iter().enumerate() {
-        let c = color(i + 1);
-        let pts: Vec<(f64, f64)> = pts
-            .iter()
-            .map(|&(x, y)| (if x == 0.0 { zero_at } else { x }, y))
-            .filter(|p| p.1.is_finite() && (!log_y || p.1 > 0.0))
-            .collect();
-        chart
-            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-            .map_err(e)?
-            .label(label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
-        chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
-            .map_err(e)?;
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font((FONT, 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e)
-}
-
 fn series(v: &[Point], case: &str, dt: f64, y: impl Fn(&Point) -> Option<f64>) -> Vec<(f64, f64)> {
     points(v, case, dt)
         .filter_map(|p| y(p).map(|y| (p.x, y)))
         .collect()
 }
 
-/// `max_i |e_i|` over time for a few delays of the adaptive case.
-fn over_time<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, v: &[Point]) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    let shown: Vec<&Point> = points(v, "paper-adaptive", 0.001)
-        .filter(|p| [0.0, 50.0, 200.0, 500.0, 1000.0].contains(&p.x))
-        .collect();
-    let mut chart = ChartBuilder::on(root)
-        .caption("paper-adaptive: max_i |e_i| under link delay", (FONT, 18))
-        .margin(12)
-        .margin_right(30)
-        .x_label_area_size(42)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..DURATION, (1e-4..1e3f64).log_scale())
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .x_desc("t (s)")
-        .y_desc("max_i |e_i|")
-        .y_label_formatter(&|y| format!("{y:.0e}"))
-        .label_style((FONT, 13))
-        .draw()
-        .map_err(e)?;
-    for (i, p) in shown.iter().enumerate() {
-        let c = color(i + 1);
-        // the largest of every ten samples (100 ms): the envelope, at a tenth of the size
-        let pts: Vec<(f64, f64)> = p
-            .errors
-            .chunks(10)
-            .map(|c| {
-                let y = c.iter().map(|e| e.1).fold(0.0, f64::max);
-                (c[0].0, y.clamp(1e-4, 1e3))
-            })
-            .collect();
-        chart
-            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-            .map_err(e)?
-            .label(format!("delay {} ms", p.x))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font((FONT, 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e)
-}
-
 /// Draws every figure of the document into `dir`.
 pub fn figures(r: &Results, dir: &Path) -> Result<Vec<PathBuf>, StudyError> {
-    register_font();
     std::fs::create_dir_all(dir).map_err(|source| StudyError::Io {
         path: dir.display().to_string(),
         source,
@@ -562,76 +396,80 @@ pub fn figures(r: &Results, dir: &Path) -> Result<Vec<PathBuf>, StudyError> {
             }
             lines
         };
-    type Chart = (
-        &'static str,
-        &'static str,
-        &'static str,
-        &'static str,
-        Vec<(String, Vec<(f64, f64)>)>,
-        f64,
-        bool,
-    );
-    let charts: Vec<Chart> = vec![
+    let sweep = |title, x_desc, y_desc, lines, zero_at, log_y| Sweep {
+        title,
+        x_desc,
+        y_desc,
+        lines,
+        zero_at,
+        log_y,
+    };
+    let sweeps = [
         (
             "floor",
-            "error floor (max_i |e_i|, last quarter) against the boundary layer delta",
-            "delta (0: the paper's law)",
-            "error floor",
-            by_case_dt(&r.boundary_layer, &|p| Some(p.steady_error)),
-            1e-6,
-            true,
+            sweep(
+                "error floor (max_i |e_i|, last quarter) against the boundary layer delta",
+                "delta (0: the paper's law)",
+                "error floor",
+                by_case_dt(&r.boundary_layer, &|p| Some(p.steady_error)),
+                1e-6,
+                true,
+            ),
         ),
         (
             "chatter",
-            "input sign changes per second against delta",
-            "delta (0: the paper's law)",
-            "sign changes / s",
-            by_case_dt(&r.boundary_layer, &|p| Some(p.chatter_hz)),
-            1e-6,
-            false,
+            sweep(
+                "input sign changes per second against delta",
+                "delta (0: the paper's law)",
+                "sign changes / s",
+                by_case_dt(&r.boundary_layer, &|p| Some(p.chatter_hz)),
+                1e-6,
+                false,
+            ),
         ),
         (
             "control_period",
-            "error floor (max_i |e_i|, last quarter) against the control period",
-            "control period (s)",
-            "error floor",
-            by_case_dt(&r.control_period, &|p| Some(p.steady_error)),
-            1e-4,
-            true,
+            sweep(
+                "error floor (max_i |e_i|, last quarter) against the control period",
+                "control period (s)",
+                "error floor",
+                by_case_dt(&r.control_period, &|p| Some(p.steady_error)),
+                1e-4,
+                true,
+            ),
         ),
         (
             "link_delay",
-            "error floor (max_i |e_i|, last quarter) against the link delay",
-            "link delay (ms; 0 drawn at 1)",
-            "error floor",
-            by_case_dt(&r.link_delay, &|p| Some(p.steady_error)),
-            1.0,
-            true,
+            sweep(
+                "error floor (max_i |e_i|, last quarter) against the link delay",
+                "link delay (ms; 0 drawn at 1)",
+                "error floor",
+                by_case_dt(&r.link_delay, &|p| Some(p.steady_error)),
+                1.0,
+                true,
+            ),
         ),
         (
             "noise",
-            "error floor (max_i |e_i|, last quarter) against position noise",
-            "noise std (m; 0 drawn at 1e-4)",
-            "error floor",
-            by_case_dt(&r.position_noise, &|p| Some(p.steady_error)),
-            1e-4,
-            true,
+            sweep(
+                "error floor (max_i |e_i|, last quarter) against position noise",
+                "noise std (m; 0 drawn at 1e-4)",
+                "error floor",
+                by_case_dt(&r.position_noise, &|p| Some(p.steady_error)),
+                1e-4,
+                true,
+            ),
         ),
     ];
-    for (stem, title, xd, yd, lines, zero_at, log_y) in &charts {
-        out.extend(both(
-            dir,
-            stem,
-            |a| sweep_chart(a, title, xd, yd, lines, *zero_at, *log_y),
-            |a| sweep_chart(a, title, xd, yd, lines, *zero_at, *log_y),
-        )?);
+    for (stem, s) in &sweeps {
+        out.extend(figures::study::sweep(s).write(dir, stem)?);
     }
-    out.extend(both(
-        dir,
-        "delay_over_time",
-        |a| over_time(a, &r.link_delay),
-        |a| over_time(a, &r.link_delay),
-    )?);
+    // max_i |e_i| over time for a few delays of the adaptive case
+    let shown: Vec<(f64, &[(f64, f64)])> = points(&r.link_delay, "paper-adaptive", 0.001)
+        .filter(|p| [0.0, 50.0, 200.0, 500.0, 1000.0].contains(&p.x))
+        .map(|p| (p.x, p.errors.as_slice()))
+        .collect();
+    out.extend(figures::study::errors_under_delay(&shown, DURATION).write(dir, "delay_over_time")?);
     Ok(out)
 }
 

@@ -1,4 +1,5 @@
-//! Plotting a run directory writes every figure, as well-formed SVG and PNG.
+//! Plotting a run directory writes every figure, as well-formed SVG and PNG (plant-sim
+//! flies the runs and reads their summaries for the figures).
 
 use std::path::Path;
 
@@ -29,7 +30,7 @@ fn check_figures(dir: &Path, expect: &[&str]) {
 
 fn run(graph: &str, tag: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../graphs")
+        .join("../../graphs")
         .join(graph);
     let text = edit(std::fs::read_to_string(&path).unwrap());
     let swarm = Swarm::parse(&text, &path).unwrap();
