@@ -1,9 +1,10 @@
 //! The plant simulator: the exact zero-order-hold integration of every agent under its
 //! own saturation ([`plant`]), the run directory every mode writes ([`record`]) and the
 //! schema of its `summary.json` ([`summary`]), the quadrotors of `model = "quadrotor"` ([`fleet`]), the single-process reference run
-//! ([`reference`]), the plant of a swarm of processes on any link ([`run`]) and the shell of every plant
-//! process ([`shell`]), live edits of
-//! the graph file ([`live`]), the telemetry stream ([`telemetry`]), the figures ([`plot`]),
+//! ([`reference`]), the plant of a swarm of processes on any link ([`run`]) and the shell
+//! of every plant process ([`shell`]), live edits of the graph file ([`live`]), the
+//! telemetry stream ([`telemetry`]), the figures (the `figures` crate draws them,
+//! [`plot`] hands it the summary and the ideal run),
 //! the summary of a crashed run ([`summarize`]), the percentiles of what the plant
 //! times ([`samples`]) and the study beyond the paper's ideal law ([`study`]).
 
