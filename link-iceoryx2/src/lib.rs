@@ -35,6 +35,7 @@ mod node;
 mod payload;
 pub mod placement;
 pub mod relay;
+mod service;
 pub mod shell;
 pub mod telemetry;
 

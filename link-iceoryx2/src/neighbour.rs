@@ -34,9 +34,9 @@ use iceoryx2::service::builder::blackboard::{BlackboardCreateError, BlackboardOp
 use iceoryx2::service::port_factory::blackboard::PortFactory;
 use wire::msg::NeighbourMsg;
 
-use crate::link::{Services, Svc};
 use crate::node::{ice, retrying, IoxError};
 use crate::payload::Shm;
+use crate::service::{Services, Svc};
 
 /// The one key of a channel's blackboard.
 const KEY: u64 = 0;
@@ -73,8 +73,7 @@ enum CreateFailure {
 
 impl Services<'_> {
     fn out_name(&self, j: usize, pid: u32) -> Result<ServiceName, IoxError> {
-        ServiceName::new(&format!("formation/{}/out/{j}/{pid}", self.swarm))
-            .map_err(ice("service name"))
+        self.name(&format!("out/{j}/{pid}"))
     }
 
     /// Readers a channel admits: every follower (any may become a child of j after a live

@@ -22,12 +22,10 @@ use wire::msg::{plant_id, CommandMsg, NeighbourMsg, StateMsg, LAYOUT};
 use wire::remote::{Route, Routes};
 
 use crate::latch::{self, Latch};
-use crate::link::{
-    is_signal, send, sleep_on, tx, Keep, NodeList, Pub, Services, Sub, Svc, Termination, WaitMode,
-    BUFFER, EPOCH_BYTES,
-};
+use crate::link::{is_signal, send, sleep_on, tx, NodeList, Termination, WaitMode};
 use crate::neighbour::{OutReader, OutWriter};
 use crate::node::{alive_nodes, ice, IoxError, SwarmConfig, SwarmNode, PLANT_NODE};
+use crate::service::{Keep, Pub, PubSub, Services, Sub, Svc, BUFFER, EPOCH_BYTES};
 
 /// A local subscriber whose messages leave the host.
 enum Export {
@@ -138,6 +136,23 @@ fn drain_fixed<T: crate::payload::Named + std::fmt::Debug>(
     Ok(())
 }
 
+/// A subscriber of `service` that keeps `buffer` samples, the service kept open in `keep`
+/// for as long as the bridge runs; `what` names the port in an error.
+fn subscribe<T: IceoryxSend + std::fmt::Debug + ?Sized + 'static>(
+    service: PubSub<T>,
+    buffer: usize,
+    what: String,
+    keep: &mut Vec<Keep>,
+) -> Result<Subscriber<Svc, T, ()>, IoxError> {
+    let sub = service
+        .subscriber_builder()
+        .buffer_size(buffer)
+        .create()
+        .map_err(ice(what))?;
+    keep.push(Box::new(service));
+    Ok(sub)
+}
+
 /// A handle that wakes the bridge from another thread (a Zenoh callback).
 #[derive(Clone)]
 pub struct Waker {
@@ -227,36 +242,11 @@ impl IoxRelay {
         for r in &routes.exports {
             let what = format!("bridge subscriber {}", r.service());
             let e = match r {
-                Route::State(i) => {
-                    let f = s.state(*i)?;
-                    let sub = f
-                        .subscriber_builder()
-                        .buffer_size(BUFFER)
-                        .create()
-                        .map_err(ice(what))?;
-                    keep.push(Box::new(f));
-                    Export::State(sub)
-                }
-                Route::Cmd(i) => {
-                    let f = s.cmd(*i)?;
-                    let sub = f
-                        .subscriber_builder()
-                        .buffer_size(2 * BUFFER)
-                        .create()
-                        .map_err(ice(what))?;
-                    keep.push(Box::new(f));
-                    Export::Cmd(sub)
-                }
+                Route::State(i) => Export::State(subscribe(s.state(*i)?, BUFFER, what, &mut keep)?),
+                Route::Cmd(i) => Export::Cmd(subscribe(s.cmd(*i)?, 2 * BUFFER, what, &mut keep)?),
                 Route::Out { j, .. } => Export::Out(*j, Box::new(OutReader::new(*j))),
                 Route::LeaderEpoch => {
-                    let f = s.leader_epoch()?;
-                    let sub = f
-                        .subscriber_builder()
-                        .buffer_size(BUFFER)
-                        .create()
-                        .map_err(ice(what))?;
-                    keep.push(Box::new(f));
-                    Export::Epoch(sub)
+                    Export::Epoch(subscribe(s.leader_epoch()?, BUFFER, what, &mut keep)?)
                 }
             };
             exports.push((r.clone(), e));
