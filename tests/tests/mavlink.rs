@@ -83,8 +83,7 @@ fn spawn_sitl(
     log: &Path,
 ) -> u32 {
     let mut c = Command::new(bin("vehicle-sim"));
-    c.arg(graph)
-        .args(["--base-port", &base.to_string()]);
+    c.arg(graph).args(["--base-port", &base.to_string()]);
     if let Some(o) = only {
         c.args(["--only", o]);
     }

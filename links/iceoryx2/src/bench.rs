@@ -106,9 +106,10 @@ impl PingEnd {
 pub mod neighbour {
     use wire::msg::NeighbourMsg;
 
-    use crate::link::{send, Keep, Pub, Services, Sub, BUFFER};
+    use crate::link::send;
     use crate::neighbour::{OutReader, OutWriter};
     use crate::node::{ice, IoxError, SwarmNode};
+    use crate::service::{Keep, Pub, Services, Sub, BUFFER};
 
     /// The services of swarm `swarm` (`n` followers) on `node`, as the link opens them.
     fn services<'a>(node: &'a SwarmNode, swarm: &str, n: usize) -> Services<'a> {
@@ -173,7 +174,7 @@ pub mod neighbour {
     fn former(
         s: &Services<'_>,
         j: usize,
-    ) -> Result<crate::link::PubSub<crate::payload::Shm<NeighbourMsg>>, IoxError> {
+    ) -> Result<crate::service::PubSub<crate::payload::Shm<NeighbourMsg>>, IoxError> {
         s.pubsub(&format!("out/{j}"), s.n + 1, BUFFER)
     }
 

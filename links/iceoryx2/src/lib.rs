@@ -35,6 +35,7 @@ mod neighbour;
 mod node;
 mod payload;
 pub mod relay;
+mod service;
 pub mod telemetry;
 
 pub use link::{IoxMember, IoxPlant, WaitMode};
