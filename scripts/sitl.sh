@@ -35,7 +35,7 @@ done
 # vehicle-sim serves the vehicles; topology checks the file first (lib.sh builds both)
 if [ "${SWARM_NO_BUILD:-0}" != 1 ]; then
   "$here/scripts/setup.sh" >&2
-  built sitl || echo "sitl.sh: building the simulated vehicles's programs in release mode, once (BENCHMARKS.md \"First run\" has how long it takes; later runs start at once)" >&2
+  built sitl || echo "sitl.sh: building the simulated vehicles in release mode, once (BENCHMARKS.md \"First run\" has how long it takes; later runs start at once)" >&2
   build sitl
 fi
 

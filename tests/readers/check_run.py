@@ -3,7 +3,7 @@
     target/venv/bin/python tests/readers/check_run.py RUN_DIR [--expect-event TEXT ...]
 
 - run.rrd, with the Python rerun-sdk of the Rust SDK's release: every entity path of the
-  contract (view/src/scene.rs) is there, the number of frames of `world/agents` equals the
+  contract (observers/view/src/scene.rs) is there, the number of frames of `world/agents` equals the
   recorded ticks of trajectory.csv, and the positions equal the trajectory's at each t
   (to float32, what Rerun stores).
 - run.mcap, with rosbags (as a ROS 2 bag, decoded from the schemas in the file alone) and

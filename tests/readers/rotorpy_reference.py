@@ -1,4 +1,4 @@
-"""The reference implementation's answers for vehicle/tests/rotorpy.rs: rotorpy 3.0.0's
+"""The reference implementation's answers for libraries/vehicle/tests/rotorpy.rs: rotorpy 3.0.0's
 Multirotor (aero on, ground on) and SE3Control, fed the cases the Rust test generates.
 
     python rotorpy_reference.py derivative|control|flight < cases.json > answers.json

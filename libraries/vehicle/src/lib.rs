@@ -4,7 +4,7 @@
 //!
 //! Pure code, no process, no I/O: the plant integrates it, the tests check it against the
 //! reference implementation it follows term by term, rotorpy 3.0.0 (`Multirotor` with
-//! `aero = True`, `SE3Control`; `vehicle/tests/rotorpy.rs`). Names are rotorpy's
+//! `aero = True`, `SE3Control`; `libraries/vehicle/tests/rotorpy.rs`). Names are rotorpy's
 //! (`k_eta`, `k_m`, `tau_m`, ...); frames are world x-y-z with z up and body x forward, z up.
 //!
 //! ```

@@ -5,7 +5,7 @@
 //!
 //! Why a type of its own: every sample comes in through [`Ages::record`], which never
 //! drops one, and its percentiles are checked against brute force over ages from 1 µs to
-//! 10 s (`bridge/tests/ages.rs`, which compiles this file on its own: the bridge binary
+//! 10 s (`links/bridge/tests/ages.rs`, which compiles this file on its own: the bridge binary
 //! has no test target of its own, it would link Zenoh's tree).
 
 use hdrhistogram::Histogram;

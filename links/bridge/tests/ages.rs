@@ -1,4 +1,4 @@
-//! The bridge's latency histogram (`bridge/src/ages.rs`) against percentiles computed by
+//! The bridge's latency histogram (`links/bridge/src/ages.rs`) against percentiles computed by
 //! brute force from the same samples, over ages from 1 µs to 10 s. The module is compiled
 //! into this test on its own: the bridge binary has no test target (it would link Zenoh's
 //! tree), and the module depends on nothing of the bridge's.
