@@ -327,28 +327,34 @@ mod tests {
     fn a_ring_before_the_sleep_is_not_lost_and_one_during_it_wakes() {
         let name = format!("latch-bell-{}", std::process::id());
         let l = Latch::create(&name, 1).unwrap();
+        // a sleep the ring did not end lasts `LONG` at least (a futex timeout never ends
+        // early), so "woken" is "back before `LONG`": no guess at how fast a busy machine is
+        const LONG: Duration = Duration::from_secs(30);
         let seen = l.bell(1);
         l.ring(1);
         let t = Instant::now();
-        let now = l.sleep(1, seen, Duration::from_secs(5));
-        assert!(
-            t.elapsed() < Duration::from_secs(1),
-            "rang before the sleep"
-        );
+        let now = l.sleep(1, seen, LONG);
+        assert!(t.elapsed() < LONG, "rang before the sleep");
         assert_eq!(now, seen.wrapping_add(1));
         // nothing rings: the timeout ends the sleep
         let t = Instant::now();
         assert_eq!(l.sleep(1, now, Duration::from_millis(30)), now);
         assert!(t.elapsed() >= Duration::from_millis(25));
-        // a ring from another thread while asleep
+        // a ring from another thread while asleep: it rings once the receiver says it
+        // sleeps (not after a pause that is meant to be long enough), so the ring takes
+        // the path that wakes a sleeper
         let other = Latch::open(&name, 1).unwrap();
         let ringer = std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_millis(50));
+            let until = Instant::now() + LONG;
+            while other.slot(1).sleeping.load(Ordering::SeqCst) == 0 {
+                assert!(Instant::now() < until, "the receiver never went to sleep");
+                std::thread::yield_now();
+            }
             other.ring(1);
         });
         let t = Instant::now();
-        l.sleep(1, now, Duration::from_secs(5));
-        assert!(t.elapsed() < Duration::from_secs(2), "the ring woke it");
+        assert_eq!(l.sleep(1, now, LONG), now.wrapping_add(1));
+        assert!(t.elapsed() < LONG, "the ring woke it");
         ringer.join().unwrap();
         l.remove();
     }

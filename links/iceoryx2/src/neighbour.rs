@@ -208,6 +208,9 @@ pub(crate) struct OutReader {
     polls: u32,
     /// the last writer process whose channel could not be opened, and when
     tried: Option<(i32, Instant)>,
+    /// how long that process is left alone: [`RETRY_AFTER`]; a test sets its own, so that
+    /// what it asserts of the window does not depend on how fast the machine is
+    retry_after: Duration,
     /// the last refusal reported ([`OutReader::refusal_is_new`])
     refused: Option<String>,
     /// the last writer process announced in the latch ([`OutReader::is_announcement_new`])
@@ -222,9 +225,19 @@ impl OutReader {
             writer: None,
             polls: 0,
             tried: None,
+            retry_after: RETRY_AFTER,
             refused: None,
             announced: None,
         }
+    }
+
+    /// This reader, leaving a writer process whose channel could not be opened alone for
+    /// `window` instead of [`RETRY_AFTER`]: a test cannot rely on a 20 ms window being
+    /// open or closed at its next step.
+    #[cfg(test)]
+    fn retrying_after(mut self, window: Duration) -> Self {
+        self.retry_after = window;
+        self
     }
 
     /// Whether writer process `pid`, as the latch announces it, is one this reader has
@@ -279,7 +292,7 @@ impl OutReader {
         if matches!(self.writer, Some((p, Some(_))) if p == pid) {
             return Ok(());
         }
-        if matches!(self.tried, Some((p, at)) if p == pid && at.elapsed() < RETRY_AFTER) {
+        if matches!(self.tried, Some((p, at)) if p == pid && at.elapsed() < self.retry_after) {
             return Ok(());
         }
         self.tried = Some((pid, Instant::now()));
@@ -329,7 +342,7 @@ impl OutReader {
         }
     }
 
-    /// Forgets the last failed attempt, as if [`RETRY_AFTER`] had passed.
+    /// Forgets the last failed attempt, as if the retry window had passed.
     #[cfg(test)]
     fn expire_retry(&mut self) {
         self.tried = None;
@@ -374,11 +387,16 @@ mod tests {
         let nd = node(&c, "t").unwrap();
         let s = services(&nd, &swarm);
         let me = Some(std::process::id() as i32);
-        // a child may look before its parent has created its channel
-        let mut early = OutReader::new(2);
-        early.follow(&s, me).unwrap();
-        assert!(!early.is_open());
-        assert_eq!(early.read(), None);
+        // a child may look before its parent has created its channel; the windows are
+        // the test's own: opening the writer below may take longer than RETRY_AFTER on a
+        // busy machine, so the real one would be open or closed by chance
+        let mut early = OutReader::new(2).retrying_after(Duration::from_secs(3600));
+        let mut eager = OutReader::new(2).retrying_after(Duration::ZERO);
+        for r in [&mut early, &mut eager] {
+            r.follow(&s, me).unwrap();
+            assert!(!r.is_open());
+            assert_eq!(r.read(), None);
+        }
         let w = OutWriter::open(&s, 2).unwrap();
         assert!(
             early.should_look(),
@@ -387,8 +405,10 @@ mod tests {
         early.follow(&s, me).unwrap();
         assert!(
             !early.is_open(),
-            "the same process is tried again only after a while"
+            "the same process is not tried again within the window"
         );
+        eager.follow(&s, me).unwrap();
+        assert!(eager.is_open(), "and is once the window has passed");
         early.expire_retry();
         early.follow(&s, me).unwrap();
         assert!(early.is_open());
@@ -396,6 +416,8 @@ mod tests {
         w.write(&msg(1));
         assert_eq!(early.read(), Some(msg(1)));
         assert_eq!(early.read(), None);
+        assert_eq!(eager.read(), Some(msg(1)));
+        assert_eq!(eager.read(), None);
         // a reader that comes later reads the newest message first
         let mut late = OutReader::new(2);
         late.follow(&s, me).unwrap();
@@ -412,7 +434,7 @@ mod tests {
         // an open reader looks at its writer only now and then
         let looks = (0..10 * LOOK_EVERY).filter(|_| early.should_look()).count();
         assert_eq!(looks, 10);
-        drop((late, w, early));
+        drop((late, w, early, eager));
         drop(s);
         drop(nd);
         assert!(crate::release_swarm(&c, &swarm).unwrap());
