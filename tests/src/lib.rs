@@ -377,3 +377,93 @@ pub fn pids_mentioning(needle: &str) -> Vec<u32> {
     }
     out
 }
+
+/// What a running process asked of the kernel, read from `/proc/<pid>`: the real-time
+/// plant's asks of docs/architecture.md "Real time" and "Placement".
+#[derive(Debug, Clone, PartialEq)]
+pub struct KernelAsks {
+    /// `/proc/<pid>/timerslack_ns`
+    pub timer_slack_ns: u64,
+    /// the nice value (field 19 of `/proc/<pid>/stat`)
+    pub nice: i64,
+    /// `Cpus_allowed_list` of `/proc/<pid>/status`, as CPU numbers
+    pub cpus: Vec<usize>,
+    /// the soft and hard limits of open files (`/proc/<pid>/limits`)
+    pub open_files: (String, String),
+}
+
+/// [`KernelAsks`] of process `pid`, or `None` once it is gone.
+pub fn kernel_asks(pid: u32) -> Option<KernelAsks> {
+    let read = |f: &str| std::fs::read_to_string(format!("/proc/{pid}/{f}")).ok();
+    let timer_slack_ns = read("timerslack_ns")?.trim().parse().ok()?;
+    let stat = read("stat")?;
+    // the command name may hold spaces: the fields after it follow its closing parenthesis
+    let after = &stat[stat.rfind(')')? + 2..];
+    let nice = after.split_whitespace().nth(16)?.parse().ok()?;
+    let status = read("status")?;
+    let list = status
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))?
+        .trim()
+        .to_string();
+    let mut cpus = Vec::new();
+    for part in list.split(',') {
+        match part.split_once('-') {
+            Some((a, b)) => cpus.extend(a.parse::<usize>().ok()?..=b.parse::<usize>().ok()?),
+            None => cpus.push(part.parse().ok()?),
+        }
+    }
+    let limits = read("limits")?;
+    let files = limits.lines().find(|l| l.starts_with("Max open files"))?;
+    let mut f = files["Max open files".len()..].split_whitespace();
+    let open_files = (f.next()?.to_string(), f.next()?.to_string());
+    Some(KernelAsks {
+        timer_slack_ns,
+        nice,
+        cpus,
+        open_files,
+    })
+}
+
+/// Waits (up to `limit`) until the one process writing `out/<label>.log` has asked the
+/// kernel for a 1 us timer slack, the first of a real-time plant's asks, and returns what it
+/// asked; panics if it never does.
+pub fn realtime_plant_asks(out: &Path, label: &str, limit: Duration) -> KernelAsks {
+    let log = out.join(format!("{label}.log"));
+    let deadline = Instant::now() + limit;
+    let mut seen = None;
+    while Instant::now() < deadline {
+        if let [pid] = pids_mentioning(&log.to_string_lossy())[..] {
+            if let Some(a) = kernel_asks(pid) {
+                if a.timer_slack_ns == 1000 {
+                    return a;
+                }
+                seen = Some(a);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    panic!("{label} never asked for a 1 us timer slack within {limit:?}; last seen: {seen:?}");
+}
+
+/// Asserts that a real-time plant got what docs/architecture.md "Real time" says it asks
+/// for: 1 us of timer slack, as root a nice value of -10, the soft limit of open files
+/// raised to the hard one, and the CPUs the run's `summary.json` records as its
+/// placement.
+pub fn assert_realtime_plant(asks: &KernelAsks, summary: &serde_json::Value) {
+    assert_eq!(asks.timer_slack_ns, 1000, "{asks:?}");
+    // SAFETY: geteuid only reads this process's effective user id.
+    if unsafe { libc::geteuid() } == 0 {
+        assert_eq!(asks.nice, -10, "a root plant raises its priority: {asks:?}");
+    }
+    assert_eq!(asks.open_files.0, asks.open_files.1, "{asks:?}");
+    let placed: Vec<usize> = summary["placement"]["plant"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no placement in the summary: {}", summary["placement"]))
+        .iter()
+        .map(|c| c.as_u64().unwrap() as usize)
+        .collect();
+    if !placed.is_empty() {
+        assert_eq!(asks.cpus, placed, "the plant runs where the summary says");
+    }
+}

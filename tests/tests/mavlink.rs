@@ -209,6 +209,8 @@ fn the_paper_adaptive_flight_flies_over_mavlink_within_2x_of_the_direct_plant() 
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(dir.join("swarm.err")).unwrap()),
     );
+    // the stand-in is a real-time plant, and asks the kernel for what one asks
+    let asks = realtime_plant_asks(&out, "vehicle-plant", Duration::from_secs(120));
     let status = procs.wait("swarm.sh", Duration::from_secs(240));
     assert!(
         status.success(),
@@ -221,6 +223,7 @@ fn the_paper_adaptive_flight_flies_over_mavlink_within_2x_of_the_direct_plant() 
 
     let s = summary(&out);
     assert_eq!(s["complete"], true);
+    assert_realtime_plant(&asks, &s);
     assert!(
         s["final_max_error"].as_f64().unwrap() < 0.1,
         "not converged: {}",

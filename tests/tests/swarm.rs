@@ -299,11 +299,13 @@ fn the_paper_adaptive_case_converges_in_real_time_at_1_khz() {
     let out = dir.join("run");
     let mut procs = Procs::new(&graph);
     spawn_swarm_with(&mut procs, &graph, &out, &["--realtime"]);
+    let asks = realtime_plant_asks(&out, "plant-sim", Duration::from_secs(60));
     for (label, s) in procs.wait_all(Duration::from_secs(120)) {
         assert!(s.success(), "{label} failed: {s}");
     }
     let s = summary(&out);
     assert_eq!(s["mode"], "realtime");
+    assert_realtime_plant(&asks, &s);
     assert_eq!(s["ticks"], 15_000);
     // real time: 15 simulated seconds take (at least) 15 wall seconds
     assert!(s["wall_seconds"].as_f64().unwrap() >= 15.0);
