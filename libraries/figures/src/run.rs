@@ -19,6 +19,8 @@ use crate::PlotError;
 
 mod read;
 
+pub use read::load_flight;
+
 /// What the figures need of a run's `summary.json`, as plain data: the summary's schema
 /// is the plant's (plant-sim), which fills this from it.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -111,8 +113,10 @@ struct Track {
     r: Vec<[Option<f64>; 3]>,
 }
 
-/// What the vehicle figures are drawn from.
-struct Flight {
+/// What the vehicle figures are drawn from: a quadrotor run's `vehicles.csv`, read by
+/// [`load_flight`]. Public so that the plant's tests can check what the figures draw
+/// against what its summary folds (the two are computed apart and must agree).
+pub struct Flight {
     /// index = agent id
     tracks: Vec<Track>,
     /// the ideal double-integrator run's position of every agent at every tick (index =
@@ -127,7 +131,7 @@ struct Flight {
 impl Flight {
     /// Whether the vehicles' formation rows have a horizontal position reference: the
     /// agents' states under `feedback = "reference"`, none under `"measured"`.
-    fn has_xy_reference(&self) -> bool {
+    pub fn has_xy_reference(&self) -> bool {
         self.tracks.iter().any(|tr| {
             tr.phase
                 .iter()
@@ -137,7 +141,7 @@ impl Flight {
     }
 
     /// The axes (0 = x, 1 = y, 2 = z) that have a position reference in some formation row.
-    fn reference_axes(&self) -> Vec<usize> {
+    pub fn reference_axes(&self) -> Vec<usize> {
         (0..3)
             .filter(|&a| {
                 self.tracks.iter().any(|tr| {
@@ -152,7 +156,7 @@ impl Flight {
 
     /// Per vehicle, `(t, |p - p_ref|)` over the axes with a position reference, at every
     /// formation row: what the summary's `tracking_error_*` fold over every tick.
-    fn tracking(&self) -> Vec<Vec<(f64, f64)>> {
+    pub fn tracking(&self) -> Vec<Vec<(f64, f64)>> {
         self.tracks
             .iter()
             .map(|tr| {
@@ -169,6 +173,13 @@ impl Flight {
             .collect()
     }
 
+    /// The ideal double-integrator run [`load_flight`] was given, `None` where it was not
+    /// asked for (the formation rows have a horizontal position reference) or could not be
+    /// flown: whether the deviation figure can be drawn.
+    pub fn ideal(&self) -> Option<&Ideal> {
+        self.ideal.as_ref()
+    }
+
     /// The ideal run's position of agent `i` at the tick of time `t`, when there is one.
     fn ideal_at(&self, i: usize, t: f64) -> Option<[f64; 3]> {
         let k = (t / self.dt).round();
@@ -180,7 +191,7 @@ impl Flight {
 
     /// Per vehicle, `(t, |p - p_ideal|)` at every formation row: what the summary's
     /// `deviation_from_ideal_max` folds over every tick. Empty without the ideal run.
-    fn deviation(&self) -> Vec<Vec<(f64, f64)>> {
+    pub fn deviation(&self) -> Vec<Vec<(f64, f64)>> {
         self.tracks
             .iter()
             .enumerate()
@@ -1064,72 +1075,6 @@ mod tests {
             "off the new shape by sqrt 2"
         );
         assert!((e[0][2].1 - 2f64.sqrt()).abs() < 1e-12);
-    }
-
-    /// The vehicle figures draw what the summary folds: at every tick recorded, the
-    /// largest tracking error and deviation drawn are the summary's, under both feedback
-    /// modes (the ideal run recomputed from graph.toml is the plant's to the last bit).
-    #[test]
-    fn the_vehicle_figures_draw_the_summarys_errors() {
-        let path =
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../graphs/paper-static-flight-cf.toml");
-        let text = std::fs::read_to_string(&path).unwrap();
-        for feedback in ["reference", "measured"] {
-            let text = text
-                .replace("duration = 60.0", "duration = 4.0")
-                .replace("record_every = 10", "record_every = 1")
-                .replace(
-                    "feedback = \"reference\"",
-                    &format!("feedback = \"{feedback}\""),
-                );
-            let swarm = topology::Swarm::parse(&text, &path).unwrap();
-            let dir =
-                std::env::temp_dir().join(format!("plot-unit-{}-{feedback}", std::process::id()));
-            let _ = std::fs::remove_dir_all(&dir);
-            let summary = plant_sim::run_in_process(&swarm, &dir).unwrap();
-            let per = summary.vehicles.unwrap().per_agent;
-            let fl = read::load_flight(&dir, swarm.n(), swarm.dt, || {
-                plant_sim::plot::ideal_run(&dir)
-            })
-            .unwrap()
-            .unwrap();
-            let by_ref = feedback == "reference";
-            assert_eq!(fl.has_xy_reference(), by_ref);
-            assert_eq!(
-                fl.ideal.is_some(),
-                !by_ref,
-                "the ideal run only where it is needed"
-            );
-            assert_eq!(
-                fl.reference_axes(),
-                if by_ref { vec![0, 1, 2] } else { vec![2] }
-            );
-            let max = |s: &[(f64, f64)]| s.iter().map(|p| p.1).fold(0.0, f64::max);
-            let tracking = fl.tracking();
-            for (i, v) in per.iter().enumerate() {
-                assert_eq!(tracking[i].len() as u64, swarm.ticks() + 1);
-                assert!(
-                    (max(&tracking[i]) - v.tracking_error_max).abs() < 1e-12,
-                    "{feedback} {i}"
-                );
-            }
-            if by_ref {
-                for (i, v) in per.iter().enumerate() {
-                    assert_eq!(v.tracking_error_max, v.deviation_from_ideal_max, "{i}");
-                }
-            } else {
-                let deviation = fl.deviation();
-                for (i, v) in per.iter().enumerate() {
-                    assert_eq!(deviation[i].len() as u64, swarm.ticks() + 1);
-                    let d = max(&deviation[i]);
-                    assert!(
-                        (d - v.deviation_from_ideal_max).abs() < 1e-12,
-                        "{i}: {d} {v:?}"
-                    );
-                }
-            }
-            let _ = std::fs::remove_dir_all(&dir);
-        }
     }
 
     #[test]

@@ -9,8 +9,10 @@ use crate::PlotError;
 
 /// Reads `dir/vehicles.csv`, `None` when the run has none (not a quadrotor run). The
 /// ideal run is asked for only when the formation rows have no horizontal position
-/// reference to compare with.
-pub(super) fn load_flight(
+/// reference to compare with. `n` is the number of followers, `dt` the control period
+/// (to find a row's tick in the ideal run). Public beside [`plot_run`](super::plot_run)
+/// so that the plant's tests can read a flight as the figures read it.
+pub fn load_flight(
     dir: &Path,
     n: usize,
     dt: f64,

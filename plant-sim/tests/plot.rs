@@ -1,5 +1,6 @@
 //! Plotting a run directory writes every figure, as well-formed SVG and PNG (plant-sim
-//! flies the runs and reads their summaries for the figures).
+//! flies the runs and reads their summaries for the figures), and the vehicle figures
+//! draw what the summary folds. Here and not in the figures crate, which knows no plant.
 
 use std::path::Path;
 
@@ -30,7 +31,7 @@ fn check_figures(dir: &Path, expect: &[&str]) {
 
 fn run(graph: &str, tag: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../graphs")
+        .join("../graphs")
         .join(graph);
     let text = edit(std::fs::read_to_string(&path).unwrap());
     let swarm = Swarm::parse(&text, &path).unwrap();
@@ -160,4 +161,68 @@ fn a_quadrotor_run_draws_its_vehicles() {
         );
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The vehicle figures draw what the summary folds: at every tick recorded, the
+/// largest tracking error and deviation drawn are the summary's, under both feedback
+/// modes (the ideal run recomputed from graph.toml is the plant's to the last bit).
+#[test]
+fn the_vehicle_figures_draw_the_summarys_errors() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../graphs/paper-static-flight-cf.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    for feedback in ["reference", "measured"] {
+        let text = text
+            .replace("duration = 60.0", "duration = 4.0")
+            .replace("record_every = 10", "record_every = 1")
+            .replace(
+                "feedback = \"reference\"",
+                &format!("feedback = \"{feedback}\""),
+            );
+        let swarm = Swarm::parse(&text, &path).unwrap();
+        let dir = std::env::temp_dir().join(format!("plot-unit-{}-{feedback}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let summary = plant_sim::run_in_process(&swarm, &dir).unwrap();
+        let per = summary.vehicles.unwrap().per_agent;
+        let fl = figures::run::load_flight(&dir, swarm.n(), swarm.dt, || {
+            plant_sim::plot::ideal_run(&dir)
+        })
+        .unwrap()
+        .unwrap();
+        let by_ref = feedback == "reference";
+        assert_eq!(fl.has_xy_reference(), by_ref);
+        assert_eq!(
+            fl.ideal().is_some(),
+            !by_ref,
+            "the ideal run only where it is needed"
+        );
+        assert_eq!(
+            fl.reference_axes(),
+            if by_ref { vec![0, 1, 2] } else { vec![2] }
+        );
+        let max = |s: &[(f64, f64)]| s.iter().map(|p| p.1).fold(0.0, f64::max);
+        let tracking = fl.tracking();
+        for (i, v) in per.iter().enumerate() {
+            assert_eq!(tracking[i].len() as u64, swarm.ticks() + 1);
+            assert!(
+                (max(&tracking[i]) - v.tracking_error_max).abs() < 1e-12,
+                "{feedback} {i}"
+            );
+        }
+        if by_ref {
+            for (i, v) in per.iter().enumerate() {
+                assert_eq!(v.tracking_error_max, v.deviation_from_ideal_max, "{i}");
+            }
+        } else {
+            let deviation = fl.deviation();
+            for (i, v) in per.iter().enumerate() {
+                assert_eq!(deviation[i].len() as u64, swarm.ticks() + 1);
+                let d = max(&deviation[i]);
+                assert!(
+                    (d - v.deviation_from_ideal_max).abs() < 1e-12,
+                    "{i}: {d} {v:?}"
+                );
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
