@@ -417,60 +417,52 @@ impl Fleet {
     /// [`TAKEOFF_TOLERANCE`] of its start, in position and in speed. `each` sees every
     /// take-off tick (its index from 0) before it is flown. Returns the ticks flown; 0
     /// without a take-off.
-    pub fn take_off(
-        &mut self,
-        dt: f64,
-        mut each: impl FnMut(u64, &Fleet),
-    ) -> Result<u64, FleetError> {
-        self.phase = Phase::Takeoff;
-        if let Some(r) = self.remote.clone() {
-            for k in 0.. {
-                let (start, states, sps) = (&self.start, &mut self.states, &mut self.setpoints);
-                let done = r
-                    .with(|r| r.take_off(k, start, states, sps))
-                    .map_err(FleetError::Remote)?;
-                if done {
-                    return Ok(k);
+    pub fn take_off(&mut self, dt: f64, each: impl FnMut(u64, &Fleet)) -> Result<u64, FleetError> {
+        let end = self.fly_leg(
+            Phase::Takeoff,
+            dt,
+            each,
+            |r, k, start, states, sps| r.take_off(k, start, states, sps),
+            |f, speed| {
+                let ground: Vec<Vector3<f64>> = f
+                    .start
+                    .iter()
+                    .map(|p| Vector3::new(p.x, p.y, 0.0))
+                    .collect();
+                let climb = f.start.iter().map(|p| p.z).fold(0.0, f64::max) / speed;
+                Leg {
+                    seconds: climb,
+                    // the vehicles' clock: the protocol's, whose t = 0 is the climb's end
+                    clock_zero: climb,
+                    ended: Fleet::at_start,
+                    reference: move |f: &mut Fleet, t: f64| {
+                        for (i, g) in ground.iter().enumerate() {
+                            let h = f.start[i].z;
+                            let z = (speed * t).min(h);
+                            let vz = if speed * t < h { speed } else { 0.0 };
+                            let sp = Setpoint::full(
+                                g + Vector3::new(0.0, 0.0, z),
+                                Vector3::new(0.0, 0.0, vz),
+                                Vector3::zeros(),
+                            );
+                            f.set(i, sp);
+                        }
+                    },
                 }
-                each(k, self);
+            },
+        )?;
+        match end {
+            LegEnd::At(k) => Ok(k),
+            LegEnd::Timeout { limit } => {
+                let (agent, distance, speed) = self.furthest_from_start();
+                Err(FleetError::Takeoff {
+                    agent,
+                    seconds: limit as f64 * dt,
+                    distance,
+                    speed,
+                })
             }
         }
-        let Some(speed) = self.spec.takeoff_speed else {
-            return Ok(0);
-        };
-        let ground: Vec<Vector3<f64>> = self
-            .start
-            .iter()
-            .map(|p| Vector3::new(p.x, p.y, 0.0))
-            .collect();
-        let climb = self.start.iter().map(|p| p.z).fold(0.0, f64::max) / speed;
-        let limit = ((climb + PHASE_MARGIN) / dt).ceil() as u64;
-        for k in 0..=limit {
-            let t = k as f64 * dt;
-            if self.at_start() {
-                return Ok(k);
-            }
-            for (i, g) in ground.iter().enumerate() {
-                let h = self.start[i].z;
-                let z = (speed * t).min(h);
-                let vz = if speed * t < h { speed } else { 0.0 };
-                let sp = Setpoint::full(
-                    g + Vector3::new(0.0, 0.0, z),
-                    Vector3::new(0.0, 0.0, vz),
-                    Vector3::zeros(),
-                );
-                self.set(i, sp);
-            }
-            each(k, self);
-            self.step(dt, t - climb)?;
-        }
-        let (agent, distance, speed) = self.furthest_from_start();
-        Err(FleetError::Takeoff {
-            agent,
-            seconds: limit as f64 * dt,
-            distance,
-            speed,
-        })
     }
 
     /// Whether every vehicle is within the take-off's tolerance of its start.
@@ -497,55 +489,128 @@ impl Fleet {
     /// it; the landing ends when every vehicle is on the ground with its rotors slower
     /// than a tenth of hover. `each` sees every landing tick (from 0) before it is
     /// flown. Returns the ticks flown; 0 without a take-off (the vehicles then hover on).
-    pub fn land(&mut self, dt: f64, mut each: impl FnMut(u64, &Fleet)) -> Result<u64, FleetError> {
-        self.phase = Phase::Land;
+    pub fn land(&mut self, dt: f64, each: impl FnMut(u64, &Fleet)) -> Result<u64, FleetError> {
+        let end = self.fly_leg(
+            Phase::Land,
+            dt,
+            each,
+            |r, k, _, states, sps| r.land(k, states, sps),
+            |f, speed| {
+                let top: Vec<Vector3<f64>> = f.states.iter().map(|s| s.p).collect();
+                let descent = top.iter().map(|p| p.z).fold(0.0, f64::max) / speed;
+                let idle = 0.1 * f.model.params().hover_rotor_speed();
+                Leg {
+                    seconds: descent,
+                    clock_zero: 0.0,
+                    ended: move |f: &Fleet| {
+                        f.states
+                            .iter()
+                            .all(|s| f.model.on_ground(s) && s.eta.amax() < idle)
+                    },
+                    reference: move |f: &mut Fleet, t: f64| {
+                        for (i, p) in top.iter().enumerate() {
+                            let z = (p.z - speed * t).max(0.0);
+                            let vz = if z > 0.0 { -speed } else { 0.0 };
+                            let sp = Setpoint::full(
+                                Vector3::new(p.x, p.y, z),
+                                Vector3::new(0.0, 0.0, vz),
+                                Vector3::zeros(),
+                            );
+                            f.set(i, sp);
+                            if z == 0.0 && f.states[i].p.z <= CUT_HEIGHT {
+                                f.eta_c[i] = Vector4::zeros();
+                            }
+                        }
+                    },
+                }
+            },
+        )?;
+        match end {
+            LegEnd::At(k) => Ok(k),
+            // the run is over; a vehicle that did not settle is reported by its rows
+            LegEnd::Timeout { limit } => Ok(limit + 1),
+        }
+    }
+
+    /// The one loop of a take-off and a landing (`phase`). Remote vehicles fly their own
+    /// sequence, one `remote` call a tick, until it reports them done. The plant's own fly
+    /// the [`Leg`] that `plan` makes of the fleet as the leg begins and of `takeoff_speed`
+    /// (none: no leg, 0 ticks): at each tick from 0 the leg ends if its end test holds;
+    /// else every vehicle is given the reference of the tick's time, `each` sees the tick
+    /// and the vehicles fly it. A leg still flying after its reference's time and
+    /// [`PHASE_MARGIN`] is [`LegEnd::Timeout`]: what that means is the caller's.
+    fn fly_leg<R, E>(
+        &mut self,
+        phase: Phase,
+        dt: f64,
+        mut each: impl FnMut(u64, &Fleet),
+        mut remote: impl FnMut(
+            &mut dyn Remote,
+            u64,
+            &[Vector3<f64>],
+            &mut [State],
+            &mut [Setpoint],
+        ) -> Result<bool, RemoteError>,
+        plan: impl FnOnce(&Fleet, f64) -> Leg<R, E>,
+    ) -> Result<LegEnd, FleetError>
+    where
+        R: FnMut(&mut Fleet, f64),
+        E: Fn(&Fleet) -> bool,
+    {
+        self.phase = phase;
         if let Some(r) = self.remote.clone() {
             for k in 0.. {
-                let (states, sps) = (&mut self.states, &mut self.setpoints);
+                let (start, states, sps) = (&self.start, &mut self.states, &mut self.setpoints);
                 let done = r
-                    .with(|r| r.land(k, states, sps))
+                    .with(|r| remote(r, k, start, states, sps))
                     .map_err(FleetError::Remote)?;
                 if done {
-                    return Ok(k);
+                    return Ok(LegEnd::At(k));
                 }
                 each(k, self);
             }
         }
         let Some(speed) = self.spec.takeoff_speed else {
-            return Ok(0);
+            return Ok(LegEnd::At(0));
         };
-        let top: Vec<Vector3<f64>> = self.states.iter().map(|s| s.p).collect();
-        let descent = top.iter().map(|p| p.z).fold(0.0, f64::max) / speed;
-        let limit = ((descent + PHASE_MARGIN) / dt).ceil() as u64;
-        let idle = 0.1 * self.model.params().hover_rotor_speed();
+        let mut leg = plan(self, speed);
+        let limit = ((leg.seconds + PHASE_MARGIN) / dt).ceil() as u64;
         for k in 0..=limit {
             let t = k as f64 * dt;
-            let landed = self
-                .states
-                .iter()
-                .all(|s| self.model.on_ground(s) && s.eta.amax() < idle);
-            if landed {
-                return Ok(k);
+            if (leg.ended)(self) {
+                return Ok(LegEnd::At(k));
             }
-            for (i, p) in top.iter().enumerate() {
-                let z = (p.z - speed * t).max(0.0);
-                let vz = if z > 0.0 { -speed } else { 0.0 };
-                let sp = Setpoint::full(
-                    Vector3::new(p.x, p.y, z),
-                    Vector3::new(0.0, 0.0, vz),
-                    Vector3::zeros(),
-                );
-                self.set(i, sp);
-                if z == 0.0 && self.states[i].p.z <= CUT_HEIGHT {
-                    self.eta_c[i] = Vector4::zeros();
-                }
-            }
+            (leg.reference)(self, t);
             each(k, self);
-            self.step(dt, t)?;
+            self.step(dt, t - leg.clock_zero)?;
         }
-        // the run is over; a vehicle that did not settle is reported by its rows
-        Ok(limit + 1)
+        Ok(LegEnd::Timeout { limit })
     }
+}
+
+/// What a take-off and a landing differ in, for [`Fleet::fly_leg`]: made as the leg
+/// begins, from the fleet then and `takeoff_speed`.
+struct Leg<R, E> {
+    /// how long the reference takes to reach its end, s
+    seconds: f64,
+    /// the leg time (from its tick 0) at which the time [`Fleet::step`] is given (the one
+    /// a diverging vehicle is reported at) is 0
+    clock_zero: f64,
+    /// the end test, before each tick is flown
+    ended: E,
+    /// every vehicle's setpoint at leg time `t`
+    reference: R,
+}
+
+/// How [`Fleet::fly_leg`] ended.
+enum LegEnd {
+    /// at this tick (the ticks flown), the remote done or the end test holding
+    At(u64),
+    /// still flying after the leg's last tick
+    Timeout {
+        /// that last tick
+        limit: u64,
+    },
 }
 
 #[cfg(test)]

@@ -301,10 +301,18 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         Ok(())
     }
 
-    /// Folds formation tick `k` of the vehicles in, after [`tick`](Self::tick).
-    pub fn vehicles(&mut self, k: u64, fleet: Option<&Fleet>) -> io::Result<()> {
-        match (&mut self.vehicles, fleet) {
-            (Some(v), Some(f)) => v.tick(k, f),
+    /// Folds formation tick `k` of the vehicles in, after [`tick`](Self::tick): `ideal`
+    /// is the ideal run's states `x_i(k)` ([`crate::reference::Ideal`], owned by the loop
+    /// that steps the plant), which the vehicles' deviation is measured from. Nothing
+    /// without vehicles.
+    pub fn vehicles(
+        &mut self,
+        k: u64,
+        fleet: Option<&Fleet>,
+        ideal: Option<&[SVector<f64, N>]>,
+    ) -> io::Result<()> {
+        match (&mut self.vehicles, fleet, ideal) {
+            (Some(v), Some(f), Some(x)) => v.tick(k, f, x),
             _ => Ok(()),
         }
     }

@@ -12,7 +12,7 @@ use topology::Swarm;
 
 use topology::math::dynamics::split_pv;
 use topology::math::noise::measured;
-use topology::Mode;
+use topology::{Mode, Model};
 
 use crate::plant::Plant;
 use crate::record::{Recorder, RunFacts, TickState};
@@ -49,7 +49,7 @@ pub fn run_in_process(swarm: &Swarm, out: &Path) -> Result<Summary, RunError> {
 /// steps 1 and 2 of tick `k` (every message out, every input computed and saturated,
 /// the vehicles commanded), [`advance`](Self::advance) step 3 (the plant steps). The
 /// in-process run is this and a recorder; the plant of a quadrotor swarm runs one beside
-/// its flight as the ideal double integrator its vehicles are compared with.
+/// its flight as the ideal double integrator its vehicles are compared with ([`Ideal`]).
 pub struct InProcess<const D: usize, const N: usize> {
     /// the agents' states and the vehicles
     pub plant: Plant<D, N>,
@@ -153,6 +153,49 @@ impl<const D: usize, const N: usize> InProcess<D, N> {
     }
 }
 
+/// The double-integrator run of the same file beside a quadrotor flight: the ideal that
+/// `vehicles.csv`'s book measures each vehicle's deviation from. The loops that step the
+/// plant own it beside their recorder and hand the recorder its states tick by tick, so
+/// that the record only writes and never runs a simulation of its own.
+pub struct Ideal<const D: usize, const N: usize> {
+    run: InProcess<D, N>,
+    /// the flight's last tick: the ideal steps no further
+    last_tick: u64,
+}
+
+impl<const D: usize, const N: usize> Ideal<D, N> {
+    /// The ideal run of `swarm` at its initial states, when `swarm` flies quadrotors
+    /// (None otherwise: nothing to compare with): the same file as double integrators
+    /// without vehicles.
+    pub fn of(swarm: &Swarm) -> Result<Option<Self>, RunError> {
+        if swarm.vehicle.is_none() {
+            return Ok(None);
+        }
+        let mut ideal_swarm = swarm.clone();
+        ideal_swarm.model = Model::DoubleIntegrator;
+        ideal_swarm.vehicle = None;
+        Ok(Some(Self {
+            run: InProcess::new(&ideal_swarm)?,
+            last_tick: swarm.ticks(),
+        }))
+    }
+
+    /// The ideal states `x_i(k)` of tick `k`, index = agent id, after steps 1 and 2 of
+    /// its tick (which [`advance`](Self::advance) needs).
+    pub fn at(&mut self, k: u64) -> &[SVector<f64, N>] {
+        self.run.compute(k);
+        &self.run.plant.x
+    }
+
+    /// Step 3 of tick `k`, after [`at`](Self::at); nothing at the last tick.
+    pub fn advance(&mut self, k: u64) -> Result<(), RunError> {
+        if k < self.last_tick {
+            self.run.advance(k)?;
+        }
+        Ok(())
+    }
+}
+
 /// [`run_in_process`] at static sizes; also the core of the benchmark's reference figure.
 pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<Summary, RunError> {
     let io = |source| RunError::Io {
@@ -161,13 +204,19 @@ pub fn run<const D: usize, const N: usize>(swarm: &Swarm, out: &Path) -> Result<
     };
     let mut run = InProcess::<D, N>::new(swarm)?;
     let mut rec = Recorder::<D, N>::create(out, swarm, Mode::InProcess).map_err(io)?;
+    let mut ideal = Ideal::<D, N>::of(swarm)?;
     let start = Instant::now();
     rec.take_off(&mut run.plant)?;
     let ticks = swarm.ticks();
     for k in 0..=ticks {
         run.compute(k);
         rec.tick(k, &run.plant.x, &run.ts, 0).map_err(io)?;
-        rec.vehicles(k, run.plant.fleet.as_ref()).map_err(io)?;
+        let fleet = run.plant.fleet.as_ref();
+        rec.vehicles(k, fleet, ideal.as_mut().map(|i| i.at(k)))
+            .map_err(io)?;
+        if let Some(i) = &mut ideal {
+            i.advance(k)?;
+        }
         if k == ticks {
             break;
         }

@@ -25,6 +25,7 @@ use link_iceoryx2::placement::Placement;
 use crate::live::{Change, LiveGraph};
 use crate::plant::Plant;
 use crate::record::{Recorder, RunFacts, TickState};
+use crate::reference::Ideal;
 use crate::samples::Samples;
 use crate::summary::{
     AgentTiming, HostReport, RealtimeReport, Summary, TickWall, KEPT_UP_PERCENT, PLANT_RECEIVER,
@@ -294,6 +295,9 @@ struct PlantLoop<'a, const D: usize, const N: usize, L: PlantLink> {
     /// `opts.mode` is real time (else lockstep)
     realtime: bool,
     rec: Recorder<D, N>,
+    /// the ideal run the vehicles are compared with, under `model = "quadrotor"`; its
+    /// states go to the recorder tick by tick
+    ideal: Option<Ideal<D, N>>,
     side: PlantSide<L>,
     tele: Telemetry<'a>,
     /// the telemetry failed once: reported then, and the run went on without it
@@ -335,13 +339,14 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
         opts: &'a RunOptions,
     ) -> anyhow::Result<Self> {
         let n = swarm.n();
-        let rec = Recorder::<D, N>::create(out, swarm, opts.mode).with_context(|| {
+        let unwritable = || {
             format!(
                 "cannot write the run directory {} (give --out a folder you can write, on a disk with room)",
                 out.display()
             )
-        })?;
-        let mut rec = rec;
+        };
+        let mut rec = Recorder::<D, N>::create(out, swarm, opts.mode).with_context(unwritable)?;
+        let ideal = Ideal::<D, N>::of(swarm).with_context(unwritable)?;
         let mut plant = Plant::from_swarm(swarm)?;
         match (&mut plant.fleet, &opts.remote) {
             (Some(f), Some(r)) => f.set_remote(r.clone()),
@@ -382,6 +387,7 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             opts,
             realtime: opts.mode == Mode::Realtime,
             rec,
+            ideal,
             side,
             tele,
             tele_failed: false,
@@ -555,7 +561,11 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
         self.plant.command(&self.ts.applied);
         self.rec
             .tick(k, &self.plant.x, &self.ts, self.live.epoch())?;
-        self.rec.vehicles(k, self.plant.fleet.as_ref())?;
+        let ideal = self.ideal.as_mut().map(|i| i.at(k));
+        self.rec.vehicles(k, self.plant.fleet.as_ref(), ideal)?;
+        if let Some(i) = &mut self.ideal {
+            i.advance(k)?;
+        }
         let view = tick_view(k, &self.plant, &self.ts, &self.live, &self.side, &self.rec);
         observer_trouble(self.tele.tick(&view), &mut self.tele_failed);
         self.flown = Some(k);

@@ -2,18 +2,19 @@
 //! setpoint its controller used, per recorded tick, through take-off, formation and
 //! landing) and the `vehicles` section of `summary.json` (how well each vehicle tracked
 //! its reference, and how far it flew from the ideal double-integrator run of the same
-//! file, computed beside the flight, in this process).
+//! file). The loop that steps the plant runs that ideal beside the flight
+//! ([`crate::reference::Ideal`]) and hands its states in tick by tick: this module only
+//! writes.
 
 use std::fmt::Write as _;
 use std::fs::File;
 use std::io::{self, Write as _};
 use std::path::Path;
 
-use nalgebra::Vector3;
-use topology::{Model, Swarm};
+use nalgebra::{SVector, Vector3};
+use topology::Swarm;
 
 use crate::fleet::{Fleet, FleetError};
-use crate::reference::InProcess;
 use crate::summary::{VehicleSummary, VehiclesReport};
 
 /// `vehicles.csv`'s header: the contract scripts and readers rely on.
@@ -40,7 +41,8 @@ struct Book {
     rotor_saturated: u64,
 }
 
-/// Writes `vehicles.csv` and keeps the vehicles' book, with the ideal run beside it.
+/// Writes `vehicles.csv` and keeps the vehicles' book. `D` and `N` are the formation's
+/// (of the ideal states [`tick`](Self::tick) is given).
 pub struct VehicleRecord<const D: usize, const N: usize> {
     csv: File,
     line: String,
@@ -49,8 +51,6 @@ pub struct VehicleRecord<const D: usize, const N: usize> {
     dt: f64,
     record_every: u64,
     last_tick: u64,
-    /// the double-integrator run of the same file: the ideal the vehicles are compared with
-    ideal: InProcess<D, N>,
     altitude: Option<f64>,
     books: Vec<Book>,
     /// formation ticks folded in
@@ -60,15 +60,11 @@ pub struct VehicleRecord<const D: usize, const N: usize> {
 }
 
 impl<const D: usize, const N: usize> VehicleRecord<D, N> {
-    /// `dir/vehicles.csv` with its header, and the ideal run, when `swarm` flies quadrotors.
+    /// `dir/vehicles.csv` with its header, when `swarm` flies quadrotors.
     pub fn create(dir: &Path, swarm: &Swarm) -> io::Result<Option<Self>> {
         let Some(spec) = &swarm.vehicle else {
             return Ok(None);
         };
-        let mut ideal_swarm = swarm.clone();
-        ideal_swarm.model = Model::DoubleIntegrator;
-        ideal_swarm.vehicle = None;
-        let ideal = InProcess::<D, N>::new(&ideal_swarm).map_err(io::Error::other)?;
         let mut csv = File::create(dir.join("vehicles.csv"))?;
         csv.write_all(HEADER.as_bytes())?;
         csv.write_all(b"\n")?;
@@ -79,7 +75,6 @@ impl<const D: usize, const N: usize> VehicleRecord<D, N> {
             dt: swarm.dt,
             record_every: swarm.record_every,
             last_tick: swarm.ticks(),
-            ideal,
             altitude: spec.altitude,
             books: vec![Book::default(); swarm.n() + 1],
             ticks: 0,
@@ -137,10 +132,10 @@ impl<const D: usize, const N: usize> VehicleRecord<D, N> {
         Ok(())
     }
 
-    /// Folds formation tick `k` in (tracking error, deviation from the ideal run at the
-    /// same tick, tilt, rotor saturation) and writes its rows when it is a recorded tick.
-    pub fn tick(&mut self, k: u64, fleet: &Fleet) -> io::Result<()> {
-        self.ideal.compute(k);
+    /// Folds formation tick `k` in (tracking error, deviation from `ideal`, the ideal
+    /// run's states `x_i(k)` at the same tick, tilt, rotor saturation) and writes its rows
+    /// when it is a recorded tick.
+    pub fn tick(&mut self, k: u64, fleet: &Fleet, ideal: &[SVector<f64, N>]) -> io::Result<()> {
         for (i, (s, sp)) in fleet.states.iter().zip(&fleet.setpoints).enumerate() {
             let b = &mut self.books[i];
             let mut e2: f64 = 0.0;
@@ -151,15 +146,15 @@ impl<const D: usize, const N: usize> VehicleRecord<D, N> {
             }
             b.tracking_max = b.tracking_max.max(e2.sqrt());
             b.tracking_sq += e2;
-            let x = &self.ideal.plant.x[i];
-            let ideal = Vector3::from_fn(|r, _| {
+            let x = &ideal[i];
+            let ideal_p = Vector3::from_fn(|r, _| {
                 if r < D {
                     x[r]
                 } else {
                     self.altitude.unwrap_or(0.0)
                 }
             });
-            b.deviation_max = b.deviation_max.max((s.p - ideal).norm());
+            b.deviation_max = b.deviation_max.max((s.p - ideal_p).norm());
             b.max_tilt = b.max_tilt.max(s.tilt_deg());
             if fleet.rotor_saturated(i) {
                 b.rotor_saturated += 1;
@@ -168,9 +163,6 @@ impl<const D: usize, const N: usize> VehicleRecord<D, N> {
         self.ticks += 1;
         if k.is_multiple_of(self.record_every) || k == self.last_tick {
             self.rows(k as f64 * self.dt, fleet)?;
-        }
-        if k < self.last_tick {
-            self.ideal.advance(k).map_err(io::Error::other)?;
         }
         Ok(())
     }
