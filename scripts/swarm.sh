@@ -78,7 +78,7 @@ fi
 # Validate first: a bad file is reported with file:line:col before anything starts.
 "$bin/topology" check "$graph" > /dev/null
 name=$("$bin/topology" name "$graph")
-# MAVLink vehicles: the vehicle link in the plant's place, in real time
+# MAVLink vehicles: vehicle-plant in the plant's place, in real time
 vehicles=$("$bin/topology" vehicles "$graph")
 plant_bin=plant-sim
 [ -z "$vehicles" ] || plant_bin=vehicle-plant

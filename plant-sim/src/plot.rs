@@ -45,17 +45,14 @@ fn facts(s: Summary) -> figures::RunFacts {
     }
 }
 
-/// The ideal run the plant compares the vehicles with (crate::vehicles): the run's
-/// `graph.toml` flown again as the double integrator, every agent's position at every
+/// The ideal run the plant compares the vehicles with (`crate::reference::Ideal`): the
+/// run's `graph.toml` flown again as the double integrator, every agent's position at every
 /// tick, at the held height for `dim = 2`. `None` when the file cannot be read or flown.
 pub fn ideal_run(dir: &Path) -> Option<figures::run::Ideal> {
     let swarm = topology::Swarm::load(dir.join(crate::record::GRAPH_COPY)).ok()?;
     let altitude = swarm.vehicle.as_ref()?.altitude;
-    let mut ideal = swarm;
-    ideal.model = topology::Model::DoubleIntegrator;
-    ideal.vehicle = None;
-    topology::with_dims!(ideal.model, ideal.dim, |D, N| ideal_positions::<D, N>(
-        &ideal, altitude
+    topology::with_dims!(swarm.model, swarm.dim, |D, N| ideal_positions::<D, N>(
+        &swarm, altitude
     ))
 }
 
@@ -63,18 +60,15 @@ fn ideal_positions<const D: usize, const N: usize>(
     swarm: &topology::Swarm,
     altitude: Option<f64>,
 ) -> Option<figures::run::Ideal> {
-    let mut run = crate::reference::InProcess::<D, N>::new(swarm).ok()?;
+    let mut ideal = crate::reference::Ideal::<D, N>::of(swarm).ok()??;
     let ticks = swarm.ticks();
     let mut out = vec![Vec::with_capacity(ticks as usize + 1); swarm.n() + 1];
     for k in 0..=ticks {
-        run.compute(k);
-        for (o, x) in out.iter_mut().zip(&run.plant.x) {
+        for (o, x) in out.iter_mut().zip(ideal.at(k)) {
             let z = if D > 2 { x[2] } else { altitude.unwrap_or(0.0) };
             o.push([x[0], x[1], z]);
         }
-        if k < ticks {
-            run.advance(k).ok()?;
-        }
+        ideal.advance(k).ok()?;
     }
     Some(out)
 }

@@ -72,8 +72,9 @@ pub trait StandIn {
     /// Connects to every vehicle: the plant's remote for the run.
     fn connect(&mut self, swarm: &Swarm, args: &PlantArgs) -> anyhow::Result<RemoteHandle>;
     /// After the run, whatever ended it: every vehicle comes down before the process ends.
-    /// `wrote_summary` says whether the run got as far as its summary.
-    fn finish(&mut self, out: &Path, wrote_summary: bool);
+    /// `run_ok` says whether the run ended well; a run that did not may still have written
+    /// its summary (an interrupted run writes it, then returns its error).
+    fn finish(&mut self, out: &Path, run_ok: bool);
 }
 
 /// Runs one plant process from its command line to its printed summary: logging, the
@@ -95,13 +96,15 @@ pub fn plant_main<'o>(
         tracing::warn!("{w}");
     }
     raise_fd_limit();
-    let mode = swarm.run_mode(run.realtime);
-    if mode == Mode::Realtime {
-        clock_first();
-    }
     let placement = place(&args.cpus, &swarm.name, swarm.n(), &allowed_cpus());
     pin(&placement.plant).map_err(anyhow::Error::msg)?;
-    let summary = fly(&swarm, run, placement, stand_in.as_deref_mut());
+    let mode = swarm.run_mode(run.realtime);
+    if mode == Mode::Realtime {
+        // the last of the asks (its timer slack last of all): a process that shows the slack
+        // has the others too, which is what the tests read in /proc
+        clock_first();
+    }
+    let summary = fly(&swarm, run, mode, placement, stand_in.as_deref_mut());
     // the link (and the plant's node) is gone: the last of the swarm to leave frees
     // its shared memory, whoever that is (the agents do the same)
     if let Ok(config) = link_iceoryx2::config(&swarm.name) {
@@ -125,6 +128,7 @@ pub fn plant_main<'o>(
 fn fly<'o>(
     swarm: &Swarm,
     run: &PlantRun<'_>,
+    mode: Mode,
     placement: Placement,
     mut stand_in: Option<&mut (dyn StandIn + 'o)>,
 ) -> anyhow::Result<Summary> {
@@ -141,7 +145,7 @@ fn fly<'o>(
     };
     let opts = RunOptions {
         placement: Some(placement),
-        mode: swarm.run_mode(run.realtime),
+        mode,
         startup_timeout: args.startup_timeout,
         progress: !args.no_progress,
         pace: run.pace,

@@ -243,20 +243,35 @@ pub fn spawn_swarm_with(procs: &mut Procs, graph: &Path, out: &Path, extra: &[&s
     }
     std::fs::create_dir_all(out).unwrap();
     let log = |n: &str| out.join(format!("{n}.log"));
-    procs.spawn(
-        "plant-sim",
-        Command::new(bin("plant-sim"))
-            .arg("run")
-            .arg(graph)
-            .arg("--out")
-            .arg(out)
-            .arg("--no-progress")
-            .args(extra)
-            .arg("--log")
-            .arg(log("plant-sim"))
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped()),
-    );
+    let mut plant = Command::new(bin("plant-sim"));
+    plant
+        .arg("run")
+        .arg(graph)
+        .arg("--out")
+        .arg(out)
+        .arg("--no-progress")
+        .args(extra)
+        .arg("--log")
+        .arg(log("plant-sim"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    // the soft limit of open files a login shell gives (the suite raises its own): the
+    // plant must lift it itself (`assert_realtime_plant`)
+    // SAFETY: getrlimit/setrlimit only touch the child's own limits, between fork and exec.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut plant, || {
+            let mut lim = libc::rlimit {
+                rlim_cur: 0,
+                rlim_max: 0,
+            };
+            if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 {
+                lim.rlim_cur = lim.rlim_max.min(1024);
+                libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
+            }
+            Ok(())
+        });
+    }
+    procs.spawn("plant-sim", &mut plant);
     procs.spawn(
         "leader",
         Command::new(bin("leader"))
@@ -446,17 +461,32 @@ pub fn realtime_plant_asks(out: &Path, label: &str, limit: Duration) -> KernelAs
     panic!("{label} never asked for a 1 us timer slack within {limit:?}; last seen: {seen:?}");
 }
 
+/// Whether this process may raise a priority (CAP_SYS_NICE, bit 23 of its effective
+/// capabilities), as its children may.
+pub fn can_raise_priority() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("CapEff:"))
+                .and_then(|h| u64::from_str_radix(h.trim(), 16).ok())
+        })
+        .is_some_and(|caps| caps & (1 << 23) != 0)
+}
+
 /// Asserts that a real-time plant got what docs/architecture.md "Real time" says it asks
-/// for: 1 us of timer slack, as root a nice value of -10, the soft limit of open files
-/// raised to the hard one, and the CPUs the run's `summary.json` records as its
-/// placement.
-pub fn assert_realtime_plant(asks: &KernelAsks, summary: &serde_json::Value) {
+/// for: 1 us of timer slack, a nice value of -10 where it may raise its priority, the soft
+/// limit of open files raised to the hard one (when `lowered_files`: the plant was started
+/// with a lower soft limit, as [`spawn_swarm_with`] does; `scripts/swarm.sh` raises it for
+/// its children itself), and the CPUs the run's `summary.json` records as its placement.
+pub fn assert_realtime_plant(asks: &KernelAsks, summary: &serde_json::Value, lowered_files: bool) {
     assert_eq!(asks.timer_slack_ns, 1000, "{asks:?}");
-    // SAFETY: geteuid only reads this process's effective user id.
-    if unsafe { libc::geteuid() } == 0 {
-        assert_eq!(asks.nice, -10, "a root plant raises its priority: {asks:?}");
+    if can_raise_priority() {
+        assert_eq!(asks.nice, -10, "the plant raises its priority: {asks:?}");
     }
-    assert_eq!(asks.open_files.0, asks.open_files.1, "{asks:?}");
+    if lowered_files {
+        assert_eq!(asks.open_files.0, asks.open_files.1, "{asks:?}");
+    }
     let placed: Vec<usize> = summary["placement"]["plant"]
         .as_array()
         .unwrap_or_else(|| panic!("no placement in the summary: {}", summary["placement"]))

@@ -223,7 +223,7 @@ fn the_paper_adaptive_flight_flies_over_mavlink_within_2x_of_the_direct_plant() 
 
     let s = summary(&out);
     assert_eq!(s["complete"], true);
-    assert_realtime_plant(&asks, &s);
+    assert_realtime_plant(&asks, &s, false);
     assert!(
         s["final_max_error"].as_f64().unwrap() < 0.1,
         "not converged: {}",

@@ -305,7 +305,7 @@ fn the_paper_adaptive_case_converges_in_real_time_at_1_khz() {
     }
     let s = summary(&out);
     assert_eq!(s["mode"], "realtime");
-    assert_realtime_plant(&asks, &s);
+    assert_realtime_plant(&asks, &s, true);
     assert_eq!(s["ticks"], 15_000);
     // real time: 15 simulated seconds take (at least) 15 wall seconds
     assert!(s["wall_seconds"].as_f64().unwrap() >= 15.0);

@@ -37,9 +37,10 @@ pub fn init_logging(log: Option<&Path>) -> std::io::Result<()> {
     Ok(())
 }
 
-/// The longest wait a command line may ask for: a day. Longer is a typo (`1e20`), and
-/// `Duration` cannot hold every `f64` anyway.
-pub const MAX_WAIT_S: f64 = 86_400.0;
+/// The longest wait a command line may ask for: a week (`scripts/swarm.sh` gives the
+/// members twice the plant's wait). Longer is a typo (`1e20`), and `Duration` cannot hold
+/// every `f64` anyway.
+pub const MAX_WAIT_S: f64 = 604_800.0;
 
 /// A wait in seconds from the command line (`--startup-timeout 30`): finite, not negative,
 /// at most [`MAX_WAIT_S`], as a `Duration`. A clap value parser, so that a bad value is a
@@ -48,7 +49,7 @@ pub fn startup_timeout(s: &str) -> Result<Duration, String> {
     match s.trim().parse::<f64>() {
         Ok(x) if x.is_finite() && (0.0..=MAX_WAIT_S).contains(&x) => Ok(Duration::from_secs_f64(x)),
         _ => Err(format!(
-            "{s:?} is no wait: give seconds from 0 to {MAX_WAIT_S} (a day), such as 30"
+            "{s:?} is no wait: give seconds from 0 to {MAX_WAIT_S} (a week), such as 30"
         )),
     }
 }
@@ -61,7 +62,7 @@ mod tests {
     fn a_wait_is_finite_seconds_up_to_a_day() {
         assert_eq!(startup_timeout("30"), Ok(Duration::from_secs(30)));
         assert_eq!(startup_timeout("0"), Ok(Duration::ZERO));
-        for bad in ["inf", "1e20", "-1", "NaN", "x", "86400.5"] {
+        for bad in ["inf", "1e20", "-1", "NaN", "x", "604800.5"] {
             assert!(startup_timeout(bad).is_err(), "{bad}");
         }
     }

@@ -10,21 +10,14 @@
 pub fn clock_first() {
     // SAFETY: prctl and setpriority only change this process's scheduling parameters.
     unsafe {
-        libc::prctl(libc::PR_SET_TIMERSLACK, 1000 as libc::c_ulong, 0, 0, 0);
         if libc::setpriority(libc::PRIO_PROCESS, 0, -10) != 0 {
             tracing::info!(
                 "running at the default priority (raising it needs root or CAP_SYS_NICE)"
             );
         }
+        // last: what shows in /proc/<pid>/timerslack_ns once every ask is made
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1000 as libc::c_ulong, 0, 0, 0);
     }
-}
-
-/// The timer slack this process runs with, in nanoseconds (what [`clock_first`] set), for
-/// the plant's log and the tests that check a real-time plant asked for it.
-pub fn timer_slack_ns() -> u64 {
-    // SAFETY: PR_GET_TIMERSLACK only reads this thread's slack.
-    let slack = unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) };
-    u64::try_from(slack).unwrap_or(0)
 }
 
 /// Each port costs a few file descriptors and the plant has two per agent: lift the soft

@@ -85,6 +85,12 @@ pub fn rates_frd_to_flu(w: &Vector3<f64>) -> Vector3<f64> {
     Vector3::new(w.x, -w.y, -w.z)
 }
 
+/// Body rates FLU (the model's) as FRD ones (what a vehicle reports): the same map as
+/// [`rates_frd_to_flu`], named for the way a simulated vehicle uses it.
+pub fn rates_flu_to_frd(w: &Vector3<f64>) -> Vector3<f64> {
+    rates_frd_to_flu(w)
+}
+
 /// A quaternion of (nearly) zero length, or not a number: no attitude at all.
 fn degenerate(q: &Quaternion<f64>) -> bool {
     let n = q.norm();

@@ -134,7 +134,7 @@ impl StandIn for Vehicles {
     }
 
     /// Whatever ended the run, every vehicle comes down before the process ends.
-    fn finish(&mut self, out: &Path, wrote_summary: bool) {
+    fn finish(&mut self, out: &Path, run_ok: bool) {
         let Some(fleet) = &self.fleet else {
             return;
         };
@@ -144,7 +144,7 @@ impl StandIn for Vehicles {
             f.finish(interrupted);
             f.events()
         };
-        if !wrote_summary {
+        if !run_ok {
             record_events(out, self.started, events);
         }
     }

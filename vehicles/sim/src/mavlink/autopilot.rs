@@ -1328,7 +1328,7 @@ impl Autopilot {
             }
             31 => {
                 let q = frames::attitude_world_to_ned(&s.q);
-                let w = frames::rates_frd_to_flu(&s.w);
+                let w = frames::rates_flu_to_frd(&s.w);
                 MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
                     time_boot_ms: ms,
                     q1: q[0] as f32,
