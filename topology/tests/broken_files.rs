@@ -63,6 +63,12 @@ const CASES: &[(&str, &str, &str)] = &[
     ("missing-field", "1:1", "missing field `epsilon`; add it"),
     ("mu2-too-small", "18:7", "use a number >= 2.891693"),
     ("negative-dt", "8:6", "greater than 0"),
+    ("dt-too-long", "8:6", "must be from 0.000001 s to 1 s"),
+    (
+        "faults-timeout-too-long",
+        "14:19",
+        "faults.command_timeout = 100000000000000000000 s is longer than 3600 s",
+    ),
     ("no-followers", "28:1", "add at least one [[follower]]"),
     ("non-finite", "40:5", "every number must be finite"),
     ("rho-not-odd", "14:7", "ratio of odd integers"),

@@ -45,6 +45,15 @@ pub enum ProtocolError {
     /// A peer the protocol cannot go on without is gone or never came.
     #[error("{0}")]
     PeerLost(String),
+    /// A wait computed from the swarm's settings is no `Duration`. A swarm that
+    /// `Swarm::load` accepted never gives one (its waits are bounded); one built in code may.
+    #[error("{what} = {seconds} s is no wait a member can keep: give 0 to topology::graph_file::MAX_TIMEOUT seconds")]
+    BadWait {
+        /// the setting the wait comes from
+        what: &'static str,
+        /// the seconds it gave
+        seconds: f64,
+    },
 }
 
 /// The name of agent `id` in logs, messages and node lists: `leader` for 0, else

@@ -15,6 +15,7 @@
 
 use std::time::{Duration, Instant};
 
+use topology::graph_file::MAX_TIMEOUT;
 use topology::{FaultPolicy, SilentNeighbour, Swarm};
 
 use crate::link::{LinkError, MemberLink, Peer, PeerView};
@@ -526,7 +527,7 @@ impl<L: MemberLink> Member<L> {
     /// `neighbour_timeout` among those the member is waiting for (`quiet` tells how long
     /// each has been quiet, None when it is not waited for), and marks them lost.
     fn check_parents(&mut self, quiet: impl Fn(&Parent) -> Option<Duration>) {
-        let timeout = Duration::from_secs_f64(self.faults.neighbour_timeout);
+        let timeout = self.faults.neighbour_wait();
         for pos in 0..self.parents.len() {
             let p = &self.parents[pos];
             if p.lost {
@@ -607,8 +608,15 @@ impl<L: MemberLink> Member<L> {
         &mut self,
         ctl: &mut (impl Controller + ?Sized),
     ) -> Result<u64, ProtocolError> {
+        let seconds = self.parent_wait;
+        let budget = Duration::try_from_secs_f64(seconds)
+            .ok()
+            .filter(|d| d.as_secs_f64() <= MAX_TIMEOUT)
+            .ok_or(ProtocolError::BadWait {
+                what: "[realtime] parent_wait",
+                seconds,
+            })?;
         let run = Run::join(self, ctl)?;
-        let budget = Duration::from_secs_f64(run.m.parent_wait);
         run.m.waits_for_parents = run.m.parent_wait > 0.0;
         run.m.expect_parents();
         run.turns(&mut Realtime {

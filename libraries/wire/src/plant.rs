@@ -67,7 +67,7 @@ impl<L: PlantLink> PlantSide<L> {
             health: Liveness::new(swarm),
             last_heard: vec![now; n + 1],
             last_check: now,
-            command_timeout: Duration::from_secs_f64(swarm.faults.command_timeout),
+            command_timeout: swarm.faults.command_wait(),
             hosts: swarm.hosts.clone(),
             host_lost: vec![false; swarm.hosts.as_ref().map_or(0, |d| d.hosts.len())],
             leader_epoch: None,

@@ -8,6 +8,7 @@
 use std::fmt;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -42,6 +43,20 @@ pub fn tick_time(k: u64, dt: f64) -> f64 {
     let d = dt_decimals(dt);
     format!("{t:.d$}").parse().unwrap_or(t)
 }
+
+/// The shortest plant step `dt` a file may ask for, s: a microsecond. Shorter is no
+/// step a clock can keep (a real-time period rounds to nothing), and a second of delay
+/// or of recording would be more ticks than fit in memory.
+pub const MIN_DT: f64 = 1e-6;
+
+/// The longest plant step `dt`, s: a second. A control law sampled more slowly is no
+/// longer the continuous law the paper analyses, and a tick is a `Duration` the
+/// real-time loop sleeps.
+pub const MAX_DT: f64 = 1.0;
+
+/// The longest `[faults]` timeout, s: an hour. A process silent that long is gone, and
+/// the timeouts become `Duration`s, which cannot hold every `f64`.
+pub const MAX_TIMEOUT: f64 = 3_600.0;
 
 /// Longest swarm name: it prefixes every shared-memory file and service name, whose
 /// lengths are bounded.
@@ -374,6 +389,30 @@ impl Default for FaultPolicy {
             silent_neighbour: SilentNeighbour::Drop,
             command_timeout: 2.0,
         }
+    }
+}
+
+impl FaultPolicy {
+    /// `neighbour_timeout` as the `Duration` a member waits with.
+    pub fn neighbour_wait(&self) -> Duration {
+        seconds_or_never(self.neighbour_timeout)
+    }
+
+    /// `command_timeout` as the `Duration` the plant waits with.
+    pub fn command_wait(&self) -> Duration {
+        seconds_or_never(self.command_timeout)
+    }
+}
+
+/// Seconds as a `Duration` that cannot panic: what [`Swarm::load`] accepts (at most
+/// [`MAX_TIMEOUT`]) converts exactly; a policy built in code with a timeout too long for
+/// a `Duration` waits for ever ([`Duration::MAX`]), and one that is not a positive number
+/// does not wait at all.
+fn seconds_or_never(x: f64) -> Duration {
+    match Duration::try_from_secs_f64(x) {
+        Ok(d) => d,
+        Err(_) if x > 0.0 => Duration::MAX,
+        Err(_) => Duration::ZERO,
     }
 }
 

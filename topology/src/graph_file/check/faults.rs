@@ -2,7 +2,7 @@
 //! time is flown.
 
 use super::super::raw::{RawAuto, RawFaults, RawRealtime};
-use super::super::{FaultPolicy, ParentWait, RealtimePolicy};
+use super::super::{FaultPolicy, ParentWait, RealtimePolicy, MAX_TIMEOUT};
 use super::Validator;
 
 impl Validator<'_> {
@@ -20,10 +20,10 @@ impl Validator<'_> {
             faults.silent_neighbour = s;
         }
         if let Some(t) = &f.neighbour_timeout {
-            faults.neighbour_timeout = self.positive(t, "faults.neighbour_timeout");
+            faults.neighbour_timeout = self.timeout(t, "faults.neighbour_timeout");
         }
         if let Some(t) = &f.command_timeout {
-            faults.command_timeout = self.positive(t, "faults.command_timeout");
+            faults.command_timeout = self.timeout(t, "faults.command_timeout");
         }
         if faults.command_timeout <= faults.neighbour_timeout {
             let span = f
@@ -41,6 +41,21 @@ impl Validator<'_> {
             );
         }
         faults
+    }
+}
+
+impl Validator<'_> {
+    /// A timeout in seconds: positive and at most [`MAX_TIMEOUT`], since it becomes a
+    /// `Duration` every process waits with.
+    fn timeout(&mut self, t: &toml::Spanned<f64>, what: &str) -> f64 {
+        let x = self.positive(t, what);
+        if x.is_finite() && x > MAX_TIMEOUT {
+            self.err(
+                t.span(),
+                format!("{what} = {x} s is longer than {MAX_TIMEOUT} s (an hour): a process silent that long is gone; give seconds such as 1.0"),
+            );
+        }
+        x
     }
 }
 
@@ -127,5 +142,26 @@ mod tests {
             v.faults(Some(raw))
         });
         assert!(s.errors()[0].starts_with("1:21: faults.neighbour_timeout = -1 must be"));
+        // finite but no Duration: refused here, before any process converts it
+        let s = check(
+            "command_timeout = 1e20
+",
+            false,
+            |v, raw: &RawFaults| v.faults(Some(raw)),
+        );
+        assert_eq!(s.errors.len(), 1, "{:?}", s.errors());
+        assert!(s.errors()[0].starts_with(
+            "1:19: faults.command_timeout = 100000000000000000000 s is longer than 3600 s"
+        ));
+    }
+
+    #[test]
+    fn the_timeouts_become_durations_that_cannot_panic() {
+        let mut f = FaultPolicy::default();
+        assert_eq!(f.command_wait(), std::time::Duration::from_secs(2));
+        f.command_timeout = 1e20;
+        f.neighbour_timeout = f64::NAN;
+        assert_eq!(f.command_wait(), std::time::Duration::MAX);
+        assert_eq!(f.neighbour_wait(), std::time::Duration::ZERO);
     }
 }

@@ -1,7 +1,7 @@
 //! The top level of the file: name, protocol, model, dim, epsilon, the clock and the mode.
 
 use super::super::raw::RawFile;
-use super::super::{Mode, Model, Protocol, Recording, MAX_NAME};
+use super::super::{Mode, Model, Protocol, Recording, MAX_DT, MAX_NAME, MIN_DT};
 use super::Validator;
 
 /// The validated top-level keys.
@@ -68,15 +68,29 @@ impl Validator<'_> {
         }
         let dt = self.positive(&raw.dt, "dt");
         let duration = self.positive(&raw.duration, "duration");
-        if dt.is_finite() && duration.is_finite() && dt > 0.0 && duration > 0.0 {
+        let (dt_pos, duration_pos) = (
+            dt.is_finite() && dt > 0.0,
+            duration.is_finite() && duration > 0.0,
+        );
+        // a dt refused as longer than the run gets no second message; a duration is
+        // bounded by its 1e9 ticks of at most MAX_DT each
+        let mut dt_told = false;
+        if dt_pos && duration_pos {
             if dt > duration {
                 self.err(
                     raw.dt.span(),
                     format!("dt = {dt} is longer than duration = {duration}: make dt smaller"),
                 );
+                dt_told = true;
             } else if duration / dt > 1e9 {
                 self.err(raw.duration.span(), format!("duration / dt = {:.3e} ticks is more than 1e9: shorten duration or lengthen dt", duration / dt));
             }
+        }
+        if dt_pos && !dt_told && !(MIN_DT..=MAX_DT).contains(&dt) {
+            self.err(
+                raw.dt.span(),
+                format!("dt = {dt} s must be from {MIN_DT} s to {MAX_DT} s (one plant step): the paper's cases use 0.001"),
+            );
         }
         let record_every = match &raw.record_every {
             Some(r) if *r.get_ref() >= 1 => *r.get_ref() as u64,
@@ -226,6 +240,25 @@ mod tests {
             .replace("dt = 0.001", "dt = 1e-3"));
         assert!(
             s.errors()[0].contains("is more than 1e9"),
+            "{:?}",
+            s.errors()
+        );
+    }
+
+    #[test]
+    fn dt_is_bounded_above_and_below() {
+        let s = top(&OK
+            .replace("dt = 0.001", "dt = 1e20")
+            .replace("duration = 1.0", "duration = 1e21"));
+        let e = s.errors();
+        assert_eq!(e.len(), 1, "{e:?}");
+        assert!(
+            e[0].starts_with("5:6: dt = 100000000000000000000 s must be from 0.000001 s to 1 s"),
+            "{e:?}"
+        );
+        let s = top(&OK.replace("dt = 0.001", "dt = 1e-9"));
+        assert!(
+            s.errors()[0].starts_with("5:6: dt = 0.000000001 s must be from"),
             "{:?}",
             s.errors()
         );
