@@ -31,6 +31,15 @@ use link_iceoryx2::telemetry::TelemetrySubscriber;
 use link_iceoryx2::Pause;
 use wire::telemetry::{Frame, Reader, FRAME_FINAL};
 
+/// A flag's seconds: finite, 0 to a day (`inf` or `1e20` is an error, not a panic in
+/// `Duration::from_secs_f64`).
+fn seconds(flag: &str, s: &str) -> Result<f64> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && (0.0..=86_400.0).contains(&x) => Ok(x),
+        _ => bail!("{flag} {s:?}: give seconds from 0 to 86400, such as 30"),
+    }
+}
+
 fn main() -> Result<()> {
     let mut graph = None;
     let (mut every, mut wait) = (0.1, 30.0);
@@ -38,8 +47,8 @@ fn main() -> Result<()> {
     while let Some(a) = args.next() {
         let mut value = |name: &str| args.next().with_context(|| format!("{name} needs a value"));
         match a.as_str() {
-            "--every" => every = value("--every")?.parse()?,
-            "--wait" => wait = value("--wait")?.parse()?,
+            "--every" => every = seconds("--every", &value("--every")?)?,
+            "--wait" => wait = seconds("--wait", &value("--wait")?)?,
             s if s.starts_with("--") => bail!("unknown option {s}"),
             s => graph = Some(s.to_string()),
         }

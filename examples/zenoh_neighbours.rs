@@ -29,6 +29,15 @@ use anyhow::{anyhow, bail, Context, Result};
 use wire::msg::{NeighbourMsg, LAYOUT};
 use zenoh::Wait;
 
+/// A flag's seconds: finite, 0 to a day (`inf` or `1e20` is an error, not a panic in
+/// `Duration::from_secs_f64`).
+fn seconds(flag: &str, s: &str) -> Result<f64> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && (0.0..=86_400.0).contains(&x) => Ok(x),
+        _ => bail!("{flag} {s:?}: give seconds from 0 to 86400, such as 30"),
+    }
+}
+
 fn main() -> Result<()> {
     let (mut connect, mut swarm, mut parent) = (None, None, None);
     let (mut count, mut timeout) = (100usize, 60.0);
@@ -40,7 +49,7 @@ fn main() -> Result<()> {
             "--swarm" => swarm = Some(value("--swarm")?),
             "--parent" => parent = Some(value("--parent")?.parse::<usize>()?),
             "--count" => count = value("--count")?.parse()?,
-            "--timeout" => timeout = value("--timeout")?.parse()?,
+            "--timeout" => timeout = seconds("--timeout", &value("--timeout")?)?,
             s => bail!("unknown argument {s}"),
         }
     }

@@ -37,6 +37,12 @@
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 usage() { echo "usage: scripts/swarm.sh [--in-process | --realtime | --pace X] [--restart on-failure] [--cpus SPEC] [--view] [--record] GRAPH [--host NAME] [--startup-timeout S] [--out DIR] [--no-plots]" >&2; exit 2; }
 
+# in_range VALUE MIN MAX: whether VALUE is a plain decimal number from MIN to MAX, so that a
+# bad flag is refused here, with exit 2, before any process starts (inf, nan, 1e20, -1, x)
+in_range() {
+  awk -v s="$1" -v lo="$2" -v hi="$3" 'BEGIN { exit !(s ~ /^([0-9]+[.]?[0-9]*|[.][0-9]+)([eE][-+]?[0-9]+)?$/ && s + 0 >= lo && s + 0 <= hi) }'
+}
+
 in_process=0 graph="" out="" plots=1 rt=() restart=no cpus=auto pace=() view=0 record=0 host="" startup=() member_startup=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -44,13 +50,18 @@ while [ $# -gt 0 ]; do
     --realtime) rt=(--realtime) ;;
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
     --host) [ $# -ge 2 ] || usage; host=$2; shift ;;
-    --startup-timeout) [ $# -ge 2 ] || usage; startup=(--startup-timeout "$2")
+    --startup-timeout) [ $# -ge 2 ] || usage
+      # the members wait twice as long, and no process waits more than a day
+      in_range "$2" 0 43200 || { echo "swarm.sh: --startup-timeout $2: give seconds from 0 to 43200 (half a day: the members wait twice as long), such as 30" >&2; exit 2; }
+      startup=(--startup-timeout "$2")
       member_startup=(--startup-timeout "$(awk -v s="$2" 'BEGIN { print 2 * s }')"); shift ;;
     --no-plots) plots=0 ;;
     --view) view=1 ;;
     --record) record=1 ;;
     --cpus) [ $# -ge 2 ] || usage; cpus=$2; shift ;;
-    --pace) [ $# -ge 2 ] || usage; pace=(--pace "$2"); shift ;;
+    --pace) [ $# -ge 2 ] || usage
+      in_range "$2" 0.001 1000000 || { echo "swarm.sh: --pace $2: give how many simulated seconds per wall second, from 0.001 to 1000000, such as 1 or 10" >&2; exit 2; }
+      pace=(--pace "$2"); shift ;;
     --restart)
       [ $# -ge 2 ] || usage
       case "$2" in

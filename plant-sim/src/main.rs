@@ -233,12 +233,19 @@ fn in_process(graph: &Path, out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `--pace X`: a finite number greater than 0.
+/// `--pace X`: a finite number from [`MIN_PACE`] to [`MAX_PACE`], so that every tick's due
+/// time (`k dt / pace`) is a `Duration` the loop can wait for.
 fn positive_pace(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Ok(x) if x.is_finite() && (MIN_PACE..=MAX_PACE).contains(&x) => Ok(x),
         _ => Err(format!(
-            "{s:?} is no pace: give how many simulated seconds per wall second, such as 1 or 10"
+            "{s:?} is no pace: give how many simulated seconds per wall second, from {MIN_PACE} to {MAX_PACE}, such as 1 or 10"
         )),
     }
 }
+
+/// The slowest `--pace`: a thousandth of real time.
+const MIN_PACE: f64 = 1e-3;
+
+/// The fastest `--pace`: a million times real time (lockstep unpaced is faster still).
+const MAX_PACE: f64 = 1e6;

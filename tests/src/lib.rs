@@ -31,6 +31,22 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// A clap value parser for the test tools' seconds (`--seconds 12`): a finite number
+/// within `range`, so that no later `Duration` conversion of it can panic. (The tools do
+/// not link `swarm-shell`, whose `seconds` is the processes' own.)
+pub fn seconds_flag(
+    range: std::ops::RangeInclusive<f64>,
+) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s: &str| match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && range.contains(&x) => Ok(x),
+        _ => Err(format!(
+            "{s:?} is no number of seconds from {} to {}",
+            range.start(),
+            range.end()
+        )),
+    }
+}
+
 /// A swarm name no other test or run uses: `t<pid>-<n>-<tag>`.
 pub fn unique_name(tag: &str) -> String {
     let n = COUNTER.fetch_add(1, Ordering::SeqCst);

@@ -83,8 +83,8 @@ enum Cmd {
         /// swarm name
         #[arg(long, default_value = "random")]
         name: String,
-        /// simulated seconds
-        #[arg(long, default_value_t = 30.0)]
+        /// simulated seconds (the file's dt is 1 ms)
+        #[arg(long, default_value_t = 30.0, value_parser = run_seconds)]
         duration: f64,
     },
     /// Write the graph of FILE as Graphviz DOT to standard output.
@@ -170,6 +170,21 @@ fn random(n: usize, seed: u64, protocol: &str, name: &str, duration: f64) -> Exi
     g.duration = duration;
     print!("{}", g.to_toml());
     ExitCode::SUCCESS
+}
+
+/// The longest `random --duration`, s: the graph file's 1e9 ticks at the generated
+/// `dt = 0.001`.
+const MAX_RANDOM_DURATION: f64 = 1e6;
+
+/// `random --duration S`: simulated seconds the generated file can fly, so that what it
+/// prints passes `topology check`; a clap value parser, so a bad value is a usage error.
+fn run_seconds(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && (0.001..=MAX_RANDOM_DURATION).contains(&x) => Ok(x),
+        _ => Err(format!(
+            "{s:?} is no run length: give simulated seconds from 0.001 to {MAX_RANDOM_DURATION}, such as 30"
+        )),
+    }
 }
 
 /// `name`: the swarm's name (scripts name its processes and files after it).

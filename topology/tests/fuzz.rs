@@ -1,7 +1,8 @@
 //! Graph-file fuzzing on the stable toolchain: proptest mutates the shipped graph files
 //! (bytes, tokens, numbers, keys, whole tables, many followers) and every mutant must end
 //! in a swarm or in errors that each point at `file:line:col`, within a second, never in a
-//! panic. 10,000 cases in the test suite; `scripts/fuzz.sh` runs as many as asked
+//! panic; and every swarm must survive what a process makes of it at its start (each wait
+//! a `Duration`, each count a size that fits). 10,000 cases in the test suite; `scripts/fuzz.sh` runs as many as asked
 //! (`FUZZ_CASES`).
 
 use std::path::{Path, PathBuf};
@@ -137,6 +138,10 @@ const INSERTS: &[&str] = &[
     "\n[leader]\n",
     "\n[static]\nmu2 = 0.0\n",
     "\n[faults]\ncommand_timeout = 0.1\n",
+    "\n[faults]\ncommand_timeout = 1e20\n",
+    "\n[faults]\nneighbour_timeout = 1e300\ncommand_timeout = 1e301\n",
+    "\ndt = 1e6\n",
+    "\n[laws]\ncontrol_period = 1e15\n",
     "\n[realtime]\nparent_wait = 2.0\n",
     "\n[vehicle]\naltitude = 1.0\n",
     "\n[vehicle]\nmass = 1e9\n",
@@ -285,7 +290,7 @@ fn check(path: &Path, bytes: &[u8]) -> Result<bool, String> {
     }
     let lines = bytes.split(|&b| b == b'\n').count();
     match result {
-        Ok(_) => Ok(true),
+        Ok(swarm) => start(&swarm).map(|()| true),
         Err(ConfigError::Io { source, .. }) => {
             Err(format!("an I/O error without a place: {source}"))
         }
@@ -306,6 +311,58 @@ fn check(path: &Path, bytes: &[u8]) -> Result<bool, String> {
             Ok(false)
         }
     }
+}
+
+/// The slowest `plant-sim run --pace` the flag accepts: the latest a lockstep tick is due.
+const SLOWEST_PACE: f64 = 1e-3;
+
+/// What the processes compute from an accepted file as they start, each of which must
+/// neither panic nor overflow: the plant's period and every tick's due time in real time
+/// (`t0 + k period`, `k` as `u32`) and under the slowest `--pace`; the members' and the
+/// plant's timeouts (`wire::member`, `wire::plant::PlantSide::new`), the parent wait
+/// and the control period as `Duration`s from now; the time of the last tick.
+fn start(swarm: &Swarm) -> Result<(), String> {
+    let secs = |what: &str, x: f64| {
+        Duration::try_from_secs_f64(x)
+            .map_err(|e| format!("accepted {what} = {x} s is no Duration: {e}"))
+    };
+    let from_now = |what: &str, d: Duration| {
+        Instant::now()
+            .checked_add(d)
+            .map(|_| ())
+            .ok_or_else(|| format!("accepted {what} = {d:?} overflows an Instant"))
+    };
+    let period = secs("dt", swarm.dt)?;
+    let ticks = swarm.ticks();
+    let k = u32::try_from(ticks).map_err(|_| format!("{ticks} ticks do not fit a u32"))?;
+    let last = period
+        .checked_mul(k)
+        .and_then(|d| d.checked_add(period))
+        .ok_or_else(|| format!("tick {k} of {period:?} overflows a Duration"))?;
+    from_now("the last tick's due time", last)?;
+    let paced = secs(
+        "the last tick at the slowest pace",
+        ticks as f64 * swarm.dt / SLOWEST_PACE,
+    )?;
+    from_now("the last tick at the slowest pace", paced)?;
+    from_now("faults.neighbour_timeout", swarm.faults.neighbour_wait())?;
+    from_now("faults.command_timeout", swarm.faults.command_wait())?;
+    for (what, x) in [
+        ("faults.neighbour_timeout", swarm.faults.neighbour_timeout),
+        ("faults.command_timeout", swarm.faults.command_timeout),
+        ("laws.control_period", swarm.laws.control_period),
+        (
+            "realtime.parent_wait",
+            swarm.realtime.parent_wait_seconds(swarm.dt),
+        ),
+    ] {
+        from_now(what, secs(what, x)?)?;
+    }
+    let t = swarm.time_of(ticks);
+    if !t.is_finite() {
+        return Err(format!("the last tick's time {t} is not finite"));
+    }
+    Ok(())
 }
 
 fn graphs() -> PathBuf {

@@ -18,6 +18,10 @@ use serde::{Deserialize, Serialize};
 /// N = 16 1.3x; from N = 32 on the second core pays).
 pub const ONE_CORE_UP_TO: usize = 24;
 
+/// CPU numbers a `--cpus` list may name: those a `cpu_set_t` holds (`CPU_SETSIZE`), so
+/// that a range such as `0-99999999999` is a usage error, not a list that fills memory.
+pub const MAX_CPUS: usize = libc::CPU_SETSIZE as usize;
+
 /// What `--cpus` asks for.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -55,7 +59,7 @@ impl FromStr for CpuSpec {
         let mut out = Vec::new();
         for part in s.split(',') {
             let bad = || {
-                format!("--cpus {s:?}: write auto, none, or CPU numbers such as 0 or 0,1 or 0-3")
+                format!("--cpus {s:?}: write auto, none, or CPU numbers below {MAX_CPUS} such as 0 or 0,1 or 0-3")
             };
             match part.split_once('-') {
                 Some((a, b)) => {
@@ -63,12 +67,18 @@ impl FromStr for CpuSpec {
                         a.trim().parse().map_err(|_| bad())?,
                         b.trim().parse().map_err(|_| bad())?,
                     );
-                    if a > b {
+                    if a > b || b >= MAX_CPUS {
                         return Err(bad());
                     }
                     out.extend(a..=b);
                 }
-                None => out.push(part.trim().parse().map_err(|_| bad())?),
+                None => {
+                    let c: usize = part.trim().parse().map_err(|_| bad())?;
+                    if c >= MAX_CPUS {
+                        return Err(bad());
+                    }
+                    out.push(c);
+                }
             }
         }
         out.sort_unstable();
@@ -192,6 +202,17 @@ mod tests {
         // a large swarm uses every core: the observer is left to the scheduler
         assert!(observer_cpus(&place(&CpuSpec::Auto, "s", 64, &[0, 1]), &[0, 1]).is_empty());
         assert!(observer_cpus(&place(&CpuSpec::None, "s", 4, &[0, 1]), &[0, 1]).is_empty());
+    }
+
+    #[test]
+    fn a_cpu_list_names_cpus_a_set_holds() {
+        assert_eq!(
+            "1023".parse::<CpuSpec>(),
+            Ok(CpuSpec::List(vec![MAX_CPUS - 1]))
+        );
+        for bad in ["1024", "0-18446744073709551615", "0-99999999999", "3-1"] {
+            assert!(bad.parse::<CpuSpec>().is_err(), "{bad}");
+        }
     }
 
     #[test]

@@ -169,7 +169,7 @@ impl<'a> Bridge<'a> {
             swarm,
             &routes,
             plant_here,
-            Duration::from_secs_f64(cli.plant_wait),
+            cli.plant_wait,
         )?;
         let waker: Waker = relay.waker();
         let session = zenoh::open(zenoh_config(hosts, h)?)

@@ -13,11 +13,12 @@ mod ages;
 mod bridge;
 
 use std::path::PathBuf;
+use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use bridge::Bridge;
 use clap::Parser;
-use swarm_shell::init_logging;
+use swarm_shell::{init_logging, startup_timeout};
 use topology::{Deployment, Swarm};
 use wire::hosts::dialled;
 
@@ -45,8 +46,8 @@ struct Cli {
     #[arg(long)]
     realtime: bool,
     /// on the plant's host, how long to wait for the plant to start, s
-    #[arg(long, default_value_t = 60.0)]
-    plant_wait: f64,
+    #[arg(long, default_value = "60", value_parser = startup_timeout)]
+    plant_wait: Duration,
 }
 
 /// This host's Zenoh configuration: a peer that listens on its own endpoints and

@@ -9,8 +9,8 @@ use anyhow::Context as _;
 use bag::Bag;
 use clap::Parser;
 use link_iceoryx2::telemetry::TelemetrySubscriber;
-use swarm_shell::init_logging;
 use swarm_shell::placement::{allowed_cpus, observer_cpus, pin, place, CpuSpec};
+use swarm_shell::{init_logging, startup_timeout};
 use swarm_view::observe::{self, End, Outcome, Queue, Writers};
 use swarm_view::scene::Scene;
 use topology::process::{self, Sigpipe};
@@ -44,8 +44,8 @@ struct Cli {
     #[arg(long, default_value_t = 9876)]
     port: u16,
     /// seconds to wait for the swarm's plant to appear (0: it must run already)
-    #[arg(long, default_value_t = 60.0)]
-    wait: f64,
+    #[arg(long, default_value = "60", value_parser = startup_timeout)]
+    wait: Duration,
     /// write the log here instead of stderr
     #[arg(long)]
     log: Option<PathBuf>,
@@ -226,7 +226,7 @@ fn real_main() -> anyhow::Result<()> {
     };
     let mut writers = Writers { scene, bag };
     let (queue, drain) = observe::queue();
-    let wait = Duration::from_secs_f64(cli.wait.max(0.0));
+    let wait = cli.wait;
     let reader_swarm = swarm.clone();
     let reader = std::thread::Builder::new()
         .name("telemetry-reader".into())

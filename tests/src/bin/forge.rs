@@ -42,7 +42,7 @@ enum Cmd {
     Flood {
         #[arg(long = "as")]
         id: usize,
-        #[arg(long)]
+        #[arg(long, value_parser = swarm_tests::seconds_flag(0.0..=3600.0))]
         seconds: f64,
     },
 }

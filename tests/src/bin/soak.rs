@@ -22,11 +22,11 @@ use swarm_tests::{member_pid, root, shipped, shm_files, Procs};
 #[derive(Parser)]
 #[command(about = "Kill and edit a real-time swarm for minutes; check nothing leaks")]
 struct Cli {
-    /// how long, minutes
-    #[arg(long, default_value_t = 30.0)]
+    /// how long, minutes (at most a day)
+    #[arg(long, default_value_t = 30.0, value_parser = swarm_tests::seconds_flag(0.01..=1440.0))]
     minutes: f64,
-    /// one cycle: an action, then quiet, seconds
-    #[arg(long, default_value_t = 40.0)]
+    /// one cycle: an action, then quiet, seconds (2 to an hour)
+    #[arg(long, default_value_t = 40.0, value_parser = swarm_tests::seconds_flag(2.0..=3600.0))]
     cycle: f64,
     /// the run directory (default: a new one under /tmp)
     #[arg(long)]

@@ -37,6 +37,10 @@ struct Cli {
     cmd: Cmd,
 }
 
+/// The most round trips one run may ask for: more is a typo, and twice it must stay a
+/// count the loops can make.
+const MAX_COUNT: u64 = 100_000_000;
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Echo every ping (run it on the other host first).
@@ -56,19 +60,19 @@ enum Cmd {
         /// also measure UDP against this address
         #[arg(long)]
         udp: Option<String>,
-        /// round trips measured (after as many for warm-up)
-        #[arg(long, default_value_t = 20_000)]
+        /// round trips measured (after as many for warm-up), at most a hundred million
+        #[arg(long, default_value_t = 20_000, value_parser = clap::value_parser!(u64).range(1..=MAX_COUNT))]
         count: u64,
     },
     /// Echo every iceoryx2 ping (bench/ping to bench/pong) until killed.
     IoxPong,
     /// Measure over iceoryx2 services that something else carries between hosts.
     IoxPing {
-        /// round trips measured (after as many for warm-up)
-        #[arg(long, default_value_t = 20_000)]
+        /// round trips measured (after as many for warm-up), at most a hundred million
+        #[arg(long, default_value_t = 20_000, value_parser = clap::value_parser!(u64).range(1..=MAX_COUNT))]
         count: u64,
-        /// how long to wait for the first pong (the tunnel's discovery), s
-        #[arg(long, default_value_t = 60)]
+        /// how long to wait for the first pong (the tunnel's discovery), s, at most a day
+        #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u64).range(0..=86_400))]
         wait: u64,
     },
 }

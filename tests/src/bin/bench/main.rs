@@ -63,7 +63,7 @@ struct Cli {
     #[arg(long, value_delimiter = ',')]
     sizes: Option<Vec<usize>>,
     /// simulated seconds per swarm run
-    #[arg(long)]
+    #[arg(long, value_parser = swarm_tests::seconds_flag(0.001..=3600.0))]
     swarm_seconds: Option<f64>,
     /// random graphs per swarm size (seeds 42 + N, 142 + N, ...); the published run uses 3
     #[arg(long, default_value_t = 3)]
@@ -86,7 +86,7 @@ struct Cli {
     #[arg(long)]
     vehicle_steps: Option<usize>,
     /// fleet_step_us and in_process_128: simulated seconds of the 128-follower swarm
-    #[arg(long)]
+    #[arg(long, value_parser = swarm_tests::seconds_flag(0.001..=3600.0))]
     vehicle_seconds: Option<f64>,
     /// in_process_128: runs of each model, alternating
     #[arg(long)]
@@ -96,7 +96,7 @@ struct Cli {
     #[arg(long)]
     flight_graph: Option<PathBuf>,
     /// flight_lockstep: simulated seconds of each run (default the file's duration)
-    #[arg(long)]
+    #[arg(long, value_parser = swarm_tests::seconds_flag(0.001..=3600.0))]
     flight_seconds: Option<f64>,
     /// flight_lockstep: runs of each model, alternating
     #[arg(long)]
@@ -116,10 +116,10 @@ enum Role {
         #[arg(long, default_value_t = 64)]
         n: usize,
         /// simulated (= wall) seconds per run
-        #[arg(long, default_value_t = 20.0)]
+        #[arg(long, default_value_t = 20.0, value_parser = swarm_tests::seconds_flag(0.001..=3600.0))]
         seconds: f64,
         /// the control period to compare with commanding every tick, s
-        #[arg(long, default_value_t = 0.01)]
+        #[arg(long, default_value_t = 0.01, value_parser = swarm_tests::seconds_flag(0.000001..=1.0))]
         period: f64,
     },
     /// (internal) the echo side of a one-hop ping-pong
