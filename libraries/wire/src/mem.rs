@@ -7,7 +7,10 @@
 //!   link reports [`LinkError::Closed`], its peers see it [`PeerView::Gone`]);
 //! - [`Hub::stall`]: a member stops (as under SIGSTOP) from a tick until the plant has
 //!   reached a later one, then continues with what queued up;
-//! - [`Hub::member`] again for the same id: a new process of that member (a rejoin).
+//! - [`Hub::member`] again for the same id: a new process of that member (a rejoin);
+//! - [`Hub::replay_at`]: a member is handed again an old message of one of its parents,
+//!   as a link that shows a newly opened channel's newest message, or a network that
+//!   re-delivers a late copy, would.
 //!
 //! Queues keep at most [`QUEUE`] messages, dropping the oldest, like a subscriber buffer.
 
@@ -20,6 +23,16 @@ use crate::msg::{CommandMsg, NeighbourMsg, StateMsg};
 
 /// Messages a queue keeps.
 pub const QUEUE: usize = 4;
+/// Messages of each member's channel kept for [`Hub::replay_at`]: its newest ones.
+pub const HISTORY: usize = 64;
+
+/// A scripted re-delivery ([`Hub::replay_at`]).
+#[derive(Clone, Copy)]
+struct Replay {
+    parent: usize,
+    at: u64,
+    old: u64,
+}
 
 #[derive(Default)]
 struct MemberSlot {
@@ -28,6 +41,7 @@ struct MemberSlot {
     kill_at: Option<u64>,
     stall: Option<(u64, u64)>,
     stalled: bool,
+    replay: Option<Replay>,
     states: VecDeque<StateMsg>,
     leader_epochs: VecDeque<Vec<u8>>,
     commands: VecDeque<CommandMsg>,
@@ -39,6 +53,8 @@ struct State {
     members: Vec<MemberSlot>,
     /// `subs[j]`: the members that receive j, with their queue of j's messages
     subs: Vec<Vec<(usize, VecDeque<NeighbourMsg>)>>,
+    /// `sent[j]`: the newest [`HISTORY`] messages member j published, for a replay
+    sent: Vec<VecDeque<NeighbourMsg>>,
     plant_alive: bool,
     /// the newest tick the plant sent a state of
     plant_tick: u64,
@@ -56,7 +72,8 @@ pub struct Hub {
 }
 
 fn push<T>(q: &mut VecDeque<T>, m: T, cap: usize) {
-    if q.len() == cap {
+    // `while`: a replayed message may have put one more in front
+    while q.len() >= cap {
         q.pop_front();
     }
     q.push_back(m);
@@ -72,6 +89,7 @@ impl Hub {
                     version: 0,
                     members,
                     subs: vec![Vec::new(); n + 1],
+                    sent: vec![VecDeque::new(); n + 1],
                     plant_alive: true,
                     plant_tick: 0,
                 }),
@@ -133,6 +151,18 @@ impl Hub {
         self.lock().members[id].stall = Some((from, until));
     }
 
+    /// When member `id`'s current process is handed the state of tick `at` (or of the
+    /// first tick past it that it gets), its queue of parent `parent`'s messages gets
+    /// `parent`'s message of tick `old` again, in front of what is queued: an old tick
+    /// the member must tell from the one it computes. The message must be among the last
+    /// [`HISTORY`] that `parent` published by then, and the member must subscribe to
+    /// `parent`: otherwise the member's process panics, so that a scripted replay is
+    /// delivered or the test fails, never silently nothing. Once only; a later call
+    /// replaces one not yet due.
+    pub fn replay_at(&self, id: usize, parent: usize, at: u64, old: u64) {
+        self.lock().members[id].replay = Some(Replay { parent, at, old });
+    }
+
     /// Delivers `msg` on member `j`'s channel to its children, as if `j` had sent it: how
     /// a test forges a neighbour message.
     pub fn forge_neighbour(&self, j: usize, msg: NeighbourMsg) {
@@ -148,6 +178,14 @@ impl Hub {
         let mut s = self.lock();
         push(&mut s.members[i].commands, msg, 2 * QUEUE);
         self.bump(&mut s);
+    }
+
+    /// Whether member `id`'s current process subscribes to member `parent`'s channel: a
+    /// test that starts a process into a running swarm waits for it before the parent
+    /// publishes what the process must get (a subscriber gets only what is published
+    /// after it came).
+    pub fn subscribes(&self, id: usize, parent: usize) -> bool {
+        self.lock().subs[parent].iter().any(|(i, _)| *i == id)
     }
 
     /// True while member `id`'s current process lives.
@@ -211,6 +249,29 @@ impl MemberLink for MemMember {
                 slot.stalled = false;
             }
         }
+        // handed now: a replay due at this tick goes in front of the parent's queue first
+        if let Some(r) = slot.replay.filter(|r| front.tick >= r.at) {
+            slot.replay = None;
+            let msg = s.sent[r.parent]
+                .iter()
+                .find(|m| m.tick == r.old)
+                .copied()
+                .unwrap_or_else(|| {
+                    panic!(
+                        "replay: member {} published no message of tick {} among its last {HISTORY}",
+                        r.parent, r.old
+                    )
+                });
+            let id = self.id;
+            let Some((_, q)) = s.subs[r.parent].iter_mut().find(|(i, _)| *i == id) else {
+                panic!(
+                    "replay: member {id} does not subscribe to member {}",
+                    r.parent
+                );
+            };
+            q.push_front(msg);
+        }
+        let slot = &mut s.members[self.id];
         Ok(slot.states.pop_front())
     }
 
@@ -240,6 +301,7 @@ impl MemberLink for MemMember {
         for (_, q) in &mut s.subs[self.id] {
             push(q, *msg, QUEUE);
         }
+        push(&mut s.sent[self.id], *msg, HISTORY);
         self.hub.bump(&mut s);
         Ok(())
     }
@@ -392,5 +454,70 @@ impl PlantLink for MemPlant {
             Peer::Member(j) if s.members.get(j).is_some_and(|m| m.alive) => PeerView::Alive,
             Peer::Member(_) => PeerView::Gone,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::MAX_STATE;
+
+    fn state(k: u64) -> StateMsg {
+        StateMsg::new(1, k, [0.0; MAX_STATE], 0, bytemuck::Zeroable::zeroed())
+    }
+
+    #[test]
+    fn a_replay_puts_the_parents_old_message_in_front_when_its_tick_is_handed() {
+        let hub = Hub::new(1);
+        let mut plant = hub.plant();
+        let mut leader = hub.member(0);
+        let mut follower = hub.member(1);
+        follower.open_parent(0).unwrap();
+        for k in 0..3 {
+            leader
+                .publish(&NeighbourMsg::new(0, k, [k as f64; MAX_STATE], 1.0))
+                .unwrap();
+        }
+        let heard: Vec<u64> = std::iter::from_fn(|| follower.recv_parent(0).unwrap())
+            .map(|m| m.tick)
+            .collect();
+        assert_eq!(heard, [0, 1, 2]);
+        hub.replay_at(1, 0, 5, 1);
+        leader
+            .publish(&NeighbourMsg::new(0, 3, [3.0; MAX_STATE], 1.0))
+            .unwrap();
+        // not due before its tick is handed
+        plant.send_state(1, &state(4)).unwrap();
+        assert_eq!(follower.recv_state().unwrap().map(|s| s.tick), Some(4));
+        assert_eq!(follower.recv_parent(0).unwrap().map(|m| m.tick), Some(3));
+        assert_eq!(follower.recv_parent(0).unwrap(), None);
+        leader
+            .publish(&NeighbourMsg::new(0, 4, [4.0; MAX_STATE], 1.0))
+            .unwrap();
+        plant.send_state(1, &state(5)).unwrap();
+        assert_eq!(follower.recv_state().unwrap().map(|s| s.tick), Some(5));
+        // the old message of tick 1, as it was sent, in front of the queued tick 4
+        let old = follower.recv_parent(0).unwrap().unwrap();
+        assert_eq!((old.tick, old.xbar[0]), (1, 1.0));
+        assert_eq!(follower.recv_parent(0).unwrap().map(|m| m.tick), Some(4));
+        assert_eq!(follower.recv_parent(0).unwrap(), None);
+        // once only
+        plant.send_state(1, &state(6)).unwrap();
+        assert_eq!(follower.recv_state().unwrap().map(|s| s.tick), Some(6));
+        assert_eq!(follower.recv_parent(0).unwrap(), None);
+    }
+
+    #[test]
+    fn a_queue_a_replay_overfilled_is_back_to_its_cap_at_the_next_message() {
+        let mut q: VecDeque<u64> = (1..=QUEUE as u64).collect();
+        q.push_front(0);
+        push(&mut q, 9, QUEUE);
+        assert_eq!(
+            q.len(),
+            QUEUE,
+            "back to the cap: the replayed and the oldest dropped"
+        );
+        assert_eq!(q.front(), Some(&2));
+        assert_eq!(q.back(), Some(&9));
     }
 }

@@ -359,3 +359,27 @@ fn forged_messages_are_refused_and_counted_by_reason() {
     );
     assert!(plant.health.events.is_empty());
 }
+
+#[test]
+fn a_heard_parents_old_tick_is_refused_and_counted_stale() {
+    let mut s = Swarmed::new(swarm(None));
+    start_all(&mut s);
+    // 3 has heard 2 at every tick up to 9 when, handed tick 10, it gets 2's tick 7 again
+    s.hub.replay_at(3, 2, 10, 7);
+    let plant = fly(&mut s, 40, |_, _, _, _| {});
+    for i in 0..=4 {
+        let (r, rejected) = s.join(i);
+        assert_eq!(r.unwrap(), 41, "member {i} flew on");
+        let stale = u64::from(i == 3);
+        assert_eq!(rejected.stale_tick, stale, "member {i}: {rejected:?}");
+        assert_eq!(rejected.total(), stale, "member {i}: {rejected:?}");
+    }
+    assert!(plant.health.events.is_empty(), "refused, not a fault");
+    // the old message was not used in place of tick 10's: 3 commanded from 2 every tick
+    let three = s.log(3);
+    assert_eq!(three.ticks.len(), 41);
+    assert!(three
+        .ticks
+        .iter()
+        .all(|t| t.parents == [2] && t.held.is_empty()));
+}
