@@ -861,9 +861,12 @@ impl Schedule for Lockstep {
         run: &mut Run<'_, L, C>,
     ) -> Result<(), LinkError> {
         let k = self.expected;
-        // while this tick's parents are not all in, looking at them finds them empty
-        // (the link rings when the last one comes)
-        if run.m.link.parents_complete(k) != Some(false) {
+        // before the first own state there is no tick to compute: a parent's message
+        // taken now would be heard at no tick (its old ones after it then stale, though
+        // they are what it sent before this process came). While this tick's parents
+        // are not all in, looking at them finds them empty (the link rings when the
+        // last one comes)
+        if run.started.is_some() && run.m.link.parents_complete(k) != Some(false) {
             run.m.drain_parents(Some(k), run.epoch_tick)?;
         }
         if let (Some(x), None) = (&self.state, self.published) {

@@ -172,6 +172,18 @@ fn events(p: &PlantSide<wire::mem::MemPlant>) -> Vec<(u64, usize, FaultKind)> {
         .collect()
 }
 
+/// Waits until the member of `log` has commanded tick `k`.
+fn await_tick(log: &Mutex<Log>, k: u64) {
+    let start = std::time::Instant::now();
+    while log.lock().unwrap().at(k).is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "no command of tick {k}"
+        );
+        std::thread::sleep(Duration::from_micros(100));
+    }
+}
+
 fn start_all(s: &mut Swarmed) {
     for i in 0..=s.swarm.n() {
         s.start(i);
@@ -382,4 +394,69 @@ fn a_heard_parents_old_tick_is_refused_and_counted_stale() {
         .ticks
         .iter()
         .all(|t| t.parents == [2] && t.held.is_empty()));
+}
+
+#[test]
+fn a_never_heard_parents_old_message_is_skipped_uncounted_and_a_heard_ones_counted() {
+    let mut s = Swarmed::new(swarm(None));
+    start_all(&mut s);
+    s.hub.kill_at(3, 5);
+    let plant = fly(&mut s, 60, |k, s, _, _| {
+        if k == 20 {
+            assert!(s.join(3).0.is_err(), "the killed process ended");
+            s.start(3);
+            let start = std::time::Instant::now();
+            while !s.hub.subscribes(3, 2) {
+                assert!(
+                    start.elapsed() < Duration::from_secs(10),
+                    "3 never subscribed"
+                );
+                std::thread::sleep(Duration::from_micros(100));
+            }
+            // 2's messages of ticks 18 and 19 again, on its channel to both children: 4
+            // heard 2 at every tick and computes tick 20 now, so they are stale ticks;
+            // the new process of 3 never heard 2 and will compute tick 20, so they are
+            // what a link shows of a channel before the subscriber came. The pause
+            // gives the new process time to look at its parents before its first state
+            // (one that did took the first as heard, at no tick, and the second as stale)
+            for old in [18, 19] {
+                let x = [2.0, old as f64, 0.0, 0.0, 0.0, 0.0];
+                s.hub.forge_neighbour(2, NeighbourMsg::new(2, old, x, 1.0));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        } else if k > 20 {
+            // the plant takes the new process back only once it heard its hello, and
+            // until then does not wait for it: a process that falls behind that way
+            // jumps ahead and rightly counts the parent's ticks it skipped as stale.
+            // Here the plant waits for it from its first tick, so that it computes
+            // every tick and only the forged messages are old
+            await_tick(&s.logs[3], k - 1);
+        }
+    });
+    for i in 0..=4 {
+        let (r, rejected) = s.join(i);
+        assert!(r.is_ok(), "member {i}: {r:?}");
+        let stale = if i == 4 { 2 } else { 0 };
+        assert_eq!(rejected.stale_tick, stale, "member {i}: {rejected:?}");
+        assert_eq!(rejected.total(), stale, "member {i}: {rejected:?}");
+    }
+    assert!(
+        events(&plant).iter().any(|e| e == &(5, 3, FaultKind::Dead)),
+        "{:?}",
+        events(&plant)
+    );
+    // the new process computed every tick from 20 on, from 2's message of that tick
+    let three = s.log(3);
+    let rejoined: Vec<u64> = three
+        .ticks
+        .iter()
+        .map(|t| t.k)
+        .filter(|&k| k >= 20)
+        .collect();
+    assert_eq!(rejoined, (20..=60).collect::<Vec<_>>());
+    assert!(
+        three.ticks.iter().all(|t| t.parents == [2]),
+        "{:?}",
+        three.ticks
+    );
 }
