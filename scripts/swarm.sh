@@ -51,8 +51,8 @@ while [ $# -gt 0 ]; do
     --out) [ $# -ge 2 ] || usage; out=$2; shift ;;
     --host) [ $# -ge 2 ] || usage; host=$2; shift ;;
     --startup-timeout) [ $# -ge 2 ] || usage
-      # the members wait twice as long, and no process waits more than a day
-      in_range "$2" 0 43200 || { echo "swarm.sh: --startup-timeout $2: give seconds from 0 to 43200 (half a day: the members wait twice as long), such as 30" >&2; exit 2; }
+      # the members wait twice as long, and no process waits more than a week
+      in_range "$2" 0 302400 || { echo "swarm.sh: --startup-timeout $2: give seconds from 0 to 302400 (half a week: the members wait twice as long), such as 30" >&2; exit 2; }
       startup=(--startup-timeout "$2")
       member_startup=(--startup-timeout "$(awk -v s="$2" 'BEGIN { print 2 * s }')"); shift ;;
     --no-plots) plots=0 ;;

@@ -304,7 +304,8 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
     /// Folds formation tick `k` of the vehicles in, after [`tick`](Self::tick): `ideal`
     /// is the ideal run's states `x_i(k)` ([`crate::reference::Ideal`], owned by the loop
     /// that steps the plant), which the vehicles' deviation is measured from. Nothing
-    /// without vehicles.
+    /// without vehicles; a vehicle record handed no fleet or no ideal run is an error
+    /// (the three come from one graph file), never a tick silently left out.
     pub fn vehicles(
         &mut self,
         k: u64,
@@ -312,8 +313,13 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         ideal: Option<&[SVector<f64, N>]>,
     ) -> io::Result<()> {
         match (&mut self.vehicles, fleet, ideal) {
+            (None, _, _) => Ok(()),
             (Some(v), Some(f), Some(x)) => v.tick(k, f, x),
-            _ => Ok(()),
+            (Some(_), f, x) => Err(io::Error::other(format!(
+                "tick {k}: the vehicle record has {} and {} (plant-sim opens all three from the graph file)",
+                if f.is_some() { "a fleet" } else { "no fleet" },
+                if x.is_some() { "the ideal run" } else { "no ideal run" },
+            ))),
         }
     }
 

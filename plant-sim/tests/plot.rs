@@ -226,3 +226,120 @@ fn the_vehicle_figures_draw_the_summarys_errors() {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+/// The value each tick label of `svg` reads and where it sits, px, per axis: the x labels
+/// (centred under their tick) by their x, the y labels (right-aligned beside theirs) by
+/// their y. Labels that are no number (titles, descriptions, the key) are left out.
+fn tick_labels(svg: &roxmltree::Document) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+    let (mut xs, mut ys) = (Vec::new(), Vec::new());
+    for t in svg.descendants().filter(|n| n.has_tag_name("text")) {
+        let Some(v) = t.text().and_then(|s| s.trim().parse::<f64>().ok()) else {
+            continue;
+        };
+        let at = |a: &str| t.attribute(a).unwrap().parse::<f64>().unwrap();
+        match t.attribute("text-anchor") {
+            Some("middle") => xs.push((v, at("x"))),
+            Some("end") => ys.push((v, at("y"))),
+            _ => {}
+        }
+    }
+    (xs, ys)
+}
+
+/// The least-squares line `px = a + b v` through an axis's `(v, px)` ticks: that axis's
+/// map from data to pixels.
+fn fit(ticks: &[(f64, f64)]) -> (f64, f64) {
+    assert!(
+        ticks.len() >= 3,
+        "an axis of {} ticks: {ticks:?}",
+        ticks.len()
+    );
+    let n = ticks.len() as f64;
+    let (mv, mp) = ticks
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (v, p)| (a + v / n, b + p / n));
+    let (cov, var) = ticks.iter().fold((0.0, 0.0), |(c, s), (v, p)| {
+        (c + (v - mv) * (p - mp), s + (v - mv) * (v - mv))
+    });
+    let b = cov / var;
+    (mp - b * mv, b)
+}
+
+/// The trajectories figure draws the run: each agent's path, mapped back through the axes
+/// its tick labels define, is trajectory.csv's positions of that agent at every recorded
+/// tick, to within a pixel (the SVG's coordinates are whole pixels).
+#[test]
+fn the_trajectories_figure_draws_each_agents_recorded_path() {
+    let dir = run("paper-adaptive.toml", "paths", |t| {
+        t.replace("duration = 60.0", "duration = 5.0")
+    });
+    plant_sim::plot::plot_run(&dir).expect("plot");
+    let text = std::fs::read_to_string(dir.join("figures/trajectories.svg")).unwrap();
+    let svg = roxmltree::Document::parse(&text).unwrap();
+    let (xs, ys) = tick_labels(&svg);
+    let ((ax, bx), (ay, by)) = (fit(&xs), fit(&ys));
+    assert!(bx > 0.0 && by < 0.0, "x grows rightwards, y upwards");
+    // the recorded positions, per agent, in the order of the file
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (agent, px, py) = (col("agent"), col("px"), col("py"));
+    let mut paths: Vec<Vec<(f64, f64)>> = Vec::new();
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let i: usize = f[agent].parse().unwrap();
+        if paths.len() <= i {
+            paths.resize(i + 1, Vec::new());
+        }
+        paths[i].push((f[px].parse().unwrap(), f[py].parse().unwrap()));
+    }
+    assert_eq!(paths.len(), 5, "the leader and four followers");
+    assert_eq!(paths[0].len(), 501, "5 s recorded every 10 ms");
+    let mut worst = 0.0f64;
+    for (i, path) in paths.iter().enumerate() {
+        let c = figures::chart::color(i);
+        let stroke = format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2);
+        // an agent's path is its colour's one line of width 2 (the axes and the leader's
+        // grey spokes are 1 wide; its start and end are a circle and two lines)
+        let drawn: Vec<&str> = svg
+            .descendants()
+            .filter(|n| {
+                n.has_tag_name("polyline")
+                    && n.attribute("stroke") == Some(stroke.as_str())
+                    && n.attribute("stroke-width") == Some("2")
+            })
+            .map(|n| n.attribute("points").unwrap())
+            .collect();
+        assert_eq!(
+            drawn.len(),
+            1,
+            "agent {i} ({stroke}): {} paths",
+            drawn.len()
+        );
+        let points: Vec<(f64, f64)> = drawn[0]
+            .split_whitespace()
+            .map(|p| {
+                let (x, y) = p.split_once(',').unwrap();
+                (x.parse().unwrap(), y.parse().unwrap())
+            })
+            .collect();
+        assert_eq!(
+            points.len(),
+            path.len(),
+            "agent {i}: a point per recorded tick"
+        );
+        for (k, (&(x, y), &(dx, dy))) in points.iter().zip(path).enumerate() {
+            let off = (x - (ax + bx * dx)).abs().max((y - (ay + by * dy)).abs());
+            worst = worst.max(off);
+            assert!(
+                off <= 1.0,
+                "agent {i} at row {k}: drawn at ({x}, {y}) px, recorded ({dx}, {dy}), which the axes put at ({:.1}, {:.1}) px",
+                ax + bx * dx,
+                ay + by * dy
+            );
+        }
+    }
+    eprintln!("the paths are drawn within {worst:.2} px of the recorded positions");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -36,7 +36,7 @@ const LIMIT: Duration = Duration::from_secs(5);
 /// What a flag takes, and so which values its parser must refuse.
 #[derive(Clone, Copy)]
 enum Kind {
-    /// seconds of a wait: 0 to a day
+    /// seconds of a wait: 0 to a week (`swarm.sh`: half a week)
     Seconds,
     /// `plant-sim run --pace`
     Pace,
@@ -79,7 +79,7 @@ impl Kind {
     fn bad(self) -> &'static [&'static str] {
         match self {
             Kind::Seconds => &[
-                "inf", "-inf", "nan", "NaN", "-1", "1e20", "86401", "", "x", "1s", "1e309",
+                "inf", "-inf", "nan", "NaN", "-1", "1e20", "1e7", "", "x", "1s", "1e309",
             ],
             Kind::Pace => &["0", "-1", "inf", "nan", "1e300", "1e-9", "x", ""],
             Kind::Count => &["0", "-1", "1e20", "18446744073709551616", "x", "", "inf"],

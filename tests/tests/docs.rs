@@ -779,3 +779,176 @@ fn paths_resolve_inside_the_root_only() {
     assert!(cites_sections("a/b.rs") && cites_sections(".ci/run") && !cites_sections("x.png"));
     assert!(!is_checked("vendor/zenoh/README.md") && !is_checked("CHANGELOG.md"));
 }
+
+/// One crate of the layer diagram in docs/architecture.md "The crates and their layers":
+/// its name, the group it is drawn in (0 the top), and the swarm crates it says it imports.
+#[derive(Debug)]
+struct Drawn {
+    name: String,
+    group: usize,
+    imports: BTreeSet<String>,
+}
+
+/// The diagram's crates, read from its columns (`layer`, `crate (folder)`, `imports`,
+/// at the offsets of the header's dashes); a parenthesised import is no swarm crate.
+fn layer_diagram(md: &str) -> Result<Vec<Drawn>, String> {
+    let start = md
+        .find("## The crates and their layers")
+        .ok_or("no heading \"The crates and their layers\"")?;
+    let body = &md[start..];
+    let fence = body.find("```text\n").ok_or("no ```text block")? + "```text\n".len();
+    let block = &body[fence..fence + body[fence..].find("```").ok_or("an open block")?];
+    let mut lines = block.lines();
+    lines.next().ok_or("no header line")?;
+    let dashes = lines.next().ok_or("no dashes line")?;
+    let cols: Vec<usize> = dashes
+        .match_indices(' ')
+        .filter(|(i, _)| dashes.as_bytes().get(i + 1) == Some(&b'-'))
+        .map(|(i, _)| i + 1)
+        .collect();
+    let [krate, imports] = cols[..] else {
+        return Err(format!("three columns expected under {dashes:?}"));
+    };
+    let (mut out, mut group) = (Vec::<Drawn>::new(), 0);
+    for line in lines {
+        let cell = |a: usize, b: usize| line.get(a..b.min(line.len())).unwrap_or("").trim();
+        if cell(krate, imports) == "|" {
+            group += 1;
+            continue;
+        }
+        let name = cell(krate, imports);
+        if !name.is_empty() {
+            let name = name.split_whitespace().next().unwrap_or("").to_string();
+            out.push(Drawn {
+                name,
+                group,
+                imports: BTreeSet::new(),
+            });
+        }
+        let last = out
+            .last_mut()
+            .ok_or(format!("imports before a crate: {line:?}"))?;
+        for i in cell(imports, usize::MAX).split(',').map(str::trim) {
+            if !i.is_empty() && !i.starts_with('(') {
+                last.imports.insert(i.to_string());
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The swarm crates each workspace crate depends on, from `cargo metadata`: its normal
+/// dependencies (for `swarm-examples`, which has none, its dev-dependencies, as the
+/// diagram says).
+fn swarm_dependencies() -> HashMap<String, BTreeSet<String>> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+            "--offline",
+        ])
+        .current_dir(root())
+        .output()
+        .expect("cargo metadata runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let packages = meta["packages"].as_array().unwrap();
+    let ours: BTreeSet<&str> = packages
+        .iter()
+        .filter(|p| !p["manifest_path"].as_str().unwrap().contains("/vendor/"))
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    packages
+        .iter()
+        .filter(|p| ours.contains(p["name"].as_str().unwrap()))
+        .map(|p| {
+            let name = p["name"].as_str().unwrap();
+            let kind = if name == "swarm-examples" { "dev" } else { "" };
+            let deps = p["dependencies"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|d| d["kind"].as_str().unwrap_or("") == kind)
+                .map(|d| d["name"].as_str().unwrap())
+                .filter(|d| ours.contains(d))
+                .map(String::from)
+                .collect();
+            (name.to_string(), deps)
+        })
+        .collect()
+}
+
+/// The layer diagram is the workspace's: every crate drawn once with exactly the swarm
+/// crates its `Cargo.toml` imports, each of them in a group drawn below its own, and no
+/// crate imports a process of its own (CONTRIBUTING.md "Which crate may import which").
+#[test]
+fn the_layer_diagram_is_the_workspaces_dependency_graph() {
+    let md = std::fs::read_to_string(root().join("docs/architecture.md")).unwrap();
+    let drawn = layer_diagram(&md).unwrap_or_else(|e| panic!("docs/architecture.md: {e}"));
+    let deps = swarm_dependencies();
+    let group: HashMap<&str, usize> = drawn.iter().map(|d| (d.name.as_str(), d.group)).collect();
+    let mut wrong = Vec::new();
+    let mut names: Vec<&str> = deps.keys().map(String::as_str).collect();
+    names.sort_unstable();
+    let mut drawn_names: Vec<&str> = drawn.iter().map(|d| d.name.as_str()).collect();
+    drawn_names.sort_unstable();
+    if names != drawn_names {
+        wrong.push(format!(
+            "the crates drawn {drawn_names:?} are not the workspace's {names:?}"
+        ));
+    }
+    for d in &drawn {
+        let Some(real) = deps.get(&d.name) else {
+            continue;
+        };
+        if *real != d.imports {
+            wrong.push(format!(
+                "{} is drawn importing {:?}, its Cargo.toml imports {:?}",
+                d.name, d.imports, real
+            ));
+        }
+        for i in real {
+            if group.get(i.as_str()).is_some_and(|&g| g <= d.group) {
+                wrong.push(format!(
+                    "{} imports {i}, which is not in a layer below it",
+                    d.name
+                ));
+            }
+            if ["swarm-bridge", "swarm-view", "vehicle-sim", "vehicle-plant"].contains(&i.as_str())
+            {
+                wrong.push(format!("{} imports {i}, a process of its own", d.name));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "docs/architecture.md \"The crates and their layers\":\n{}",
+        wrong.join("\n")
+    );
+}
+
+/// The diagram reader finds each crate's group and imports, continuation lines included,
+/// so that the test above fails on a wrong edge rather than reading nothing.
+#[test]
+fn the_layer_diagram_reader_reads_columns_and_groups() {
+    let md = "## The crates and their layers\n\n```text\nlayer  crate        imports\n-----  -----------  -------\ntop    a (a/)       b,\n                    c\n         |\nlow    b (b/)       (x)\n       c (c/)\n```\n";
+    let d = layer_diagram(md).unwrap();
+    assert_eq!(d.len(), 3, "{d:?}");
+    assert_eq!((d[0].name.as_str(), d[0].group), ("a", 0));
+    assert_eq!(
+        d[0].imports,
+        BTreeSet::from(["b".to_string(), "c".to_string()])
+    );
+    assert_eq!(
+        (d[1].name.as_str(), d[1].group, d[1].imports.len()),
+        ("b", 1, 0)
+    );
+    assert_eq!((d[2].name.as_str(), d[2].group), ("c", 1));
+}

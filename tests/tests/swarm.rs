@@ -590,11 +590,12 @@ fn an_unwritable_or_full_run_directory_is_a_clear_error() {
         // the plant fails before it waits for anyone
         assert!(started.elapsed() < Duration::from_secs(10));
     }
-    // a full disk: a 64 KiB tmpfs of a mount namespace of its own (root only, as in CI)
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("not root: the full-disk half of this test needs a tmpfs mount");
-        return;
-    }
+    // a full disk: a 64 KiB tmpfs of a mount namespace of its own; root mounts it there
+    // (as in CI), anyone else in a user namespace of their own as well, where they are
+    // root (`unshare -r`): the half runs for every user, or fails saying why
+    // SAFETY: geteuid only reads this process's effective user id.
+    let is_root = unsafe { libc::geteuid() } == 0;
+    let namespaces: &[&str] = if is_root { &["-m"] } else { &["-r", "-m"] };
     let small = dir.join("small");
     std::fs::create_dir_all(&small).unwrap();
     let script = format!(
@@ -604,10 +605,17 @@ fn an_unwritable_or_full_run_directory_is_a_clear_error() {
         graph.display()
     );
     let r = Command::new("unshare")
-        .args(["-m", "--propagation", "private", "sh", "-c", &script])
+        .args(namespaces)
+        .args(["--propagation", "private", "sh", "-c", &script])
         .output()
-        .unwrap();
+        .expect("unshare (util-linux) runs");
     let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !err.contains("unshare failed") && !err.contains("mount: "),
+        "the full-disk half could not mount its tmpfs (`unshare {}`: as a normal user it \
+         needs unprivileged user namespaces, kernel.unprivileged_userns_clone = 1): {err}",
+        namespaces.join(" ")
+    );
     assert_eq!(r.status.code(), Some(1), "{err}");
     assert!(err.contains("cannot write the run directory"), "{err}");
     assert!(err.contains("No space left on device"), "{err}");

@@ -59,7 +59,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_wait_is_finite_seconds_up_to_a_day() {
+    fn a_wait_is_finite_seconds_up_to_a_week() {
         assert_eq!(startup_timeout("30"), Ok(Duration::from_secs(30)));
         assert_eq!(startup_timeout("0"), Ok(Duration::ZERO));
         for bad in ["inf", "1e20", "-1", "NaN", "x", "604800.5"] {

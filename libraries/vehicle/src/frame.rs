@@ -44,6 +44,17 @@ pub fn vector_ned_to_world(v: &Vector3<f64>) -> Vector3<f64> {
     Vector3::new(v.y, v.x, -v.z)
 }
 
+/// For each world (ENU) axis, the NED axis it is and its sign: world x is E
+/// (NED axis 1), y is N (0), z is -D (2). The same map as [`vector_ned_to_world`], by
+/// axis, for a setpoint whose axes are each given or left out (a MAVLink type mask).
+pub const WORLD_AXIS_FROM_NED: [(usize, f64); 3] = [(1, 1.0), (0, 1.0), (2, -1.0)];
+
+/// The world (ENU) yaw rate of a NED yaw rate: NED yaw grows clockwise seen from above,
+/// ENU yaw counter-clockwise ([`yaw_ned_to_enu`]'s derivative).
+pub fn yaw_rate_ned_to_enu(rate_ned: f64) -> f64 {
+    -rate_ned
+}
+
 /// The half-turn that takes NED coordinates to ENU ones (`R_enu_ned`).
 fn enu_from_ned() -> UnitQuaternion<f64> {
     let h = std::f64::consts::FRAC_1_SQRT_2;
@@ -199,6 +210,20 @@ mod tests {
     use super::*;
     use crate::quadrotor::rotation;
     use std::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn the_axis_table_is_the_vector_map() {
+        let ned = Vector3::new(1.0, 2.0, 3.0);
+        let by_axis = Vector3::from_fn(|r, _| {
+            let (k, sign) = WORLD_AXIS_FROM_NED[r];
+            sign * ned[k]
+        });
+        assert_eq!(by_axis, vector_ned_to_world(&ned));
+        // the yaw rate is the yaw's derivative
+        let (y, h) = (0.3, 1e-6);
+        let d = (yaw_ned_to_enu(y + h) - yaw_ned_to_enu(y)) / h;
+        assert!((d - yaw_rate_ned_to_enu(1.0)).abs() < 1e-6, "{d}");
+    }
 
     fn close(a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
         (a - b).norm() < 1e-12

@@ -1070,17 +1070,14 @@ impl Autopilot {
             return None;
         }
         let f = |x: Option<f32>| x.map(f64::from);
-        // world axis r takes NED axis k with sign sign[r]
-        let (axis, sign) = ([1usize, 0, 2], [1.0, 1.0, -1.0]);
         let o = self.frame.origin;
         let mut sp = Setpoint::full(Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
-        for r in 0..3 {
-            let k = axis[r];
-            sp.p[r] = f(pos[k]).map(|x| o[r] + sign[r] * x);
+        for (r, &(k, sign)) in frames::WORLD_AXIS_FROM_NED.iter().enumerate() {
+            sp.p[r] = f(pos[k]).map(|x| o[r] + sign * x);
             // a position without a velocity has no velocity feed-forward but is damped all
             // the same (both autopilots' position loops feed a velocity loop)
-            sp.v[r] = f(vel[k]).map(|x| sign[r] * x).or(sp.p[r].map(|_| 0.0));
-            sp.a[r] = f(acc[k]).map_or(0.0, |x| sign[r] * x);
+            sp.v[r] = f(vel[k]).map(|x| sign * x).or(sp.p[r].map(|_| 0.0));
+            sp.a[r] = f(acc[k]).map_or(0.0, |x| sign * x);
         }
         use mavlink::dialects::common::PositionTargetTypemask as T;
         if !s.type_mask.contains(T::POSITION_TARGET_TYPEMASK_YAW_IGNORE) && s.yaw.is_finite() {
@@ -1094,7 +1091,7 @@ impl Autopilot {
         {
             0.0
         } else {
-            -f64::from(s.yaw_rate)
+            frames::yaw_rate_ned_to_enu(f64::from(s.yaw_rate))
         };
         Some(sp)
     }
