@@ -227,10 +227,13 @@ fn the_vehicle_figures_draw_the_summarys_errors() {
     }
 }
 
+/// An axis's tick labels: the value each reads and where it sits, px.
+type Ticks = Vec<(f64, f64)>;
+
 /// The value each tick label of `svg` reads and where it sits, px, per axis: the x labels
 /// (centred under their tick) by their x, the y labels (right-aligned beside theirs) by
 /// their y. Labels that are no number (titles, descriptions, the key) are left out.
-fn tick_labels(svg: &roxmltree::Document) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+fn tick_labels(svg: &roxmltree::Document) -> (Ticks, Ticks) {
     let (mut xs, mut ys) = (Vec::new(), Vec::new());
     for t in svg.descendants().filter(|n| n.has_tag_name("text")) {
         let Some(v) = t.text().and_then(|s| s.trim().parse::<f64>().ok()) else {
