@@ -175,7 +175,20 @@ enum Mutation {
     RepeatTable(usize, usize),
     /// append this many followers with fresh ids (past the wire's limit when large)
     ManyFollowers(usize),
+    /// append text at the end, where a new table is valid
+    Append(&'static str),
+    /// set the values of these keys (their first `key = value` lines), all at once
+    Set(&'static [(&'static str, &'static str)]),
 }
+
+/// Values set together: what one mutation of one value cannot reach, since each alone
+/// is refused for another reason (a `dt` longer than the run).
+const SETS: &[&[(&str, &str)]] = &[
+    &[("dt", "1e20"), ("duration", "1e21")],
+    &[("dt", "2.0"), ("duration", "100.0")],
+    &[("dt", "1e-9")],
+    &[("duration", "1e300")],
+];
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     prop_oneof![
@@ -187,6 +200,8 @@ fn mutation() -> impl Strategy<Value = Mutation> {
         any::<usize>().prop_map(Mutation::DropTable),
         (any::<usize>(), 1..4usize).prop_map(|(a, n)| Mutation::RepeatTable(a, n)),
         prop_oneof![1..8usize, 250..300usize].prop_map(Mutation::ManyFollowers),
+        prop::sample::select(INSERTS).prop_map(Mutation::Append),
+        prop::sample::select(SETS).prop_map(Mutation::Set),
     ]
 }
 
@@ -265,6 +280,18 @@ fn apply(text: &mut Vec<u8>, m: &Mutation) {
                 for _ in 0..*n {
                     text.extend_from_slice(b"\n");
                     text.extend_from_slice(&table);
+                }
+            }
+        }
+        Mutation::Append(t) => text.extend_from_slice(t.as_bytes()),
+        Mutation::Set(pairs) => {
+            for (key, v) in pairs.iter() {
+                let a = assignments(text);
+                let line = a
+                    .iter()
+                    .find(|&&(start, eq, _)| text[start..eq].trim_ascii() == key.as_bytes());
+                if let Some(&(_, eq, end)) = line {
+                    text.splice(eq + 1..end, format!(" {v}").into_bytes());
                 }
             }
         }
