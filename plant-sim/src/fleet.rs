@@ -619,8 +619,13 @@ mod tests {
     use nalgebra::{Vector2, Vector4 as V4};
 
     fn swarm(extra: &str) -> Swarm {
+        swarm_at(0.002, 1.0, extra)
+    }
+
+    /// A one-follower quadrotor swarm at tick `dt`, flying at `altitude`.
+    fn swarm_at(dt: f64, altitude: f64, extra: &str) -> Swarm {
         let text = format!(
-            "name = \"q\"\nprotocol = \"adaptive\"\nmodel = \"quadrotor\"\ndim = 2\nepsilon = 0.01\ndt = 0.002\nduration = 1.0\n[vehicle]\naltitude = 1.0\n{extra}\n[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\n[followers]\ninput_bound = 3.0\n[[follower]]\nid = 1\np = [1.0, 0.5]\n[graph]\nedges = [\"0 -> 1\"]\n"
+            "name = \"q\"\nprotocol = \"adaptive\"\nmodel = \"quadrotor\"\ndim = 2\nepsilon = 0.01\ndt = {dt}\nduration = 1.0\n[vehicle]\naltitude = {altitude}\n{extra}\n[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\n[followers]\ninput_bound = 3.0\n[[follower]]\nid = 1\np = [1.0, 0.5]\n[graph]\nedges = [\"0 -> 1\"]\n"
         );
         Swarm::parse(&text, std::path::Path::new("q.toml")).unwrap()
     }
@@ -732,5 +737,27 @@ mod tests {
             assert_eq!(s.p.z, 0.0);
             assert!(s.eta.amax() < 0.1 * f.spec.params.hover_rotor_speed());
         }
+    }
+
+    #[test]
+    fn a_gentle_take_off_to_0_3_m_follows_its_climb_from_the_ground() {
+        // 0.1 m/s at 1 ms ticks: 0.1 mm a tick, well inside the ground's contact height
+        let mut f = Fleet::from_swarm(&swarm_at(0.001, 0.3, "takeoff_speed = 0.1"))
+            .unwrap()
+            .unwrap();
+        let mut worst = 0.0f64;
+        let ticks = f
+            .take_off(0.001, |k, f| {
+                let reference = (0.1 * k as f64 * 0.001).min(0.3);
+                for s in &f.states {
+                    worst = worst.max((s.p.z - reference).abs());
+                }
+            })
+            .unwrap();
+        // the climb, 3 s, and not much more
+        assert!((3000..4000).contains(&ticks), "{ticks} ticks");
+        // behind by the rotors' spin-up from rest (72 ms lag) at most; the ground's old
+        // hold kept the vehicles down, and the take-off did not end
+        assert!(worst < 0.04, "a vehicle was {worst} m off its climb");
     }
 }

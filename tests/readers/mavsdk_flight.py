@@ -1,7 +1,8 @@
 """Flies one MAVLink vehicle with MAVSDK, as a ground station flies a real one.
 
     target/venv/bin/python tests/readers/mavsdk_flight.py --port PORT --autopilot px4|ardupilot
-        [--start-ned N E] [--north M] [--east M] [--height M] [--tolerance M] [--timeout S]
+        [--start-ned N E] [--north M] [--east M] [--height M] [--takeoff]
+        [--tolerance M] [--timeout S]
 
 MAVSDK-Python 4.1.0 (its C++ core through ctypes, no mavsdk_server; none of it written
 here) listens on udpin://0.0.0.0:PORT, where the vehicle sends (PX4 SITL instance i: 14540
@@ -14,9 +15,10 @@ here) listens on udpin://0.0.0.0:PORT, where the vehicle sends (PX4 SITL instanc
    and, with --start-ned, at that north and east of its local frame;
 3. arms it (`Action.arm`);
 4. PX4: sets a position setpoint (`Offboard.set_position_ned`, MAVSDK then streams it at
-   20 Hz) and starts offboard (`Offboard.start`: OFFBOARD), which takes it off; ArduPilot:
-   takes off (`Action.set_takeoff_altitude`, `Action.takeoff`: GUIDED and
-   MAV_CMD_NAV_TAKEOFF), then the same setpoint and offboard (GUIDED);
+   20 Hz) and starts offboard (`Offboard.start`: OFFBOARD), which takes it off, or with
+   --takeoff first takes off (`Action.set_takeoff_altitude`, `Action.takeoff`:
+   AUTO.TAKEOFF); ArduPilot: takes off (the same calls: GUIDED and MAV_CMD_NAV_TAKEOFF),
+   then the same setpoint and offboard (GUIDED);
 5. waits until it holds the setpoint (within --tolerance for half a second, speed too);
 6. stops offboard and lands it (`Offboard.stop`, `Action.land`) and waits until it is on
    the ground and disarmed (`landed_state`, `armed`), where it was.
@@ -120,7 +122,7 @@ async def fly(args):
             start.north_m + args.north, start.east_m + args.east, start.down_m - args.height, 0.0
         )
         report["target_ned"] = [target.north_m, target.east_m, target.down_m]
-        if args.autopilot == "ardupilot":
+        if args.autopilot == "ardupilot" or args.takeoff:
             await action.set_takeoff_altitude(args.height)
             await action.takeoff()
             say(f"taking off to {args.height} m")
@@ -191,6 +193,7 @@ def main():
     ap.add_argument("--north", type=float, default=0.3)
     ap.add_argument("--east", type=float, default=-0.2)
     ap.add_argument("--height", type=float, default=1.0)
+    ap.add_argument("--takeoff", action="store_true", help="PX4: Action.takeoff before offboard")
     ap.add_argument("--tolerance", type=float, default=0.05)
     ap.add_argument("--timeout", type=float, default=60.0)
     args = ap.parse_args()

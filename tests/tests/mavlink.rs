@@ -479,13 +479,13 @@ fn a_vehicle_behind_its_onboard_computers_router_flies_from_another_host() {
     // The follower's autopilot sits in a network namespace of its own (its "onboard
     // computer"), talking MAVLink to a router there (pymavlink on the wire, as
     // mavlink-routerd would relay it), which forwards to the ground's address across the
-    // veth; the leader's vehicle is on the ground's host.
+    // veth; the leader's vehicle is on the ground's host. Both fly at 0.3 m.
     let name = unique_name("mav-netns");
     let dir = TempDir::new(&name);
     let base = free_base();
     let air = AirHost::new();
     let text = format!(
-        "name = \"{name}\"\nprotocol = \"adaptive\"\nmodel = \"quadrotor\"\nmode = \"realtime\"\ndim = 2\nepsilon = 0.01\ndt = 0.002\nduration = 6.0\n\n[vehicle]\nparams = \"crazyflie\"\nfeedback = \"reference\"\naltitude = 1.0\ntakeoff_speed = 0.5\n\n[mavlink]\nfence = {{ min = [-3.0, -3.0, 0.0], max = [3.0, 3.0, 2.0] }}\n\n[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\nvehicle = {{ mavlink = \"udpin:127.0.0.1:{l}\", autopilot = \"px4\" }}\n\n[followers]\ninput_bound = 3.0\n\n[[follower]]\nid = 1\np = [-0.5, 0.5]\noffset = [-0.5, 0.5]\nvehicle = {{ mavlink = \"udpin:{here}:{f}\", autopilot = \"ardupilot\" }}\n\n[graph]\nedges = [\"0 -> 1\"]\n",
+        "name = \"{name}\"\nprotocol = \"adaptive\"\nmodel = \"quadrotor\"\nmode = \"realtime\"\ndim = 2\nepsilon = 0.01\ndt = 0.002\nduration = 6.0\n\n[vehicle]\nparams = \"crazyflie\"\nfeedback = \"reference\"\naltitude = 0.3\ntakeoff_speed = 0.2\n\n[mavlink]\nfence = {{ min = [-3.0, -3.0, 0.0], max = [3.0, 3.0, 2.0] }}\n\n[leader]\ninput_bound = 1.0\np = [0.0, 0.0]\nvehicle = {{ mavlink = \"udpin:127.0.0.1:{l}\", autopilot = \"px4\" }}\n\n[followers]\ninput_bound = 3.0\n\n[[follower]]\nid = 1\np = [-0.5, 0.5]\noffset = [-0.5, 0.5]\nvehicle = {{ mavlink = \"udpin:{here}:{f}\", autopilot = \"ardupilot\" }}\n\n[graph]\nedges = [\"0 -> 1\"]\n",
         l = base,
         f = base + 21,
         here = air.here(),
@@ -561,11 +561,15 @@ fn a_vehicle_behind_its_onboard_computers_router_flies_from_another_host() {
     );
     let _ = tap_report(&mut procs, "tap", &dir);
     let s = summary(&out);
-    let e = events(&s, 1);
-    for step in ["connected", "armed", "at_start", "land", "disarmed"] {
-        assert!(
-            e.iter().any(|x| x == step),
-            "the vehicle across hosts: no {step} in {e:?}"
-        );
+    // both take off gently to 0.3 m (0.2 mm a tick at first): the PX4 leader on the
+    // plant's climb in offboard, the ArduPilot follower by MAV_CMD_NAV_TAKEOFF
+    for (i, who) in [
+        (0, "the leader's PX4 vehicle"),
+        (1, "the vehicle across hosts"),
+    ] {
+        let e = events(&s, i);
+        for step in ["connected", "armed", "at_start", "land", "disarmed"] {
+            assert!(e.iter().any(|x| x == step), "{who}: no {step} in {e:?}");
+        }
     }
 }

@@ -2,8 +2,9 @@
 //! C++ core through ctypes; `tests/readers/mavsdk_flight.py`) connects to one vehicle of
 //! `vehicle-sim`, sees it as a PX4 (or an ArduPilot) quadrotor, reads its position,
 //! arms it, starts offboard with a position setpoint, flies it there and lands it, as it
-//! would a real one. Each test has its own graph file, swarm name and UDP ports; every
-//! process is reaped.
+//! would a real one. Every flight goes to 0.3 m, a take-off gentle enough that a ground
+//! holding each vehicle within its contact height kept it down. Each test has its own
+//! graph file, swarm name and UDP ports; every process is reaped.
 
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
@@ -91,9 +92,13 @@ edges = ["0 -> 1"]
     path
 }
 
-/// Serves agent 1 of a fresh graph as an `autopilot` vehicle and has MAVSDK fly it;
-/// returns MAVSDK's report and the simulator's console.
-fn fly_with_mavsdk(autopilot: &str) -> (serde_json::Value, String) {
+/// The setpoint's height above the ground (m): the Crazyflies' take-off height.
+const HEIGHT: &str = "0.3";
+
+/// Serves agent 1 of a fresh graph as an `autopilot` vehicle and has MAVSDK fly it,
+/// first taking off with `Action.takeoff` if `takeoff` (ArduPilot always does); returns
+/// MAVSDK's report and the simulator's console.
+fn fly_with_mavsdk(autopilot: &str, takeoff: bool) -> (serde_json::Value, String) {
     let name = unique_name(&format!("mavsdk-{autopilot}"));
     let dir = TempDir::new(&name);
     let base = free_base();
@@ -119,6 +124,8 @@ fn fly_with_mavsdk(autopilot: &str) -> (serde_json::Value, String) {
             .arg(root().join("tests/readers/mavsdk_flight.py"))
             .args(["--port", &(base + 1).to_string(), "--autopilot", autopilot])
             .args(["--start-ned", "1.0", "0.5", "--timeout", "40"])
+            .args(["--height", HEIGHT])
+            .args(takeoff.then_some("--takeoff"))
             .stdout(std::fs::File::create(&report).unwrap())
             .stderr(std::fs::File::create(&log).unwrap()),
     );
@@ -162,6 +169,8 @@ fn check_flight(r: &serde_json::Value, console: &str, seen: &str) {
     assert!((start[0].as_f64().unwrap() - 1.0).abs() < 1e-3, "{r}");
     assert!((start[1].as_f64().unwrap() - 0.5).abs() < 1e-3, "{r}");
     assert_eq!(r["offboard_mode"], "OFFBOARD", "{r}");
+    let target = r["target_ned"].as_array().unwrap()[2].as_f64().unwrap();
+    assert!((target + 0.3).abs() < 1e-3, "the setpoint is 0.3 m up: {r}");
     let err = r["error_m"].as_f64().unwrap();
     assert!(err < 0.05, "held the setpoint {err} m off: {r}");
     assert_eq!(r["landed"], true);
@@ -174,7 +183,7 @@ fn check_flight(r: &serde_json::Value, console: &str, seen: &str) {
 
 #[test]
 fn mavsdk_flies_a_simulated_px4_vehicle_offboard_to_a_setpoint_and_lands_it() {
-    let (r, console) = fly_with_mavsdk("px4");
+    let (r, console) = fly_with_mavsdk("px4", false);
     check_flight(&r, &console, "PX4");
     // PX4: offboard took it off; Land, then COM_DISARM_LAND disarmed it
     assert!(console.contains("-> OFFBOARD"), "{console}");
@@ -183,11 +192,21 @@ fn mavsdk_flies_a_simulated_px4_vehicle_offboard_to_a_setpoint_and_lands_it() {
 }
 
 #[test]
+fn mavsdk_takes_off_a_simulated_px4_vehicle_to_0_3_m_flies_it_and_lands_it() {
+    let (r, console) = fly_with_mavsdk("px4", true);
+    check_flight(&r, &console, "PX4");
+    // PX4: Action.takeoff is AUTO.TAKEOFF, which climbs to MIS_TAKEOFF_ALT
+    assert!(console.contains("-> Takeoff (AUTO.TAKEOFF)"), "{console}");
+    assert!(!console.contains("no takeoff"), "{console}");
+    assert!(console.contains("-> OFFBOARD"), "{console}");
+}
+
+#[test]
 fn mavsdk_flies_a_simulated_ardupilot_vehicle_guided_to_a_setpoint_and_lands_it() {
-    let (r, console) = fly_with_mavsdk("ardupilot");
+    let (r, console) = fly_with_mavsdk("ardupilot", true);
     check_flight(&r, &console, "ARDUPILOT");
     // ArduCopter: GUIDED and MAV_CMD_NAV_TAKEOFF took it off; LAND disarmed it on landing
     assert!(console.contains("-> GUIDED"), "{console}");
-    assert!(console.contains("taking off to 1.00 m"), "{console}");
+    assert!(console.contains("taking off to 0.30 m"), "{console}");
     assert!(console.contains("disarmed: landed (LAND)"), "{console}");
 }

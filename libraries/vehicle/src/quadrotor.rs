@@ -1,6 +1,8 @@
 //! The rigid-body quadrotor (rotorpy's `Multirotor` with `aero = True` and the ground on):
 //! translational and rotational dynamics, rotor drag, first-order motor lag, the ground at
-//! `z = 0`, and the classical RK4 step over one tick with the rotor command held.
+//! `z = 0`, and the classical RK4 step over one tick with the rotor command held. The
+//! ground lets go of a vehicle whose rotors lift it, where rotorpy holds it within 1 mm
+//! ([`Quadrotor::held_by_ground`]).
 
 use nalgebra::{Matrix3, Vector3, Vector4};
 
@@ -186,6 +188,25 @@ impl Quadrotor {
         self.ground && s.p.z <= GROUND_CONTACT
     }
 
+    /// Whether the vehicle's own forces lift it: the vertical force without the ground's
+    /// (weight plus rotor thrust and drag, in the world frame) is upward.
+    pub fn lifts(&self, s: &State) -> bool {
+        let r = s.rotation();
+        let wrench = self.body_wrench(&s.w, &s.eta, &(r.transpose() * s.v));
+        (r * wrench.force).z - self.params.mass * G > 0.0
+    }
+
+    /// Whether the ground holds the vehicle at the end of a step: it has gone below
+    /// `z = 0`, or it is within [`GROUND_CONTACT`] of it and its rotors do not lift it.
+    ///
+    /// The reference implementation holds every vehicle within the contact height, which
+    /// at a 1 ms tick undoes every climb slower than 1 m/s (the height is reset to 0 each
+    /// tick), so a vehicle asked for a gentle take-off never leaves the ground. A real one
+    /// lifts off as soon as its thrust exceeds its weight: here too.
+    pub fn held_by_ground(&self, s: &State) -> bool {
+        self.ground && (s.p.z < 0.0 || (s.p.z <= GROUND_CONTACT && !self.lifts(s)))
+    }
+
     /// The state derivative with the rotor command `eta_c` held (rotorpy's `_s_dot_fn`):
     /// `eta' = (eta_c - eta) / tau_m`, `p' = v`, `m v' = m (0, 0, -g) + R F_B` (plus the
     /// ground's normal force when it pushes the vehicle into the ground),
@@ -218,9 +239,9 @@ impl Quadrotor {
 
     /// One tick of `dt` with the rotor command `eta_c` held (clipped to the rotor range):
     /// `substeps` classical RK4 steps, then the quaternion renormalised, the ground's hold
-    /// (on it: no lower than `z = 0`, no downward speed, horizontal speed damped, level
-    /// with its heading kept, no body rates) and the rotor speeds clipped to their range,
-    /// in the order of rotorpy's `Multirotor.step`.
+    /// (while [`held_by_ground`](Self::held_by_ground): at `z = 0`, no downward speed,
+    /// horizontal speed damped, level with its heading kept, no body rates) and the rotor
+    /// speeds clipped to their range, in the order of rotorpy's `Multirotor.step`.
     pub fn step(&self, s: &State, eta_c: &Vector4<f64>, dt: f64, substeps: u32) -> State {
         let eta_c = self.clip(eta_c);
         let h = dt / f64::from(substeps.max(1));
@@ -239,7 +260,7 @@ impl Quadrotor {
             };
         }
         x.q /= x.q.norm();
-        if self.on_ground(&x) {
+        if self.held_by_ground(&x) {
             x.p.z = 0.0;
             x.v.z = x.v.z.max(0.0);
             x.v.x *= 1.0 - GROUND_FRICTION_BETA;
@@ -305,6 +326,78 @@ mod tests {
             10,
         );
         assert!((fell.p.z + 0.5 * G * 0.01).abs() < 1e-12, "{fell:?}");
+    }
+
+    /// Flies `ticks` of 1 ms from rest on the ground under `setpoint(t)`; the heights.
+    fn climb(setpoint: impl Fn(f64) -> crate::se3::Setpoint, ticks: usize) -> Vec<f64> {
+        let m = crazyflie();
+        let control = crate::se3::Se3Control::new(m.params()).unwrap();
+        let mut s = State::level(Vector3::zeros(), 0.0);
+        (0..ticks)
+            .map(|k| {
+                let cmd = control.update(&s, &setpoint(k as f64 * 0.001));
+                s = m.step(&s, &cmd.eta_c, 0.001, 1);
+                s.p.z
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_climb_slower_than_a_contact_height_a_tick_lifts_off() {
+        // a velocity setpoint of 0.2 m/s up: 0.2 mm a tick, under the contact height,
+        // which a hold of every vehicle within it undid at every tick
+        let z = climb(
+            |_| crate::se3::Setpoint {
+                p: [Some(0.0), Some(0.0), None],
+                v: [Some(0.0), Some(0.0), Some(0.2)],
+                a: Vector3::zeros(),
+                yaw: 0.0,
+                yaw_rate: 0.0,
+            },
+            3000,
+        );
+        // it climbs at the setpoint's speed once its rotors have spun up from rest (less
+        // the 2 % that the rotors' drag leaves a velocity loop without a position term)
+        let rate = z[2999] - z[1999];
+        assert!(
+            (rate - 0.2).abs() < 0.01,
+            "climbed {rate} m in its third second, {} m in all",
+            z[2999]
+        );
+        // a position reference climbing at 0.1 m/s to 0.3 m is tracked from the start
+        // (the hold within the contact height kept this vehicle on the ground for good)
+        let reference = |t: f64| (0.1 * t).min(0.3);
+        let z = climb(
+            |t| {
+                let v = if t < 3.0 { 0.1 } else { 0.0 };
+                crate::se3::Setpoint::full(
+                    Vector3::new(0.0, 0.0, reference(t)),
+                    Vector3::new(0.0, 0.0, v),
+                    Vector3::zeros(),
+                )
+            },
+            5000,
+        );
+        let off = |from: usize| {
+            z.iter()
+                .enumerate()
+                .skip(from)
+                .map(|(k, z)| (z - reference((k + 1) as f64 * 0.001)).abs())
+                .fold(0.0, f64::max)
+        };
+        // behind by the rotors' spin-up from rest (72 ms lag) at first, then by about the
+        // centimetre of the rotors' drag on the climb
+        assert!(
+            off(0) < 0.04,
+            "the climb was {} m off its reference",
+            off(0)
+        );
+        assert!(
+            off(1000) < 0.015,
+            "after a second the climb was {} m off",
+            off(1000)
+        );
+        assert!((z[4999] - 0.3).abs() < 0.001, "it ended at {} m", z[4999]);
     }
 
     #[test]
