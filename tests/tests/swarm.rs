@@ -19,10 +19,15 @@ fn script(args: &[&std::ffi::OsStr]) -> Command {
 fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
     // the last case with every setting beyond the paper on (docs/spec.md "Beyond the paper")
     let beyond = "\n[laws]\nboundary_layer = 0.001\ncontrol_period = 0.005\n[disturbance]\nlink_delay = 7\nposition_noise = 0.002\nseed = 11\n";
+    // every shipped file that flies without vehicles on one host (the three-host one is
+    // tests/tests/multihost.rs's), and the Crazyflie flight
     for (g, extra) in [
         ("paper-static.toml", ""),
         ("paper-adaptive.toml", ""),
         ("paper-adaptive.toml", beyond),
+        ("paper-static-flight.toml", ""),
+        ("paper-adaptive-flight.toml", ""),
+        ("example-3d.toml", ""),
         // the paper's flight architecture: Crazyflies tracking the law's references
         ("paper-adaptive-flight-cf.toml", ""),
     ] {
