@@ -94,8 +94,19 @@ fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
             assert_eq!(sb["disturbance"]["link_delay"], 7);
         }
         // one log per process
-        for p in ["plant-sim", "leader", "agent-1", "agent-4"] {
-            assert!(ls.join(format!("{p}.log")).exists(), "{p}.log");
+        let ids: Vec<u64> = sb["followers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["id"].as_u64().unwrap())
+            .collect();
+        assert!(ids.len() >= 2, "{g}: followers {ids:?}");
+        let agents = ids.iter().map(|i| format!("agent-{i}"));
+        for p in ["plant-sim".to_string(), "leader".to_string()]
+            .into_iter()
+            .chain(agents)
+        {
+            assert!(ls.join(format!("{p}.log")).exists(), "{g}: no {p}.log");
         }
         drop(procs);
         assert!(
