@@ -20,7 +20,18 @@ if [ "${SWARM_TEST_NO_LINT:-0}" != 1 ]; then
   # what `cargo clippy -- -D warnings` passes the driver, in its own encoding
   export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 fi
+# The test runner: cargo-nextest (.config/nextest.toml says why and how it runs the tests).
+# It comes with the machine's Rust toolchain; where it is missing or older than the
+# config needs, the pinned release is built from crates.io.
+nextest_pin=0.9.143 nextest_least=0.9.91
+have=$(cargo nextest --version 2> /dev/null | sed -n 's/^cargo-nextest \([0-9.]*\).*/\1/p' | head -1)
+if [ -z "$have" ] || [ "$(printf '%s\n' "$nextest_least" "$have" | sort -V | head -1)" != "$nextest_least" ]; then
+  echo "test.sh: cargo-nextest ${have:-missing}, installing $nextest_pin" >&2
+  cargo install --locked cargo-nextest --version "$nextest_pin"
+fi
 # One cargo invocation for binaries, libraries, tests and examples: one dependency graph
-# scheduled on every core, and `cargo test` below finds everything built.
+# scheduled on every core, and the runs below find everything built.
 cargo build --release --locked --workspace --all-targets
-cargo test --release --locked --workspace
+# nextest does not run doc tests; cargo does, first, so that nextest's summary closes.
+cargo test --release --locked --workspace --doc
+cargo nextest run --release --locked --workspace --no-fail-fast

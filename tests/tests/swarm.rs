@@ -325,25 +325,37 @@ fn the_paper_adaptive_case_converges_in_real_time_at_1_khz() {
     assert_eq!(s["ticks"], 15_000);
     // real time: 15 simulated seconds take (at least) 15 wall seconds
     assert!(s["wall_seconds"].as_f64().unwrap() >= 15.0);
-    // the lockstep run settles below 0.1 at 11.7 s; in real time it must too, within 15 s
+    // the lockstep run settles below 0.1 at 11.7 s (11.678, docs/paper-reproduction.md); a
+    // swarm that keeps up settles within 0.1 s of it (four runs here: 11.645 to 11.687; a
+    // held command moves the trajectory a little)
     let settled = s["settled_0_1_at"].as_f64().expect("settles below 0.1");
-    assert!(settled < 14.0, "settled at {settled}");
+    assert!((settled - 11.7).abs() < 0.1, "settled at {settled}");
     let rt = &s["realtime"];
     let agents = rt["agents"].as_array().unwrap();
     assert_eq!(agents.len(), 5);
     for key in ["missed_ticks", "late_commands", "plant_overruns"] {
         assert!(rt[key].is_u64(), "{key}");
     }
-    for key in ["age_ms_p50", "age_ms_p99", "age_ms_max"] {
-        assert!(rt[key].as_f64().is_some_and(|x| x >= 0.0), "{key}");
-    }
-    // the swarm kept up most of the time (a loaded CI machine may miss some ticks)
+    // This test runs with nothing beside it (.config/nextest.toml). Alone on the 2-core
+    // machine, three runs missed 0, 87 and 354 of the 75,005 agent-ticks (at most 0.47 %;
+    // BENCHMARKS.md's N = 4 rows: 0.10-0.69 %); 2 % is four times the worst of them.
+    let ticks = rt["agent_ticks"].as_u64().unwrap();
+    assert_eq!(ticks, 5 * 15_001);
     let missed = rt["missed_ticks"].as_u64().unwrap();
     assert!(
-        missed < 5 * 15_000 / 2,
-        "missed {missed} of {} agent-ticks",
-        5 * 15_001
+        missed * 50 < ticks,
+        "missed {missed} of {ticks} agent-ticks (at most 2 %)"
     );
+    // The age of a command's oldest neighbour message: at 1 kHz the followers act on the
+    // freshest data, so it is under a period (a message of this tick) for most commands
+    // and one period for a message of the tick before (measured: p50 0.000, p99 0.005-0.006,
+    // max 1.007-3.009 ms). p99 under 2 periods; the max, one scheduling hiccup's worth,
+    // under 50 ms, a tenth of the neighbour timeout (0.5 s) past which a parent is not used.
+    let age = |k: &str| rt[k].as_f64().unwrap_or_else(|| panic!("{k}: {rt}"));
+    let (p50, p99, max) = (age("age_ms_p50"), age("age_ms_p99"), age("age_ms_max"));
+    assert!(0.0 <= p50 && p50 <= p99 && p99 <= max, "{rt}");
+    assert!(p50 < 1.0 && p99 < 2.0, "ages p50 {p50} ms, p99 {p99} ms");
+    assert!(max < 50.0, "age max {max} ms");
 }
 
 #[test]
