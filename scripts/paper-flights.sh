@@ -7,12 +7,21 @@
 # of the four runs as the files are to docs/figures/paper-flights/<case>-<feedback>/.
 # The runs are kept in runs/paper-flights/. About half a minute after the build.
 #
-#   scripts/paper-flights.sh
+#   scripts/paper-flights.sh [--out DIR]
+#
+# --out DIR keeps the runs in DIR/runs and writes the table and the figures to DIR/figures
+# instead, leaving docs/ as it is (the suite checks that they equal docs/'s).
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
-cd "$here"
-build swarm
 work=runs/paper-flights
 docs=docs/figures/paper-flights
+case "${1:-}" in
+  "") ;;
+  --out) [ -n "${2:-}" ] && [ $# -eq 2 ] || { echo "usage: scripts/paper-flights.sh [--out DIR]" >&2; exit 2; }
+    mkdir -p "$2" && out=$(cd "$2" && pwd) && work="$out/runs" docs="$out/figures" ;;
+  *) echo "usage: scripts/paper-flights.sh [--out DIR]" >&2; exit 2 ;;
+esac
+cd "$here"
+build swarm
 rm -rf "$work"
 mkdir -p "$work" "$docs"
 

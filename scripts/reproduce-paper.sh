@@ -1,12 +1,26 @@
 #!/usr/bin/env bash
-# Runs the paper's four cases in-process and copies their figures to docs/figures/<case>/,
-# the figures docs/paper-reproduction.md shows. Re-run after changing the laws.
+# Runs the paper's four cases in-process and copies their figures and summaries to
+# docs/figures/<case>/, the figures docs/paper-reproduction.md shows. Re-run after
+# changing the laws.
+#
+#   scripts/reproduce-paper.sh [--out DIR]
+#
+# --out DIR keeps the runs in DIR/runs and copies to DIR/figures/<case>/ instead, leaving
+# docs/ as it is (the suite checks that the summaries equal docs/'s, and the page's
+# numbers what they say).
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
+runs=runs figures=docs/figures
+case "${1:-}" in
+  "") ;;
+  --out) [ -n "${2:-}" ] && [ $# -eq 2 ] || { echo "usage: scripts/reproduce-paper.sh [--out DIR]" >&2; exit 2; }
+    mkdir -p "$2" && out=$(cd "$2" && pwd) && runs="$out/runs" figures="$out/figures" ;;
+  *) echo "usage: scripts/reproduce-paper.sh [--out DIR]" >&2; exit 2 ;;
+esac
 cd "$here"
 for case in paper-static paper-static-flight paper-adaptive paper-adaptive-flight; do
-  out="runs/reproduce-$case"
-  scripts/swarm.sh --in-process "graphs/$case.toml" --out "$out" | sed -n '1,2p'
-  mkdir -p "docs/figures/$case"
-  cp "$out"/figures/*.png "docs/figures/$case/"
-  cp "$out/summary.json" "docs/figures/$case/summary.json"
+  run="$runs/reproduce-$case"
+  scripts/swarm.sh --in-process "graphs/$case.toml" --out "$run" | sed -n '1,2p'
+  mkdir -p "$figures/$case"
+  cp "$run"/figures/*.png "$figures/$case/"
+  cp "$run/summary.json" "$figures/$case/summary.json"
 done

@@ -197,6 +197,37 @@ impl Procs {
             .is_some_and(|(_, c)| c.try_wait().ok().flatten().is_none())
     }
 
+    /// Asserts that the swarm `name` released its shared memory by itself: every process
+    /// this guard started has ended (and every process a script started for its graph
+    /// file), and /dev/shm holds no file of the swarm, before the guard's drop runs
+    /// `plant-sim clean` (a check after the drop would test `clean`, not the swarm). A
+    /// swarm whose members were killed and restarted must have removed the dead ones'
+    /// services (each writer's `out/J/<pid>`) too.
+    pub fn assert_swarm_released(&mut self, name: &str) {
+        let running: Vec<&str> = self
+            .children
+            .iter_mut()
+            .filter_map(|(l, c)| c.try_wait().ok().flatten().is_none().then_some(l.as_str()))
+            .collect();
+        assert!(
+            running.is_empty(),
+            "still running, so the swarm cannot have released its memory: {running:?}"
+        );
+        if let Some(g) = &self.graph {
+            let left = pids_mentioning(&g.to_string_lossy());
+            assert!(
+                left.is_empty(),
+                "processes of {} still running: {left:?}",
+                g.display()
+            );
+        }
+        let files = shm_files(name);
+        assert!(
+            files.is_empty(),
+            "the swarm {name} left in /dev/shm (before any clean): {files:?}"
+        );
+    }
+
     /// Waits for every process, at most `limit` in all, and returns their statuses.
     pub fn wait_all(&mut self, limit: Duration) -> Vec<(String, ExitStatus)> {
         let labels: Vec<String> = self.children.iter().map(|(l, _)| l.clone()).collect();

@@ -35,6 +35,10 @@ fn bench_reports_every_key_positive() {
                 "0.05",
                 "--flight-rounds",
                 "1",
+                // the wake-up floor (`bench wake-member` processes), which the published
+                // run measures from N = 25 on, for the N = 4 row too
+                "--floor-from",
+                "4",
             ])
             .arg("--out")
             .arg(&out)
@@ -161,6 +165,19 @@ fn bench_reports_every_key_positive() {
         );
         assert_eq!(w["placement"], "one core", "small swarms fly on one core");
         assert_eq!(w["trajectory_identical"], true);
+        let floor = [
+            "wake_floor_ticks_per_s",
+            "wake_floor_context_switches_per_process_per_tick",
+        ];
+        if w["n"] == 4 {
+            for k in floor {
+                positive(&w[k], &format!("swarm.{k}"));
+            }
+        } else {
+            for k in floor {
+                assert!(w.get(k).is_none(), "N = {}: {k} below --floor-from", w["n"]);
+            }
+        }
     }
     let text = std::fs::read_to_string(&md).unwrap();
     for section in [

@@ -1,7 +1,8 @@
 //! The plant's telemetry and what observers make of it: `run.rrd` and `run.mcap` of a run
 //! in which a follower is killed and rejoins, and of a quadrotor flight, checked with the
 //! field's own readers (the Python rerun-sdk, rosbags, mcap; `tests/readers/check_run.py`),
-//! and a stalled observer that the plant flies past. Every swarm has its own name; every process is reaped.
+//! a stalled observer that the plant flies past, and `scripts/view.sh` attached to a running
+//! swarm. Every swarm has its own name; every process is reaped.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -97,8 +98,7 @@ fn a_recorded_run_with_a_killed_follower_opens_in_the_fields_readers() {
     assert!(found.get("rrd_vehicle_poses").is_none(), "{found}");
     let view = std::fs::read_to_string(out.join("swarm-view.out")).unwrap();
     assert!(view.contains("missed 0 frames and 0 events"), "{view}");
-    drop(procs);
-    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+    procs.assert_swarm_released(&name);
 }
 
 /// A user's story: `scripts/swarm.sh --record` of the paper's adaptive flight flown by
@@ -155,8 +155,7 @@ fn a_recorded_quadrotor_flight_carries_each_vehicles_pose() {
     // the vehicles tilt to accelerate: the attitudes compared are not the identity
     let turned = found["mcap_largest_rotation"].as_f64().unwrap();
     assert!(turned > 0.01, "largest |(qx, qy, qz)| {turned}");
-    drop(procs);
-    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+    procs.assert_swarm_released(&name);
 }
 
 /// An observer that stops reading (SIGSTOP) costs the plant nothing: lockstep flies on (a
@@ -230,6 +229,121 @@ fn the_plant_flies_past_a_stalled_observer() {
         .parse()
         .unwrap();
     assert!(messages > 0, "the bag was finished with its summary");
-    drop(procs);
-    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+    procs.assert_swarm_released(&name);
+}
+
+/// `scripts/view.sh` as docs/recording.md has a user run it beside a running swarm: it
+/// finds the swarm, streams it to the Rerun viewer listening on its port, keeps what it
+/// saw with `--rrd`, and ends with the run. The viewer here is the readers' own Rerun
+/// (rerun-sdk) serving gRPC without a window (`rerun --serve-grpc`), so no display is
+/// needed; `rerun rrd verify` reads the file back.
+#[test]
+fn view_sh_streams_a_running_swarm_to_the_viewer_and_keeps_what_it_saw() {
+    let name = unique_name("viewsh");
+    let dir = TempDir::new(&name);
+    let g = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(20.0));
+    let rerun = root().join("target/venv/bin/rerun");
+    assert!(
+        rerun.exists(),
+        "{} is missing: scripts/setup.sh --readers",
+        rerun.display()
+    );
+    let port = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().port()
+    };
+    let mut procs = Procs::new(&g);
+    procs.spawn(
+        "rerun",
+        Command::new(&rerun)
+            .args(["--serve-grpc", "--port", &port.to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
+    let deadline = std::time::Instant::now() + LIMIT;
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            std::time::Instant::now() < deadline && procs.running("rerun"),
+            "the Rerun server never listened on {port}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // the viewer first: it waits up to 5 s for the swarm to appear
+    let rrd = dir.join("seen.rrd");
+    procs.spawn(
+        "view.sh",
+        Command::new(root().join("scripts/view.sh"))
+            .arg(&g)
+            .args(["--port", &port.to_string(), "--rrd"])
+            .arg(&rrd)
+            .env("SWARM_NO_BUILD", "1")
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(dir.join("view.err")).unwrap()),
+    );
+    let out = dir.join("run");
+    procs.spawn(
+        "swarm.sh",
+        Command::new(root().join("scripts/swarm.sh"))
+            .args(["--pace", "4", "--no-plots"])
+            .arg(&g)
+            .arg("--out")
+            .arg(&out)
+            .env("SWARM_NO_BUILD", "1")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
+    assert!(procs.wait("swarm.sh", LIMIT).success(), "swarm.sh failed");
+    let status = procs.wait("view.sh", LIMIT);
+    let said = std::fs::read_to_string(dir.join("view.err")).unwrap();
+    assert!(status.success(), "view.sh: {status}\n{said}");
+    assert!(
+        said.contains(&format!(
+            "streaming swarm \"{name}\" to the Rerun viewer at rerun+http://127.0.0.1:{port}/proxy"
+        )),
+        "{said}"
+    );
+    let verify = Command::new(&rerun)
+        .args(["rrd", "verify"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(verify.status.success(), "rerun rrd verify: {verify:?}");
+    let stats = Command::new(&rerun)
+        .args(["rrd", "stats"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    let stats = String::from_utf8_lossy(&stats.stdout);
+    assert!(
+        stats.contains("world/agents"),
+        "the recording has the swarm: {stats}"
+    );
+}
+
+/// `scripts/screenshot-view.sh`, which makes the README's picture of the Rerun viewer,
+/// into a test folder: it records a flight with a killed follower, opens it in the real
+/// viewer under Xvfb with software rendering, and saves a 1600 x 1000 PNG. It installs
+/// Xvfb and Mesa's Vulkan driver itself where they are missing (as root).
+#[test]
+fn screenshot_view_sh_saves_the_viewers_picture() {
+    let dir = TempDir::new(&unique_name("shot"));
+    let png = dir.join("view.png");
+    let run = Command::new(root().join("scripts/screenshot-view.sh"))
+        .arg(&png)
+        .env("SWARM_NO_BUILD", "1")
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "screenshot-view.sh: {}\n{}",
+        run.status,
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "not a PNG");
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    assert_eq!((be(&bytes[16..20]), be(&bytes[20..24])), (1600, 1000));
+    // a drawn window, not a blank one: a blank 1600 x 1000 PNG compresses to a few kB
+    assert!(bytes.len() > 50_000, "{} bytes", bytes.len());
 }

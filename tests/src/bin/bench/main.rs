@@ -68,6 +68,10 @@ struct Cli {
     /// random graphs per swarm size (seeds 42 + N, 142 + N, ...); the published run uses 3
     #[arg(long, default_value_t = 3)]
     graphs: usize,
+    /// the smallest swarm size whose rows also measure the wake-up floor (`bench
+    /// wake-member` processes); below 25 the swarm flies on one core and the floor on all
+    #[arg(long, default_value_t = swarm::FLOOR_FROM)]
+    floor_from: usize,
     /// write the results here (JSON)
     #[arg(long, default_value = "bench.json")]
     out: PathBuf,
@@ -283,7 +287,7 @@ fn main() -> Result<()> {
     let dir = std::env::temp_dir().join(format!("formation-bench-swarm-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     for &n in sizes.iter().filter(|_| runs("swarm")) {
-        let row = run_swarm(n, seconds, cli.graphs, &dir)?;
+        let row = run_swarm(n, seconds, cli.graphs, cli.floor_from, &dir)?;
         results["swarm"].as_array_mut().expect("array").push(row);
     }
     let flight = cli

@@ -23,13 +23,20 @@ pub fn seed(n: usize, g: usize) -> u64 {
 
 /// The row of swarm size `n` in the JSON contract (`swarm[]`), over `graphs` random
 /// graphs: each figure the median of the graphs' (taken figure by figure, so a median
-/// count is one graph's count), `seeds`, and every graph's own row under `graphs`.
-pub fn run_swarm(n: usize, seconds: f64, graphs: usize, dir: &Path) -> Result<Value> {
+/// count is one graph's count), `seeds`, and every graph's own row under `graphs`. From
+/// `floor_from` followers on, each row also has the graph's wake-up floor.
+pub fn run_swarm(
+    n: usize,
+    seconds: f64,
+    graphs: usize,
+    floor_from: usize,
+    dir: &Path,
+) -> Result<Value> {
     let mut rows = Vec::new();
     for g in 0..graphs {
         let seed = seed(n, g);
         eprint!("swarm N = {n}, seed {seed} ... ");
-        let row = run_graph(n, seed, seconds, dir)?;
+        let row = run_graph(n, seed, seconds, n >= floor_from, dir)?;
         eprintln!(
             "{:.0} ticks/s lockstep",
             row["lockstep_ticks_per_s"].as_f64().unwrap_or(0.0)
@@ -69,8 +76,9 @@ pub fn median_row(rows: Vec<Value>) -> Value {
     Value::Object(out)
 }
 
-/// One graph's row: `n` followers, `seed`, lockstep then real time.
-fn run_graph(n: usize, seed: u64, seconds: f64, dir: &Path) -> Result<Value> {
+/// One graph's row: `n` followers, `seed`, lockstep then real time, then the wake-up floor
+/// when asked.
+fn run_graph(n: usize, seed: u64, seconds: f64, floor: bool, dir: &Path) -> Result<Value> {
     let name = format!("bench-{}-n{n}-s{seed}", std::process::id());
     let mut g = RandomSwarm::new(&name, n, seed, Protocol::Adaptive);
     g.duration = seconds;
@@ -86,7 +94,7 @@ fn run_graph(n: usize, seed: u64, seconds: f64, dir: &Path) -> Result<Value> {
         row.insert("seed".into(), json!(seed));
         row.extend(rt);
     }
-    if n >= FLOOR_FROM {
+    if floor {
         // the same graph's wake-ups alone, placed as the lockstep run (every core)
         let ticks = (seconds / G_DT).round() as u64;
         let floor = crate::wakes::wake_floor(n, seed, ticks)?;
@@ -132,9 +140,10 @@ fn lockstep(n: usize, graph: &Path, ip: &Path, ip_s: &Value, dir: &Path) -> Resu
     }))
 }
 
-/// The smallest swarm whose row has the wake-up floor ([`crate::wakes`]): from here on
-/// `swarm.sh` places a swarm on every core, as the floor's processes are.
-const FLOOR_FROM: usize = 25;
+/// The smallest swarm whose row has the wake-up floor ([`crate::wakes`]) unless
+/// `--floor-from` says otherwise: from here on `swarm.sh` places a swarm on every core, as
+/// the floor's processes are.
+pub const FLOOR_FROM: usize = 25;
 
 /// The period of the random graphs (`RandomSwarm`'s dt), s.
 const G_DT: f64 = 0.001;
