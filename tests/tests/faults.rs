@@ -155,8 +155,7 @@ fn lockstep_flies_on_past_a_killed_follower_and_leader_and_takes_them_back() {
     assert!(log(&out, "agent-1").contains("neighbour leader is dead"));
     assert!(log(&out, "agent-1").contains("neighbour leader is back"));
     assert_eq!(s["fault_policy"]["dead_follower"], "zero");
-    drop(procs);
-    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+    procs.assert_swarm_released(&name);
 }
 
 /// The same against the wall clock at 1 kHz, with the default policies: a killed follower
@@ -182,8 +181,7 @@ fn real_time_flies_on_past_a_killed_follower_and_takes_it_back() {
     assert!(s["realtime"]["agents"][2]["missed_ticks"].as_u64().unwrap() > 0);
     assert!(log(&out, "agent-4").contains("dropping it from zeta"));
     assert_eq!(s["fault_policy"]["dead_follower"], "brake");
-    drop(procs);
-    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+    procs.assert_swarm_released(&name);
 }
 
 /// A follower that stops answering (SIGSTOP) but whose process lives: its children give it
@@ -226,8 +224,7 @@ fn lockstep_never_hangs_on_a_silent_follower_and_takes_it_back() {
     assert!(!f.iter().any(|(_, _, e)| e == "dead"), "{f:?}");
     assert!(log(&out, "agent-3").contains("neighbour agent-2 silent for"));
     assert!(log(&out, "agent-2").contains("the plant went on without this agent"));
-    drop(procs);
-    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+    procs.assert_swarm_released(&name);
 }
 
 /// The plant itself dies (kill -9) mid-run: the other processes notice within seconds and

@@ -146,6 +146,5 @@ fn a_forger_cannot_publish_and_its_garbage_moves_no_vehicle() {
             assert!(st.success(), "{label}: {st}");
         }
     }
-    drop(procs);
-    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+    procs.assert_swarm_released(&name);
 }

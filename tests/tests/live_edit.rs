@@ -171,8 +171,7 @@ fn edit_three_times(tag: &str, realtime: bool, duration: f64, at: [u32; 3]) {
     );
     assert!(s["settled_0_1_at"].as_f64().unwrap() > t2);
     // the broken text is still in the file's history only: the run used epoch 2's
-    drop(procs);
-    assert!(shm_files(&name).is_empty());
+    procs.assert_swarm_released(&name);
 }
 
 #[test]
@@ -264,6 +263,5 @@ fn a_running_swarm_refuses_every_broken_edit_and_flies_on() {
             "no line:col in {e}"
         );
     }
-    drop(procs);
-    assert!(shm_files(&name).is_empty());
+    procs.assert_swarm_released(&name);
 }

@@ -108,12 +108,7 @@ fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
         {
             assert!(ls.join(format!("{p}.log")).exists(), "{g}: no {p}.log");
         }
-        drop(procs);
-        assert!(
-            shm_files(&name).is_empty(),
-            "{g}: left {:?}",
-            shm_files(&name)
-        );
+        procs.assert_swarm_released(&name);
     }
 }
 
@@ -398,8 +393,7 @@ fn after_kill_9_of_every_process_a_fresh_start_runs_to_the_end() {
         logs.contains("removed resources of dead processes"),
         "{logs}"
     );
-    drop(procs);
-    assert!(shm_files(&name).is_empty(), "left: {:?}", shm_files(&name));
+    procs.assert_swarm_released(&name);
 }
 
 /// `plant-sim clean` is the documented way out after a crash: it must leave nothing of the
@@ -490,8 +484,7 @@ fn members_started_in_any_order_and_late_all_join() {
         assert!(s.success(), "{label} failed: {s}");
     }
     assert_eq!(summary(&out)["ticks"], 2000);
-    drop(procs);
-    assert!(shm_files(&name).is_empty(), "left {:?}", shm_files(&name));
+    procs.assert_swarm_released(&name);
 }
 
 /// Ctrl-C of a running swarm leaves a run directory that can be inspected: a summary of

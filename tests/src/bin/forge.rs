@@ -247,5 +247,9 @@ fn main() -> Result<()> {
             println!("flooded {sent} commands and {sent} neighbour messages as follower {id}");
         }
     }
+    // out like any process of the swarm: the last one to leave releases its memory (the
+    // flood outlives the swarm it floods)
+    drop(node);
+    let _ = link_iceoryx2::release_swarm(&config, &cli.swarm);
     Ok(())
 }

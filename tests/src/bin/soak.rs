@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 use rand::{Rng, SeedableRng};
-use swarm_tests::{member_pid, root, shipped, shm_files, Procs};
+use swarm_tests::{member_pid, pids_mentioning, root, shipped, shm_files, Procs};
 
 #[derive(Parser)]
 #[command(about = "Kill and edit a real-time swarm for minutes; check nothing leaks")]
@@ -34,6 +34,37 @@ struct Cli {
     /// seed of the random choices
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// print what each cycle will do for this seed and length, and exit
+    #[arg(long)]
+    plan: bool,
+}
+
+/// What one cycle does at its start.
+#[derive(Debug, Clone, PartialEq)]
+enum Action {
+    /// kill -9 of this member (`leader` or `agent-I`)
+    Kill(String),
+    /// a live edit to the `k`-th of the two edge sets the graph is not flying now
+    Edit(usize),
+}
+
+/// The actions of `cycles` cycles for `seed`: a pure function of both, so that a seed's
+/// soak can be read before it is flown (`--plan`) and the suite's seed checked for what it
+/// kills.
+fn plan(seed: u64, cycles: usize) -> Vec<Action> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    (0..cycles)
+        .map(|_| {
+            if rng.gen_bool(0.5) {
+                Action::Kill(match rng.gen_range(0..5) {
+                    0 => "leader".to_string(),
+                    i => format!("agent-{i}"),
+                })
+            } else {
+                Action::Edit(rng.gen_range(0..EDGE_SETS.len() - 1))
+            }
+        })
+        .collect()
 }
 
 /// Valid live edits: the paper's edges and two other graphs that reach every follower.
@@ -115,6 +146,16 @@ fn main() -> Result<()> {
     let seconds = cli.minutes * 60.0;
     let cycles = (seconds / cli.cycle).floor().max(1.0) as usize;
     let duration = cycles as f64 * cli.cycle + 15.0;
+    let actions = plan(cli.seed, cycles);
+    if cli.plan {
+        for (c, a) in actions.iter().enumerate() {
+            match a {
+                Action::Kill(who) => println!("cycle {c}: kill -9 {who}"),
+                Action::Edit(k) => println!("cycle {c}: edit to the other edge set {k}"),
+            }
+        }
+        return Ok(());
+    }
     let text = shipped("paper-adaptive.toml")
         .lines()
         .map(|l| {
@@ -155,21 +196,16 @@ fn main() -> Result<()> {
     // let the formation settle and the processes reach their working size first
     std::thread::sleep(Duration::from_secs(10));
     let first = (usage(plant), usage(script), shm_files(&name).len());
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cli.seed);
     let mut kills: Vec<(String, f64)> = Vec::new();
     let mut checks: Vec<(String, bool)> = Vec::new();
     let mut graph_text = text.clone();
-    for c in 0..cycles {
+    for (c, action) in actions.iter().enumerate() {
         let cycle_start = t0 + Duration::from_secs_f64(10.0 + c as f64 * cli.cycle);
         while Instant::now() < cycle_start {
             std::thread::sleep(Duration::from_millis(50));
         }
-        let what = if rng.gen_bool(0.5) {
-            let who = match rng.gen_range(0..5) {
-                0 => "leader".to_string(),
-                i => format!("agent-{i}"),
-            };
-            let pid = member_pid(&run, &who);
+        let what = if let Action::Kill(who) = action {
+            let pid = member_pid(&run, who);
             // SAFETY: kill(2) on a member of the swarm this command started.
             unsafe { libc::kill(pid as i32, libc::SIGKILL) };
             kills.push((who.clone(), t0.elapsed().as_secs_f64()));
@@ -185,7 +221,10 @@ fn main() -> Result<()> {
                 .copied()
                 .filter(|e| *e != current)
                 .collect();
-            let to = others[rng.gen_range(0..others.len())];
+            let Action::Edit(k) = action else {
+                unreachable!("a kill is handled above")
+            };
+            let to = others[*k];
             graph_text = graph_text.replace(&current, to);
             save_by_rename(&graph, &graph_text)?;
             format!("edit: {to}")
@@ -216,9 +255,11 @@ fn main() -> Result<()> {
     };
     checks.push(flat(first.0, last.0, "plant-sim"));
     checks.push(flat(first.1, last.1, "swarm.sh"));
+    // every restarted writer's old channel (out/J/<pid>) must be gone by the end of its
+    // cycle: not one file more than before the first kill
     checks.push((
         format!("/dev/shm files of the swarm: {} -> {}", first.2, last.2),
-        last.2 <= first.2 + 2,
+        last.2 <= first.2,
     ));
     checks.push((format!("swarm.sh exit: {status}"), status.success()));
     let summary: serde_json::Value =
@@ -243,12 +284,22 @@ fn main() -> Result<()> {
             dead >= killed,
         ));
     }
-    drop(procs);
+    // before the guard's drop, which would clean what the swarm left: the swarm itself
+    // must have released everything, the dead members' leftovers included
+    let running = pids_mentioning(&graph.to_string_lossy());
+    checks.push((
+        format!("processes of the swarm left running: {running:?}"),
+        running.is_empty(),
+    ));
     let left = shm_files(&name);
     checks.push((
-        format!("/dev/shm after the end: {} files", left.len()),
+        format!(
+            "/dev/shm after the end, before any clean: {} files",
+            left.len()
+        ),
         left.is_empty(),
     ));
+    drop(procs);
     let failed = checks.iter().filter(|c| !c.1).count();
     println!(
         "\nsoak of {:.1} min, {cycles} cycles of {} s, {} kills; run directory {}",
