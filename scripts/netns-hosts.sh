@@ -124,7 +124,9 @@ if [ -n "$cut" ]; then
     echo "netns-hosts.sh: cut host $ch's link at +${at} s" >&2
     sleep "$for"
     ip -n "$sw" link set "v$$s$ci" up
-    echo "netns-hosts.sh: host $ch's link is back at +$(awk -v a="$at" -v f="$for" 'BEGIN{print a+f}') s" >&2
+    # the wall clock too (UTC, as the processes' logs have it): how long the repair took
+    back=$(date -u +%H:%M:%S.%6N)
+    echo "netns-hosts.sh: host $ch's link is back at +$(awk -v a="$at" -v f="$for" 'BEGIN{print a+f}') s ($back UTC)" >&2
   ) &
   pids+=("$!")
 fi

@@ -403,6 +403,29 @@ fn await_netns(ns: &str, limit: Duration) {
     })
 }
 
+/// The longest a cut host may take to be connected again once its cable is back, s. The
+/// docs say "within milliseconds"; a run of the 3 s cut below (2026-12-24, its logs) had
+/// ground's bridge see air2's token back 0.2 to 0.3 s after the cable. The code's worst
+/// case is about a second: air2's bridge dials again at least every second (Zenoh's
+/// `connect/retry`, `period_max_ms` 1000 in links/bridge/src/main.rs), and an attempt
+/// under way when the cable returns waits at most for the kernel's next ARP solicitation
+/// (1 s apart) before its SYN goes out; the TCP handshake, Zenoh's open and the token
+/// across a veth pair then take milliseconds. Twice that, for a loaded machine.
+const RECONNECT_S: f64 = 2.0;
+
+/// `HH:MM:SS.ffffff` as seconds since midnight.
+fn seconds_of_day(hms: &str) -> f64 {
+    let mut parts = hms.split(':').map(|p| {
+        p.parse::<f64>()
+            .unwrap_or_else(|e| panic!("{hms:?} is no time of day: {e}"))
+    });
+    let (h, m, s) = (parts.next(), parts.next(), parts.next());
+    match (h, m, s, parts.next()) {
+        (Some(h), Some(m), Some(s), None) => h * 3600.0 + m * 60.0 + s,
+        _ => panic!("{hms:?} is no time of day"),
+    }
+}
+
 #[test]
 fn a_cut_link_is_reported_survived_and_repaired() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -436,6 +459,32 @@ fn a_cut_link_is_reported_survived_and_repaired() {
     let lost = at("host_lost", &air2).unwrap_or_else(|| panic!("no host_lost of air2: {faults:?}"));
     let back = at("host_back", &air2).unwrap_or_else(|| panic!("no host_back of air2: {faults:?}"));
     assert!(lost < back, "{faults:?}");
+    // air2 is back within a second or so of its cable (docs/multi-host.md "A lost host":
+    // "within milliseconds"), from the script's wall clock at the cable's return to the
+    // plant's bridge's log of air2's token back (both UTC)
+    let said = text(&run.stderr);
+    let cable = said
+        .lines()
+        .find(|l| l.contains("host air2's link is back at"))
+        .and_then(|l| l.rsplit_once('(')?.1.strip_suffix(" UTC)"))
+        .map(seconds_of_day)
+        .unwrap_or_else(|| panic!("netns-hosts.sh did not say when the cable came back:\n{said}"));
+    let log = std::fs::read_to_string(out.join("ground/bridge.log")).unwrap();
+    let connected = log
+        .lines()
+        .skip_while(|l| !l.contains("host air2 is lost"))
+        .find(|l| l.contains("host air2 is connected"))
+        .and_then(|l| l.split_whitespace().next()?.split_once('T'))
+        .and_then(|(_, time)| time.strip_suffix('Z'))
+        .map(seconds_of_day)
+        .unwrap_or_else(|| {
+            panic!("ground's bridge never logged air2 lost, then connected:\n{log}")
+        });
+    let repair = (connected - cable).rem_euclid(86_400.0);
+    assert!(
+        repair < RECONNECT_S,
+        "air2 connected again {repair:.3} s after its cable came back (at most {RECONNECT_S} s)"
+    );
     for agent in [3, 4] {
         let me = |f: &serde_json::Value| f["agent"] == agent;
         let dead = at("dead", &me).unwrap_or_else(|| panic!("agent {agent} not dead: {faults:?}"));
@@ -853,4 +902,63 @@ fn three_hosts_fly_quadrotors_as_one_host_does() {
     let (s1, s3) = (summary(&single_out), summary(&out.join("ground")));
     assert_eq!(s1["vehicles"], s3["vehicles"]);
     assert!(s3["vehicles"]["per_agent"].as_array().unwrap().len() == 5);
+}
+
+/// `scripts/bench-multihost.sh` with short options: its one hop over a veth pair and the
+/// paper's case on one, two and three namespace hosts run to the end and write every key
+/// of its JSON and its block of BENCHMARKS.md. A smoke test of the benchmark, which
+/// asserts no figure (the benchmark's own command prints them).
+#[test]
+fn bench_multihost_sh_runs_every_part_and_writes_its_figures() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    assert!(
+        // SAFETY: geteuid(2) has no preconditions.
+        unsafe { libc::geteuid() } == 0,
+        "the multi-host benchmark needs root (network namespaces)"
+    );
+    let dir = TempDir::new(&unique_name("benchmh"));
+    let (json, md) = (dir.join("bench.json"), dir.join("BENCH.md"));
+    let run = Command::new(root().join("scripts/bench-multihost.sh"))
+        .args(["--runs", "1", "--count", "200", "--out"])
+        .arg(&json)
+        .arg("--markdown")
+        .arg(&md)
+        .env("SWARM_NO_BUILD", "1")
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "bench-multihost.sh: {}\n{}",
+        run.status,
+        text(&run.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for hop in ["zenoh_veth", "udp_veth"] {
+        for k in ["p50_ns", "p99_ns", "max_ns"] {
+            let x = &v["one_hop"][hop][k];
+            assert!(
+                x.as_f64().is_some_and(|x| x > 0.0),
+                "one_hop.{hop}.{k} = {x}"
+            );
+        }
+        assert_eq!(v["one_hop"][hop]["samples"], 200, "one_hop.{hop}.samples");
+    }
+    let rows = v["multihost"].as_array().unwrap();
+    assert_eq!(
+        rows.iter()
+            .map(|r| r["hosts"].as_u64().unwrap())
+            .collect::<Vec<_>>(),
+        [1, 2, 3]
+    );
+    for r in rows {
+        assert!(
+            r["ticks_per_s_median"].as_f64().is_some_and(|x| x > 0.0),
+            "{r}"
+        );
+        assert_eq!(r["faults"], 0, "a clean run has no faults: {r}");
+    }
+    let block = std::fs::read_to_string(&md).unwrap();
+    assert!(block.contains("<!-- generated by scripts/bench-multihost.sh: begin -->"));
+    assert!(block.contains("| 3 |"), "{block}");
 }
