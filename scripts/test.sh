@@ -34,4 +34,7 @@ fi
 cargo build --release --locked --workspace --all-targets
 # nextest does not run doc tests; cargo does, first, so that nextest's summary closes.
 cargo test --release --locked --workspace --doc
-cargo nextest run --release --locked --workspace --no-fail-fast
+# One test more than cores: most tests wait in real time while their swarm flies (two at a
+# time used about a third of a 2-core machine); what must not share the cores says so in
+# .config/nextest.toml.
+cargo nextest run --release --locked --workspace --no-fail-fast --test-threads "$(( $(nproc) + 1 ))"
