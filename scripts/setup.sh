@@ -25,17 +25,31 @@ fi
 #              checked against (rotorpy), pinned in scripts/requirements-readers.txt and
 #              scripts/requirements-reference.txt
 # and, with --netns, the tools of scripts/netns-hosts.sh and scripts/certs.sh (ip from
-# iproute2, unshare, openssl), from Debian's packages when they are missing.
+# iproute2, unshare, openssl), from Debian's packages when they are missing; with --iox2,
+# iceoryx2's own command-line tools (iceoryx2-cli of the iceoryx2 release the swarm is
+# built on) in target/tools/bin, for docs/introspection.md (built from crates.io, once).
 venv="$here/target/venv"
-want="" netns=0
+want="" netns=0 iox2=0
 for a in "$@"; do
   case "$a" in
     --viewer) [ "$want" = readers ] || want=viewer ;;
     --readers) want=readers ;;
     --netns) netns=1 ;;
-    *) echo "setup.sh: unknown option $a (use --viewer, --readers or --netns)" >&2; exit 2 ;;
+    --iox2) iox2=1 ;;
+    *) echo "setup.sh: unknown option $a (use --viewer, --readers, --netns or --iox2)" >&2; exit 2 ;;
   esac
 done
+if [ "$iox2" = 1 ]; then
+  iox_version=$(sed -n 's/^iceoryx2 = "=\([0-9.]*\)".*/\1/p' "$here/Cargo.toml")
+  tools="$here/target/tools"
+  if [ ! -x "$tools/bin/iox2" ] || [ "$(cat "$tools/iox2.version" 2> /dev/null)" != "$iox_version" ]; then
+    echo "setup.sh: building iceoryx2's iox2 tools $iox_version into $tools (once)" >&2
+    # a crate of its own, not ours: no clippy lints on it (scripts/test.sh sets the wrapper)
+    env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS \
+      cargo install --locked --quiet --root "$tools" "iceoryx2-cli@$iox_version" >&2
+    echo "$iox_version" > "$tools/iox2.version"
+  fi
+fi
 if [ "$netns" = 1 ]; then
   pkgs=()
   command -v ip > /dev/null 2>&1 || pkgs+=(iproute2)

@@ -489,3 +489,89 @@ fn ab_lockstep_sh_runs_this_tree_against_itself() {
     // no worktree of another build was made
     assert!(!root().join("target/ab/this-tree").exists());
 }
+
+#[test]
+fn the_iox2_tools_of_introspection_md_see_a_running_swarm() {
+    // iceoryx2's own tools, of the swarm's iceoryx2 release: built here, once, by the
+    // command docs/introspection.md gives (two minutes of compile on 2 cores, which this
+    // test spends while the other tests fly their swarms in real time)
+    let setup = script("setup.sh").arg("--iox2").output().unwrap();
+    succeeded("scripts/setup.sh --iox2", &setup);
+    let tools = root().join("target/tools/bin");
+    let iox2 = tools.join("iox2");
+    assert!(
+        iox2.exists(),
+        "{} is missing after setup.sh --iox2",
+        iox2.display()
+    );
+    let name = unique_name("iox2");
+    let dir = TempDir::new(&name);
+    let graph = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(600.0));
+    let out = dir.join("run");
+    let mut procs = Procs::new(&graph);
+    spawn_swarm_with(&mut procs, &graph, &out, &["--pace", "1"]);
+    await_log(
+        &out.join("plant-sim.log"),
+        "every agent joined",
+        Duration::from_secs(60),
+    );
+    // docs/introspection.md's commands, as it gives them
+    let view = dir.join("iox2-view");
+    let made = Command::new(bin("plant-sim"))
+        .arg("iox2-config")
+        .arg(&graph)
+        .arg("--dir")
+        .arg(&view)
+        .output()
+        .unwrap();
+    succeeded("plant-sim iox2-config", &made);
+    let path = format!(
+        "{}:{}",
+        tools.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let iox2_says = |args: &[&str]| -> String {
+        let out = Command::new(&iox2)
+            .args(args)
+            .current_dir(&view)
+            .env("PATH", &path)
+            .output()
+            .unwrap();
+        succeeded(&format!("iox2 {}", args.join(" ")), &out);
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let nodes = iox2_says(&["node", "list"]);
+    for member in [
+        "plant-sim",
+        "leader",
+        "agent-1",
+        "agent-2",
+        "agent-3",
+        "agent-4",
+    ] {
+        assert!(
+            nodes.contains(&format!("\"{member}\"")),
+            "no node {member}:\n{nodes}"
+        );
+    }
+    let services = iox2_says(&["service", "list"]);
+    let prefix = format!("formation/{name}/");
+    for s in ["state/1", "cmd/1", "leader-epoch", "telemetry"] {
+        assert!(
+            services.contains(&format!("PublishSubscribe(\"{prefix}{s}\")")),
+            "no service {prefix}{s}:\n{services}"
+        );
+    }
+    // the neighbour channels out/I/<pid> are blackboards, which iox2 0.10 lists without
+    // a name (docs/introspection.md says so): one for each of the five writers
+    assert_eq!(
+        services.matches("Undefined(\"Undefined\")").count(),
+        5,
+        "{services}"
+    );
+    let details = iox2_says(&["service", "details", &format!("{prefix}cmd/1")]);
+    assert!(
+        details.contains("formation::CommandMsg/v1"),
+        "the command's payload type:\n{details}"
+    );
+}
