@@ -1,7 +1,8 @@
 //! The soak of `scripts/soak.sh`, for two minutes: six cycles of 20 s, each a kill -9 or a
-//! live edit and a quiet period, with its checks (flat RSS and descriptors, not one
-//! /dev/shm file more after the kills, none left at the end before any clean, every kill
-//! in the faults, the formation back under 0.1 after each quiet period).
+//! live edit and a quiet period, with its checks (flat RSS and descriptors, no /dev/shm
+//! file more after the kills but the expired connections iceoryx2 keeps, none left at the
+//! end before any clean, every kill in the faults, the formation back under 0.1 after
+//! each quiet period).
 
 use std::process::Command;
 

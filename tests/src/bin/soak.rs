@@ -10,6 +10,7 @@
 //!
 //! A command, not a test; `tests/tests/soak.rs` runs a two-minute one.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -195,7 +196,7 @@ fn main() -> Result<()> {
     let plant = member_pid(&run, "plant-sim");
     // let the formation settle and the processes reach their working size first
     std::thread::sleep(Duration::from_secs(10));
-    let first = (usage(plant), usage(script), shm_files(&name).len());
+    let first = (usage(plant), usage(script), shm_files(&name));
     let mut kills: Vec<(String, f64)> = Vec::new();
     let mut checks: Vec<(String, bool)> = Vec::new();
     let mut graph_text = text.clone();
@@ -242,7 +243,7 @@ fn main() -> Result<()> {
         );
         checks.push((format!("cycle {c}: back under 0.1 after {what}"), ok));
     }
-    let last = (usage(plant), usage(script), shm_files(&name).len());
+    let last = (usage(plant), usage(script), shm_files(&name));
     let status = procs.wait("swarm.sh", Duration::from_secs_f64(duration + 120.0));
     let flat = |a: Option<(u64, usize)>, b: Option<(u64, usize)>, who: &str| -> (String, bool) {
         match (a, b) {
@@ -257,9 +258,48 @@ fn main() -> Result<()> {
     checks.push(flat(first.1, last.1, "swarm.sh"));
     // every restarted writer's old channel (out/J/<pid>) must be gone by the end of its
     // cycle: not one file more than before the first kill
+    // by kind (the file's extension: connection, data, dynamic, ...), since a restarted
+    // process's files have new names
+    let kinds = |files: &[String]| -> BTreeMap<String, usize> {
+        let mut m = BTreeMap::new();
+        for f in files {
+            let kind = f.rsplit_once('.').map_or("-", |(_, k)| k).to_string();
+            *m.entry(kind).or_insert(0) += 1;
+        }
+        m
+    };
+    // A subscriber keeps the connection of a publisher that died, up to iceoryx2's room
+    // for expired connections (4, links/iceoryx2/src/node.rs), so that it can still read
+    // what it was sent: after a kill the plant's cmd/J subscriber may hold one connection
+    // file more, at most 4 for each member however often it is killed. Every other kind
+    // of file must not grow at all.
+    let mut kills_of: BTreeMap<&str, usize> = BTreeMap::new();
+    for (who, _) in &kills {
+        *kills_of.entry(who).or_insert(0) += 1;
+    }
+    let kept_room: usize = kills_of.values().map(|k| (*k).min(4)).sum();
+    let (a, b) = (kinds(&first.2), kinds(&last.2));
+    let grew: Vec<String> = b
+        .iter()
+        .filter(|(k, n)| a.get(*k).copied().unwrap_or(0) < **n)
+        .map(|(k, n)| format!("{k} {} -> {n}", a.get(k).copied().unwrap_or(0)))
+        .collect();
+    let within = b.iter().all(|(k, n)| {
+        let was = a.get(k).copied().unwrap_or(0);
+        *n <= was + if k == "connection" { kept_room } else { 0 }
+    });
     checks.push((
-        format!("/dev/shm files of the swarm: {} -> {}", first.2, last.2),
-        last.2 <= first.2,
+        format!(
+            "/dev/shm files of the swarm: {} -> {}{} (expired connections allowed: {kept_room})",
+            first.2.len(),
+            last.2.len(),
+            if grew.is_empty() {
+                String::new()
+            } else {
+                format!(", more of: {}", grew.join(", "))
+            }
+        ),
+        within,
     ));
     checks.push((format!("swarm.sh exit: {status}"), status.success()));
     let summary: serde_json::Value =
