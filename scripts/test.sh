@@ -27,7 +27,8 @@ nextest_pin=0.9.143 nextest_least=0.9.91
 have=$(cargo nextest --version 2> /dev/null | sed -n 's/^cargo-nextest \([0-9.]*\).*/\1/p' | head -1)
 if [ -z "$have" ] || [ "$(printf '%s\n' "$nextest_least" "$have" | sort -V | head -1)" != "$nextest_least" ]; then
   echo "test.sh: cargo-nextest ${have:-missing}, installing $nextest_pin" >&2
-  cargo install --locked cargo-nextest --version "$nextest_pin"
+  # a crate of its own, not ours: without the clippy wrapper set above
+  env -u RUSTC_WORKSPACE_WRAPPER -u CLIPPY_ARGS cargo install --locked cargo-nextest --version "$nextest_pin"
 fi
 # One cargo invocation for binaries, libraries, tests and examples: one dependency graph
 # scheduled on every core, and the runs below find everything built.
