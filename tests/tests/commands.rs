@@ -68,6 +68,32 @@ fn files_under(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     out
 }
 
+/// What a command wrote into `made` must be what is committed in `kept` (`committed`, a
+/// path from the root, names it in the message; `by`, the command to run again): the same
+/// files, each the same bytes, but for a `summary.json`, which must be the same apart from
+/// the run's speed.
+fn same_files(made: &Path, committed: &str, by: &str) {
+    let (made, kept) = (files_under(made), files_under(&root().join(committed)));
+    assert_eq!(
+        made.keys().collect::<Vec<_>>(),
+        kept.keys().collect::<Vec<_>>(),
+        "{committed}: other files than {by} writes"
+    );
+    for (file, bytes) in &made {
+        let same = if file.ends_with("summary.json") {
+            let v = |b: &[u8]| without_wall(serde_json::from_slice(b).unwrap());
+            v(bytes) == v(&kept[file])
+        } else {
+            *bytes == kept[file]
+        };
+        assert!(
+            same,
+            "{committed}/{} is not what {by} gives: run it",
+            file.display()
+        );
+    }
+}
+
 /// The cells of the table row of `page` whose first cell starts with `first`.
 fn row<'a>(page: &'a str, first: &str) -> Vec<&'a str> {
     let line = page
@@ -109,28 +135,12 @@ fn reproduce_paper_sh_gives_the_figures_summaries_and_numbers_of_its_page() {
     let mut s = BTreeMap::new();
     for case in CASES {
         let made = dir.join("figures").join(case);
-        let kept = root().join("docs/figures").join(case);
         let ran = json(&made.join("summary.json"));
-        assert_eq!(
-            without_wall(ran.clone()),
-            without_wall(json(&kept.join("summary.json"))),
-            "docs/figures/{case}/summary.json is not what scripts/reproduce-paper.sh gives: run it"
+        same_files(
+            &made,
+            &format!("docs/figures/{case}"),
+            "scripts/reproduce-paper.sh",
         );
-        let (made, kept) = (files_under(&made), files_under(&kept));
-        assert_eq!(
-            made.keys().collect::<Vec<_>>(),
-            kept.keys().collect::<Vec<_>>(),
-            "docs/figures/{case}/"
-        );
-        for (file, bytes) in &made {
-            if file.extension().is_some_and(|e| e == "png") {
-                assert!(
-                    kept[file] == *bytes,
-                    "docs/figures/{case}/{} is not what scripts/reproduce-paper.sh draws: run it",
-                    file.display()
-                );
-            }
-        }
         s.insert(case, ran);
     }
 
@@ -245,26 +255,11 @@ fn paper_flights_sh_gives_the_flight_table_and_figures_of_its_page() {
     );
     // the script prints the table it writes
     assert_eq!(String::from_utf8_lossy(&out.stdout), table);
-    let (made_files, kept_files) = (files_under(&made), files_under(&kept));
-    assert_eq!(
-        made_files.keys().collect::<Vec<_>>(),
-        kept_files.keys().collect::<Vec<_>>()
+    same_files(
+        &made,
+        "docs/figures/paper-flights",
+        "scripts/paper-flights.sh",
     );
-    for (file, bytes) in &made_files {
-        let name = file.display().to_string();
-        if name.ends_with(".png") {
-            assert!(
-                kept_files[file] == *bytes,
-                "docs/figures/paper-flights/{name} differs"
-            );
-        } else if name.ends_with("summary.json") {
-            assert_eq!(
-                without_wall(serde_json::from_slice(bytes).unwrap()),
-                without_wall(serde_json::from_slice(&kept_files[file]).unwrap()),
-                "docs/figures/paper-flights/{name}"
-            );
-        }
-    }
     // the page shows both tables as the script writes them, and its summary of them
     let page = read(&root().join("docs/paper-reproduction.md"));
     for block in table.split("\n\n") {
@@ -310,21 +305,11 @@ fn the_study_gives_beyond_the_paper_as_committed() {
         json(&root().join("docs/beyond-the-paper.json")),
         "docs/beyond-the-paper.json"
     );
-    let (made, kept) = (
-        files_under(&dir.join("beyond-the-paper")),
-        files_under(&root().join("docs/beyond-the-paper")),
+    same_files(
+        &dir.join("beyond-the-paper"),
+        "docs/beyond-the-paper",
+        "scripts/study.sh",
     );
-    assert_eq!(
-        made.keys().collect::<Vec<_>>(),
-        kept.keys().collect::<Vec<_>>()
-    );
-    for (file, bytes) in &made {
-        assert!(
-            kept[file] == *bytes,
-            "docs/beyond-the-paper/{} is not what the study draws",
-            file.display()
-        );
-    }
 }
 
 #[test]
