@@ -24,7 +24,8 @@ fi
 # It comes with the machine's Rust toolchain; where it is missing or older than the
 # config needs, the pinned release is built from crates.io.
 nextest_pin=0.9.143 nextest_least=0.9.91
-have=$(cargo nextest --version 2> /dev/null | sed -n 's/^cargo-nextest \([0-9.]*\).*/\1/p' | head -1)
+# (|| true: a missing nextest fails the pipe, which set -e and pipefail would end us on)
+have=$(cargo nextest --version 2> /dev/null | sed -n 's/^cargo-nextest \([0-9.]*\).*/\1/p' | head -1 || true)
 if [ -z "$have" ] || [ "$(printf '%s\n' "$nextest_least" "$have" | sort -V | head -1)" != "$nextest_least" ]; then
   echo "test.sh: cargo-nextest ${have:-missing}, installing $nextest_pin" >&2
   # a crate of its own, not ours: without the clippy wrapper set above
