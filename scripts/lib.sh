@@ -41,3 +41,19 @@ built() {
   local b
   for b in ${SWARM_BINS[$1]}; do [ -x "$bin/$b" ] || return 1; done
 }
+
+# out_dir_option USAGE ARGS...: the one optional `--out DIR` of a script that otherwise
+# writes into docs/ (reproduce-paper.sh, paper-flights.sh): DIR made and absolute in
+# $out_dir (empty without the option), or USAGE on stderr and exit 2. Call it before the
+# script's `cd "$here"`, so that a relative DIR is the caller's.
+out_dir_option() {
+  local usage=$1
+  shift
+  out_dir=""
+  case "${1:-}" in
+    "") ;;
+    --out) [ -n "${2:-}" ] && [ $# -eq 2 ] || { echo "$usage" >&2; exit 2; }
+      mkdir -p "$2" && out_dir=$(cd "$2" && pwd) ;;
+    *) echo "$usage" >&2; exit 2 ;;
+  esac
+}

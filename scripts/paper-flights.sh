@@ -14,12 +14,8 @@
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 work=runs/paper-flights
 docs=docs/figures/paper-flights
-case "${1:-}" in
-  "") ;;
-  --out) [ -n "${2:-}" ] && [ $# -eq 2 ] || { echo "usage: scripts/paper-flights.sh [--out DIR]" >&2; exit 2; }
-    mkdir -p "$2" && out=$(cd "$2" && pwd) && work="$out/runs" docs="$out/figures" ;;
-  *) echo "usage: scripts/paper-flights.sh [--out DIR]" >&2; exit 2 ;;
-esac
+out_dir_option "usage: scripts/paper-flights.sh [--out DIR]" "$@"
+[ -z "$out_dir" ] || { work="$out_dir/runs" docs="$out_dir/figures"; }
 cd "$here"
 build swarm
 rm -rf "$work"

@@ -10,12 +10,8 @@
 # numbers what they say).
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 runs=runs figures=docs/figures
-case "${1:-}" in
-  "") ;;
-  --out) [ -n "${2:-}" ] && [ $# -eq 2 ] || { echo "usage: scripts/reproduce-paper.sh [--out DIR]" >&2; exit 2; }
-    mkdir -p "$2" && out=$(cd "$2" && pwd) && runs="$out/runs" figures="$out/figures" ;;
-  *) echo "usage: scripts/reproduce-paper.sh [--out DIR]" >&2; exit 2 ;;
-esac
+out_dir_option "usage: scripts/reproduce-paper.sh [--out DIR]" "$@"
+[ -z "$out_dir" ] || { runs="$out_dir/runs" figures="$out_dir/figures"; }
 cd "$here"
 for case in paper-static paper-static-flight paper-adaptive paper-adaptive-flight; do
   run="$runs/reproduce-$case"
