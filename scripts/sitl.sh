@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# Simulated MAVLink vehicles: every agent's quadrotor of GRAPH (model = "quadrotor") served
-# as a PX4 or ArduPilot Copter vehicle, as its `vehicle = { autopilot = ... }` says (PX4 when
-# the file has no vehicles), in real time, until Ctrl-C.
+# Simulated vehicles: every agent's quadrotor of GRAPH (model = "quadrotor") served as its
+# vehicle says: a PX4 or ArduPilot Copter vehicle over MAVLink (`vehicle = { autopilot = ... }`,
+# PX4 when the file has no vehicles) or a Crazyflie 2.1 over CRTP on UDP
+# (`vehicle = { crazyflie = "udp://IP:PORT" }`), in real time, until Ctrl-C.
 #
 #   scripts/sitl.sh GRAPH [--base-port P] [--only IDS] [--gcs HOST]
+#   scripts/sitl.sh --crazyflie GRAPH [--base-port P] [--only IDS]
 #
 # Agent i (0 = the leader) is MAVLink system i + 1 and talks as PX4 SITL instance i does:
 # it sends to 127.0.0.1:(P + i) from UDP port P + 40 + i, where it listens and answers
@@ -16,14 +18,21 @@
 #   scripts/sitl.sh graphs/paper-adaptive-flight-mavlink.toml
 #   scripts/swarm.sh graphs/paper-adaptive-flight-mavlink.toml
 # or with any ground station or MAVSDK on udpin://0.0.0.0:14540 + i.
+#
+# A Crazyflie listens where its `crazyflie = "udp://IP:PORT"` says (one CRTP packet a
+# datagram, as cflib's UDP driver and CrazySim speak it) and answers whoever talks to it;
+# --crazyflie serves every agent of a file without vehicles as a Crazyflie on
+# udp://127.0.0.1:(P + i), P 19850 (cflib's scan ports) unless --base-port moves it.
+# Fly one with cflib: Crazyflie().open_link("udp://127.0.0.1:19850").
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
-usage() { echo "usage: scripts/sitl.sh GRAPH [--base-port P] [--only IDS] [--gcs HOST]" >&2; exit 2; }
+usage() { echo "usage: scripts/sitl.sh [--crazyflie] GRAPH [--base-port P] [--only IDS] [--gcs HOST]" >&2; exit 2; }
 
 graph="" args=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --base-port|--only|--gcs) [ $# -ge 2 ] || usage; args+=("$1" "$2"); shift ;;
-    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
+    --crazyflie) args+=("$1") ;;
+    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
     -*) echo "sitl.sh: unknown option $1" >&2; usage ;;
     *) [ -z "$graph" ] || usage; graph=$1 ;;
   esac

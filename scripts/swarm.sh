@@ -200,7 +200,7 @@ if [ ${#observe[@]} -gt 0 ]; then
   observers=(--observers 1)
 fi
 if [ "$plant_here" = 1 ] && [ -n "$vehicles" ]; then
-  echo "swarm.sh: flying $(wc -l <<< "$vehicles") MAVLink vehicle(s) in real time; Ctrl-C makes every vehicle hold, then land" >&2
+  echo "swarm.sh: flying $(wc -l <<< "$vehicles") vehicle(s) in real time; Ctrl-C makes every vehicle hold, then land (a second Ctrl-C stops a Crazyflie's motors)" >&2
   "$bin/vehicle-plant" "$graph" --out "$out" --log "$out/vehicle-plant.log" --cpus "$cpus" "${progress[@]}" ${observers[@]+"${observers[@]}"} ${startup[@]+"${startup[@]}"} > "$out/vehicle-plant.out" &
   plant=$!
   pids+=("$plant")

@@ -228,9 +228,15 @@ impl Fleet {
             });
         }
         let hold = Setpoint::full(Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
-        let period = swarm.mavlink.as_ref().map_or(1, |m| {
-            ((1.0 / (m.setpoint_rate * swarm.dt)).round() as usize).max(1)
-        });
+        // the fastest family's setpoint rate (each vehicle's link streams at its own)
+        let rate = [
+            swarm.mavlink.as_ref().map(|m| m.setpoint_rate),
+            swarm.crazyflie.as_ref().map(|c| c.setpoint_rate),
+        ]
+        .into_iter()
+        .flatten()
+        .reduce(f64::max);
+        let period = rate.map_or(1, |r| ((1.0 / (r * swarm.dt)).round() as usize).max(1));
         Ok(Some(Self {
             spec: spec.clone(),
             model,

@@ -445,6 +445,16 @@ const FIXED: &[Fixed] = &[
         changed: |o, n| named(o.mavlink != n.mavlink, "[mavlink] or an agent's vehicle"),
     },
     Fixed {
+        table: Some("crazyflie"),
+        key: "",
+        changed: |o, n| {
+            named(
+                o.crazyflie != n.crazyflie,
+                "[crazyflie] or an agent's vehicle",
+            )
+        },
+    },
+    Fixed {
         table: Some("faults"),
         key: "",
         changed: |o, n| named(o.faults != n.faults, "[faults]"),

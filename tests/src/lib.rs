@@ -544,3 +544,70 @@ pub fn assert_realtime_plant(asks: &KernelAsks, summary: &serde_json::Value, low
         assert_eq!(asks.cpus, placed, "the plant runs where the summary says");
     }
 }
+
+/// The readers' Python (`target/venv`, installed by `scripts/setup.sh --readers`, which
+/// scripts/test.sh runs): the field's own code that the tests check the swarm with.
+pub fn python() -> PathBuf {
+    let p = root().join("target/venv/bin/python");
+    assert!(
+        p.exists(),
+        "{} is missing: run scripts/setup.sh --readers (scripts/test.sh does)",
+        p.display()
+    );
+    p
+}
+
+/// `scripts/swarm.sh GRAPH --out OUT --no-plots` on the binaries the suite built.
+pub fn swarm_sh(graph: &Path, out: &Path) -> Command {
+    let mut c = Command::new(root().join("scripts/swarm.sh"));
+    c.arg(graph)
+        .arg("--out")
+        .arg(out)
+        .arg("--no-plots")
+        .env("SWARM_NO_BUILD", "1");
+    c
+}
+
+/// The events of agent `i`'s vehicle in a summary, by name.
+pub fn vehicle_events(s: &serde_json::Value, i: usize) -> Vec<String> {
+    s["vehicles"]["per_agent"][i]["events"]
+        .as_array()
+        .unwrap_or_else(|| panic!("agent {i} has no events: {}", s["vehicles"]))
+        .iter()
+        .map(|e| e["event"].as_str().unwrap_or("").to_string())
+        .collect()
+}
+
+/// A flight's tracking errors (the summary `s` of `graph`'s run over real links) within
+/// 2x of the same file's on the direct quadrotor plant, which holds each setpoint for
+/// the period of the same setpoint rate; `what` names the flight in the messages.
+pub fn within_2x_of_the_direct_plant(graph: &Path, s: &serde_json::Value, dir: &Path, what: &str) {
+    let direct = dir.join("direct");
+    let plant = Command::new(bin("plant-sim"))
+        .arg("in-process")
+        .arg(graph)
+        .arg("--out")
+        .arg(&direct)
+        .output()
+        .unwrap();
+    assert!(
+        plant.status.success(),
+        "{}",
+        String::from_utf8_lossy(&plant.stderr)
+    );
+    let d = summary(&direct);
+    let n = d["vehicles"]["per_agent"].as_array().map_or(0, Vec::len);
+    assert!(n > 0, "the direct plant flew no vehicles: {d}");
+    for i in 0..n {
+        let over = &s["vehicles"]["per_agent"][i];
+        let here = &d["vehicles"]["per_agent"][i];
+        for k in ["tracking_error_max", "tracking_error_rms"] {
+            let (m, p) = (over[k].as_f64().unwrap(), here[k].as_f64().unwrap());
+            eprintln!("agent {i} {k}: {what} {m:.4} m, direct plant {p:.4} m");
+            assert!(
+                m <= 2.0 * p,
+                "agent {i}: {k} {m} {what}, {p} on the direct plant"
+            );
+        }
+    }
+}

@@ -56,6 +56,10 @@ enum Kind {
     Ids,
     /// a flag without a value
     Switch,
+    /// a simulated Crazyflie's battery, V (3.0 to 4.2)
+    Volts,
+    /// a battery's capacity, mAh
+    Mah,
 }
 
 impl Kind {
@@ -72,6 +76,8 @@ impl Kind {
             Kind::Cpus => &["auto", "none", "0"],
             Kind::Ids => &["0", "1,2"],
             Kind::Switch => &[],
+            Kind::Volts => &["3.7", "4.2"],
+            Kind::Mah => &["250", "0.5"],
         }
     }
 
@@ -94,6 +100,8 @@ impl Kind {
             ],
             Kind::Port => &["65536", "-1", "x", "", "1e20"],
             Kind::Text | Kind::Path | Kind::Switch => &[],
+            Kind::Volts => &["inf", "nan", "-3.7", "2.9", "4.3", "1e300", "x", ""],
+            Kind::Mah => &["0", "-1", "inf", "nan", "1e20", "x", ""],
             Kind::Cpus => &[
                 "garbage",
                 "0-99999999999",
@@ -264,8 +272,12 @@ fn commands() -> Vec<Cmd> {
             required: &[],
             flags: &[
                 ("--base-port", Kind::Port),
+                ("--cf-base-port", Kind::Port),
+                ("--crazyflie", Kind::Switch),
                 ("--only", Kind::Ids),
                 ("--gcs", Kind::Text),
+                ("--battery", Kind::Volts),
+                ("--battery-mah", Kind::Mah),
             ],
         },
         Cmd {

@@ -14,17 +14,6 @@ use std::time::{Duration, Instant};
 
 use swarm_tests::*;
 
-/// The readers' Python, installed by `scripts/setup.sh --readers` (scripts/test.sh).
-fn python() -> PathBuf {
-    let p = root().join("target/venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: run scripts/setup.sh --readers (scripts/test.sh does)",
-        p.display()
-    );
-    p
-}
-
 /// UDP ports per flight: vehicles send to `base + i` and listen on `base + 40 + i` (as
 /// PX4 SITL instances do from 14540), the tapped vehicle's ground is at `base + 20 + i`.
 const PORTS_PER_FLIGHT: u16 = 100;
@@ -163,26 +152,6 @@ fn monotonic() -> f64 {
     ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
-fn swarm_sh(graph: &Path, out: &Path) -> Command {
-    let mut c = Command::new(root().join("scripts/swarm.sh"));
-    c.arg(graph)
-        .arg("--out")
-        .arg(out)
-        .arg("--no-plots")
-        .env("SWARM_NO_BUILD", "1");
-    c
-}
-
-/// The events of agent `i`'s vehicle, by name.
-fn events(s: &serde_json::Value, i: usize) -> Vec<String> {
-    s["vehicles"]["per_agent"][i]["events"]
-        .as_array()
-        .unwrap_or_else(|| panic!("agent {i} has no events: {}", s["vehicles"]))
-        .iter()
-        .map(|e| e["event"].as_str().unwrap_or("").to_string())
-        .collect()
-}
-
 const FENCE: ([f64; 3], [f64; 3]) = ([-3.0, -1.0, 0.0], [3.0, 5.0, 2.0]);
 
 #[test]
@@ -230,7 +199,7 @@ fn the_paper_adaptive_flight_flies_over_mavlink_within_2x_of_the_direct_plant() 
         s["final_max_error"]
     );
     for i in 0..5 {
-        let e = events(&s, i);
+        let e = vehicle_events(&s, i);
         for step in ["connected", "armed", "at_start", "land", "disarmed"] {
             assert!(e.iter().any(|x| x == step), "agent {i}: no {step} in {e:?}");
         }
@@ -241,32 +210,7 @@ fn the_paper_adaptive_flight_flies_over_mavlink_within_2x_of_the_direct_plant() 
 
     // the same file on the plant's own quadrotors, which holds each setpoint for the
     // period of the same setpoint_rate
-    let direct = dir.join("direct");
-    let plant = Command::new(bin("plant-sim"))
-        .arg("in-process")
-        .arg(&graph)
-        .arg("--out")
-        .arg(&direct)
-        .output()
-        .unwrap();
-    assert!(
-        plant.status.success(),
-        "{}",
-        String::from_utf8_lossy(&plant.stderr)
-    );
-    let d = summary(&direct);
-    for i in 0..5 {
-        let over = &s["vehicles"]["per_agent"][i];
-        let here = &d["vehicles"]["per_agent"][i];
-        for k in ["tracking_error_max", "tracking_error_rms"] {
-            let (m, p) = (over[k].as_f64().unwrap(), here[k].as_f64().unwrap());
-            eprintln!("agent {i} {k}: over MAVLink {m:.4} m, direct plant {p:.4} m");
-            assert!(
-                m <= 2.0 * p,
-                "agent {i}: {k} {m} over MAVLink, {p} on the direct plant"
-            );
-        }
-    }
+    within_2x_of_the_direct_plant(&graph, &s, &dir, "over MAVLink");
 }
 
 /// Agent `i`'s event names after the first `after` (all of them when `after` is absent).
@@ -358,7 +302,7 @@ fn every_safety_rule_holds_in_one_flight() {
 
     let s = summary(&out);
     assert_eq!(s["complete"], false);
-    let e: Vec<Vec<String>> = (0..5).map(|i| events(&s, i)).collect();
+    let e: Vec<Vec<String>> = (0..5).map(|i| vehicle_events(&s, i)).collect();
     eprintln!("events: {e:?}");
     // the fence: the leader held instead of leaving it
     assert!(e[0].contains(&"fence_hold".to_string()), "{:?}", e[0]);
@@ -567,7 +511,7 @@ fn a_vehicle_behind_its_onboard_computers_router_flies_from_another_host() {
         (0, "the leader's PX4 vehicle"),
         (1, "the vehicle across hosts"),
     ] {
-        let e = events(&s, i);
+        let e = vehicle_events(&s, i);
         for step in ["connected", "armed", "at_start", "land", "disarmed"] {
             assert!(e.iter().any(|x| x == step), "{who}: no {step} in {e:?}");
         }

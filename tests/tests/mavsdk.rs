@@ -17,17 +17,6 @@ use swarm_tests::*;
 /// The whole flight, from the start of the vehicles to the landing (it takes about 12 s).
 const LIMIT: Duration = Duration::from_secs(45);
 
-/// The readers' Python, installed by `scripts/setup.sh --readers` (scripts/test.sh).
-fn python() -> PathBuf {
-    let p = root().join("target/venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: run scripts/setup.sh --readers (scripts/test.sh does)",
-        p.display()
-    );
-    p
-}
-
 static NEXT_SLOT: AtomicU16 = AtomicU16::new(0);
 
 /// A base port whose two agents' ports (`base`, `base + 1`, `base + 40`, `base + 41`) are

@@ -4,24 +4,13 @@
 //! a stalled observer that the plant flies past, and `scripts/view.sh` attached to a running
 //! swarm. Every swarm has its own name; every process is reaped.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use swarm_tests::*;
 
 const LIMIT: Duration = Duration::from_secs(120);
-
-/// The readers' Python, installed by `scripts/setup.sh --readers` (scripts/test.sh).
-fn python() -> PathBuf {
-    let p = root().join("target/venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: run scripts/setup.sh --readers (scripts/test.sh does)",
-        p.display()
-    );
-    p
-}
 
 fn check_run(out: &Path, expect: &[&str]) -> serde_json::Value {
     let mut cmd = Command::new(python());

@@ -13,10 +13,10 @@ pub mod math;
 pub mod process;
 
 pub use graph_file::{
-    dt_decimals, tick_time, Autopilot, ConfigError, DeadFollower, Deployment, Diagnostic,
-    Disturbance, FaultPolicy, Feedback, Fence, FollowerSpec, Host, Laws, LeaderInput, MavVehicle,
-    MavlinkSpec, Mode, Model, Mu2, OddRatio, ParentWait, Protocol, RealtimePolicy, Recording,
-    SilentNeighbour, Swarm, VehicleSpec,
+    dt_decimals, tick_time, Autopilot, CfLink, CfVehicle, ConfigError, CrazyflieSpec, DeadFollower,
+    Deployment, Diagnostic, Disturbance, FaultPolicy, Feedback, Fence, FollowerSpec, Host, Laws,
+    LeaderInput, MavVehicle, MavlinkSpec, Mode, Model, Mu2, OddRatio, ParentWait, Protocol,
+    RealtimePolicy, Recording, SilentNeighbour, Swarm, VehicleSpec,
 };
 pub use math::graph::{Edge, Graph};
 

@@ -252,11 +252,19 @@ fn record(swarm: &Swarm) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-/// `vehicles`: each agent's MAVLink vehicle, one per line.
+/// `vehicles`: each agent's vehicle, one per line: `ID px4 ADDRESS`, `ID ardupilot
+/// ADDRESS` or `ID crazyflie URI`.
 fn vehicles(swarm: &Swarm) -> ExitCode {
-    if let Some(m) = &swarm.mavlink {
-        for (i, v) in m.vehicles.iter().enumerate() {
+    for i in 0..=swarm.n() {
+        let mav = swarm.mavlink.as_ref().and_then(|m| m.vehicles[i].as_ref());
+        let cf = swarm
+            .crazyflie
+            .as_ref()
+            .and_then(|c| c.vehicles[i].as_ref());
+        if let Some(v) = mav {
             println!("{i} {} {}", v.autopilot, v.address);
+        } else if let Some(v) = cf {
+            println!("{i} crazyflie {}", v.uri);
         }
     }
     ExitCode::SUCCESS
@@ -321,17 +329,39 @@ fn print_vehicle(v: &topology::VehicleSpec) {
 fn print_mavlink(m: &topology::MavlinkSpec) {
     println!(
         "  MAVLink vehicles: {}, setpoints at {} Hz from system id {}, fence {:?} to {:?} m",
-        m.vehicles.len(),
+        m.vehicles.iter().flatten().count(),
         m.setpoint_rate,
         m.system_id,
         m.fence.min,
         m.fence.max
     );
     for (i, v) in m.vehicles.iter().enumerate() {
-        println!(
-            "    agent {i}: {} at {}, local NED origin at {:?}",
-            v.autopilot, v.address, v.origin
-        );
+        if let Some(v) = v {
+            println!(
+                "    agent {i}: {} at {}, local NED origin at {:?}",
+                v.autopilot, v.address, v.origin
+            );
+        }
+    }
+}
+
+/// The Crazyflies: who flies which agent, the setpoint rate, the battery floor, the fence.
+fn print_crazyflie(c: &topology::CrazyflieSpec) {
+    println!(
+        "  Crazyflies: {}, full-state setpoints at {} Hz, no take-off below {} V, fence {:?} to {:?} m",
+        c.vehicles.iter().flatten().count(),
+        c.setpoint_rate,
+        c.low_battery,
+        c.fence.min,
+        c.fence.max
+    );
+    for (i, v) in c.vehicles.iter().enumerate() {
+        if let Some(v) = v {
+            println!(
+                "    agent {i}: {}, estimate's origin at {:?}",
+                v.uri, v.origin
+            );
+        }
     }
 }
 
@@ -367,6 +397,9 @@ fn check(swarm: &Swarm) -> ExitCode {
     }
     if let Some(m) = &swarm.mavlink {
         print_mavlink(m);
+    }
+    if let Some(c) = &swarm.crazyflie {
+        print_crazyflie(c);
     }
     let f = &swarm.faults;
     println!(

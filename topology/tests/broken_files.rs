@@ -14,6 +14,12 @@ const CASES: &[(&str, &str, &str)] = &[
     ("bad-name", "3:8", "[a-z0-9-]"),
     ("mavlink-address", "57:23", "use \"udpin:IP:PORT\""),
     (
+        "crazyflie-measured",
+        "25:12",
+        "a Crazyflie's commander takes none",
+    ),
+    ("crazyflie-uri", "65:25", "write all four"),
+    (
         "mavlink-fence",
         "49:5",
         "outside mavlink.fence: widen the fence",

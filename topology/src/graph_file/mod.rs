@@ -624,9 +624,54 @@ pub struct MavlinkSpec {
     pub setpoint_rate: f64,
     /// no setpoint outside this box is ever sent (the vehicle holds instead)
     pub fence: Fence,
-    /// index = agent id (0 = the leader)
-    pub vehicles: Vec<MavVehicle>,
+    /// index = agent id (0 = the leader); `None` where the agent flies another family's
+    /// vehicle (a Crazyflie)
+    pub vehicles: Vec<Option<MavVehicle>>,
 }
+
+/// How the ground side reaches a Crazyflie: the CRTP link of its `crazyflie = "URI"`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CfLink {
+    /// `udp://IP:PORT`: one CRTP packet a datagram (a simulated Crazyflie: CrazySim,
+    /// `scripts/sitl.sh --crazyflie`)
+    Udp(std::net::SocketAddr),
+    /// `radio://N/CHANNEL/RATE/ADDRESS`: Crazyradio `N` (Bitcraze's `crazyflie-link`)
+    Radio,
+    /// `usb://N`: the N-th Crazyflie on USB (Bitcraze's `crazyflie-link`)
+    Usb,
+}
+
+/// An agent's Crazyflie: its link and where its position estimate's origin sits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CfVehicle {
+    /// the URI as written (`udp://`, `radio://` or `usb://`), as Bitcraze's tools take it
+    pub uri: String,
+    /// the link the URI names
+    pub link: CfLink,
+    /// where the vehicle's estimate's origin (its positioning system's frame, ENU) sits
+    /// in the swarm's world frame, m
+    pub origin: [f64; 3],
+}
+
+/// `[crazyflie]` with the agents' `vehicle = { crazyflie = ... }`: the swarm flies
+/// Crazyflies (real, or simulated over UDP) through the plant's stand-in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrazyflieSpec {
+    /// full-state setpoints per second to every Crazyflie
+    pub setpoint_rate: f64,
+    /// no setpoint outside this box is ever sent (the vehicle holds instead)
+    pub fence: Fence,
+    /// V: no take-off below it, and a vehicle below it in flight lands
+    pub low_battery: f64,
+    /// index = agent id (0 = the leader); `None` where the agent flies a MAVLink vehicle
+    pub vehicles: Vec<Option<CfVehicle>>,
+}
+
+/// `[crazyflie] setpoint_rate` unless given, Hz: what Bitcraze's swarm examples stream.
+pub const DEFAULT_CF_SETPOINT_RATE: f64 = 100.0;
+/// `[crazyflie] low_battery` unless given, V: a 1S LiPo under a hovering Crazyflie 2.1's
+/// load is near empty there (the firmware's own low-battery warning is 3.2 V).
+pub const DEFAULT_LOW_BATTERY: f64 = 3.3;
 
 /// `[mavlink] system_id` unless given: the usual ground control station's.
 pub const DEFAULT_SYSTEM_ID: u8 = 255;
@@ -696,11 +741,19 @@ pub struct Swarm {
     pub hosts: Option<Deployment>,
     /// the quadrotors, when `model = "quadrotor"` (and only then)
     pub vehicle: Option<VehicleSpec>,
-    /// the MAVLink vehicles that fly the agents, when every agent has a `vehicle`
+    /// the MAVLink vehicles that fly the agents, when agents have a `vehicle = { mavlink }`
     pub mavlink: Option<MavlinkSpec>,
+    /// the Crazyflies that fly the agents, when agents have a `vehicle = { crazyflie }`
+    pub crazyflie: Option<CrazyflieSpec>,
 }
 
 impl Swarm {
+    /// Whether real (or protocol-simulated) vehicles fly the agents: every agent has a
+    /// `vehicle`, MAVLink or Crazyflie, and `vehicle-plant` stands in for the plant.
+    pub fn flies_vehicles(&self) -> bool {
+        self.mavlink.is_some() || self.crazyflie.is_some()
+    }
+
     /// The mode a process of this swarm runs in: real time when its command line says
     /// `--realtime` or the file says `mode = "realtime"`, lockstep otherwise. Decided here
     /// once for every process (the plant, the members, the bridge), so that no two of a

@@ -39,15 +39,19 @@ pub(super) struct RawFile {
     pub(super) tls: Option<Spanned<RawTls>>,
     pub(super) vehicle: Option<Spanned<RawVehicle>>,
     pub(super) mavlink: Option<Spanned<RawMavlink>>,
+    pub(super) crazyflie: Option<Spanned<RawCrazyflie>>,
 }
 
-/// `vehicle = { mavlink = "...", autopilot = "...", origin = [...] }` of an agent: the
-/// real (or MAVLink-simulated) vehicle that flies it.
+/// `vehicle = { mavlink = "...", autopilot = "...", origin = [...] }` or
+/// `vehicle = { crazyflie = "...", origin = [...] }` of an agent: the real (or simulated)
+/// vehicle that flies it. Which family it is follows from the keys given, checked with
+/// the rest (`check::vehicles`), so that a mixed-up entry is told what to write.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-pub(super) struct RawMavVehicle {
-    pub(super) mavlink: Spanned<String>,
-    pub(super) autopilot: Spanned<String>,
+pub(super) struct RawAgentVehicle {
+    pub(super) mavlink: Option<Spanned<String>>,
+    pub(super) autopilot: Option<Spanned<String>>,
+    pub(super) crazyflie: Option<Spanned<String>>,
     pub(super) origin: Option<Spanned<Vec<f64>>>,
 }
 
@@ -58,6 +62,15 @@ pub(super) struct RawMavlink {
     pub(super) system_id: Option<Spanned<i64>>,
     pub(super) setpoint_rate: Option<Spanned<f64>>,
     pub(super) fence: Option<Spanned<RawFence>>,
+}
+
+/// `[crazyflie]`: the ground side of a swarm of Crazyflies.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawCrazyflie {
+    pub(super) setpoint_rate: Option<Spanned<f64>>,
+    pub(super) fence: Option<Spanned<RawFence>>,
+    pub(super) low_battery: Option<Spanned<f64>>,
 }
 
 /// `fence = { min = [...], max = [...] }`: the box no setpoint leaves.
@@ -203,7 +216,7 @@ pub(super) struct RawLeader {
     pub(super) v: Option<Spanned<Vec<f64>>>,
     pub(super) input: Option<Spanned<RawInput>>,
     pub(super) host: Option<Spanned<String>>,
-    pub(super) vehicle: Option<Spanned<RawMavVehicle>>,
+    pub(super) vehicle: Option<Spanned<RawAgentVehicle>>,
 }
 
 #[derive(Deserialize)]
@@ -245,7 +258,7 @@ pub(super) struct RawFollower {
     pub(super) gamma0: Option<Spanned<f64>>,
     pub(super) alpha0: Option<Spanned<f64>>,
     pub(super) host: Option<Spanned<String>>,
-    pub(super) vehicle: Option<Spanned<RawMavVehicle>>,
+    pub(super) vehicle: Option<Spanned<RawAgentVehicle>>,
 }
 
 #[derive(Deserialize)]

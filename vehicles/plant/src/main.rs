@@ -2,7 +2,7 @@
 //! It is the plant's own shell (`plant_sim::shell::plant_main`: the same services, the
 //! same plant side of the protocol, the same asks of the kernel, the same run directory)
 //! with the vehicles as its remote, always in real time: each agent's setpoints flown on
-//! its vehicle through the vehicle's protocol (MAVLink: `vehicle_plant::MavFleet`).
+//! its vehicle through the vehicle's protocol (MAVLink, CRTP: `vehicle_plant::Fleet`).
 //!
 //! SIGINT/SIGTERM: every vehicle in the air holds and lands after `[faults]
 //! command_timeout`, before the process exits. A vehicle whose landing or disarm ran out
@@ -23,12 +23,12 @@ use plant_sim::shell::{plant_main, PlantArgs, PlantRun, StandIn};
 use plant_sim::Summary;
 use topology::process::{self, Sigpipe};
 use topology::Swarm;
-use vehicle_plant::{FleetError, FleetOptions, MavFleet};
+use vehicle_plant::{Fleet, FleetError, FleetOptions};
 
 #[derive(Parser)]
 #[command(
     version,
-    about = "The plant's stand-in for a swarm of real vehicles (PX4 and ArduPilot over MAVLink 2)"
+    about = "The plant's stand-in for a swarm of real vehicles (PX4 and ArduPilot over MAVLink 2, Crazyflies over CRTP)"
 )]
 struct Cli {
     #[command(flatten)]
@@ -95,17 +95,17 @@ fn run(cli: &Cli) -> anyhow::Result<()> {
     )
 }
 
-/// The MAVLink vehicles as the plant's stand-in adds them to the plant's shell.
+/// The vehicles as the plant's stand-in adds them to the plant's shell.
 struct Vehicles {
     /// every vehicle, once connected
-    fleet: Option<Arc<Mutex<MavFleet>>>,
+    fleet: Option<Arc<Mutex<Fleet>>>,
     /// when this process started: a summary older than that is another run's
     started: SystemTime,
 }
 
 impl StandIn for Vehicles {
     fn accepts(&mut self, swarm: &Swarm) -> anyhow::Result<()> {
-        if swarm.mavlink.is_none() {
+        if !swarm.flies_vehicles() {
             return Err(FleetError::NoVehicles(swarm.path.display().to_string()).into());
         }
         Ok(())
@@ -121,7 +121,7 @@ impl StandIn for Vehicles {
     }
 
     fn connect(&mut self, swarm: &Swarm, args: &PlantArgs) -> anyhow::Result<RemoteHandle> {
-        let fleet = Arc::new(Mutex::new(MavFleet::open(
+        let fleet = Arc::new(Mutex::new(Fleet::open(
             swarm,
             FleetOptions {
                 connect_timeout: args.startup_timeout.as_secs_f64(),

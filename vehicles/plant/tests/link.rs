@@ -20,7 +20,7 @@ use plant_sim::fleet::Remote;
 use topology::Swarm;
 use vehicle::{Setpoint, State};
 use vehicle_plant::mavlink::setpoint::MASK_HOLD;
-use vehicle_plant::mavlink::{FleetOptions, MavFleet};
+use vehicle_plant::{Fleet as MavFleet, FleetOptions};
 
 /// A UDP port nobody uses now.
 fn free_port() -> u16 {
@@ -508,7 +508,7 @@ fn two_vehicles_connect_arm_take_off_hold_on_a_silent_link_and_land() {
         );
         assert!(!fake.seen(|s| s.armed));
     }
-    for l in fleet.links() {
+    for l in fleet.drivers() {
         assert!(l.setpoints_sent() > 50);
         assert_eq!(l.setpoints_refused(), 0);
     }
@@ -636,7 +636,7 @@ fn junk_on_the_port_before_the_vehicle_talks_changes_nothing() {
             .take_off(k, &STARTS, &mut states, &mut setpoints)
             .unwrap());
     }
-    assert!(fleet.links().iter().all(|l| l.vehicle().is_none()));
+    assert!(fleet.drivers().iter().all(|l| l.system_id().is_none()));
     assert!(fleet.events().iter().all(Vec::is_empty));
     let fakes = [
         Fake::start(
@@ -667,11 +667,7 @@ fn junk_on_the_port_before_the_vehicle_talks_changes_nothing() {
         assert!(Instant::now() < deadline, "not armed: {:?}", fleet.events());
         k += 1;
     }
-    let locked: Vec<_> = fleet
-        .links()
-        .iter()
-        .map(|l| l.vehicle().map(|a| a.system))
-        .collect();
+    let locked: Vec<_> = fleet.drivers().iter().map(|l| l.system_id()).collect();
     assert_eq!(locked, [Some(1), Some(2)]);
     // brought down while the vehicles still talk (a fleet dropped after them would wait
     // for a disarm that no heartbeat can show)

@@ -4,8 +4,10 @@
 //! in the order in which later sections depend on earlier ones (dim before vectors, the
 //! number of followers before edges, the graph before mu2).
 
+mod crazyflie;
 mod edges;
 mod faults;
+mod fleet;
 mod followers;
 mod hosts;
 mod laws;
@@ -141,10 +143,10 @@ impl<'a> Validator<'a> {
         } else {
             None
         };
-        let mavlink = if followers.len() == n {
-            self.mavlink(&raw, &top, &followers)
+        let (mavlink, crazyflie) = if followers.len() == n {
+            self.vehicles(&raw, &top, &followers)
         } else {
-            None
+            (None, None)
         };
         if !self.errors.is_empty() || followers.len() != n {
             return None;
@@ -179,6 +181,7 @@ impl<'a> Validator<'a> {
             hosts,
             vehicle,
             mavlink,
+            crazyflie,
         })
     }
 }

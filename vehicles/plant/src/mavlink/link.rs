@@ -2,7 +2,7 @@
 //!
 //! Two threads per vehicle. The receiver takes every message in, locks onto the first
 //! autopilot that sends a heartbeat (its system and component: the addressee of
-//! everything sent after; [`crate::mavlink::fleet`] stops a start in which two links locked onto
+//! everything sent after; [`crate::fleet`] stops a start in which two links locked onto
 //! one system id), keeps the newest of each kind the sequence reads, every
 //! `COMMAND_ACK`, and the time anything at all was last heard from that system; any other
 //! message, a bad packet or another system's traffic is dropped. The sender sends the
@@ -236,6 +236,56 @@ impl VehicleLink {
     /// Setpoints the sender refused as outside the fence (the sequence never gives one).
     pub fn setpoints_refused(&self) -> u64 {
         self.shared.refused.load(Ordering::Relaxed)
+    }
+}
+
+impl crate::fleet::Driver for VehicleLink {
+    fn name(&self) -> String {
+        self.sequence.config().name()
+    }
+
+    fn step(
+        &mut self,
+        now: f64,
+        demand: Demand,
+    ) -> (Vec<VehicleEvent>, Option<crate::fleet::DriverError>) {
+        let (events, error) = VehicleLink::step(self, now, demand);
+        (
+            events,
+            error.map(|e| Box::new(e) as crate::fleet::DriverError),
+        )
+    }
+
+    fn state(&self) -> Option<vehicle::State> {
+        self.sequence.state()
+    }
+
+    fn streaming(&self) -> Option<vehicle::Setpoint> {
+        self.sequence.streaming().map(|t| t.setpoint())
+    }
+
+    fn at_start(&self) -> bool {
+        self.sequence.at_start()
+    }
+
+    fn is_down(&self) -> bool {
+        self.sequence.is_down()
+    }
+
+    fn stuck(&self) -> bool {
+        self.sequence.stuck()
+    }
+
+    fn system_id(&self) -> Option<u8> {
+        self.vehicle().map(|a| a.system)
+    }
+
+    fn setpoints_sent(&self) -> u64 {
+        VehicleLink::setpoints_sent(self)
+    }
+
+    fn setpoints_refused(&self) -> u64 {
+        VehicleLink::setpoints_refused(self)
     }
 }
 

@@ -10,16 +10,12 @@
 //! - [`command`]: the commands sent and how their answers are awaited;
 //! - [`sequence`]: one vehicle's flight sequence and safety rules as a state machine.
 //!
-//! And the shell: [`link`] (one vehicle's connection: a receiver and a sender thread) and
-//! [`fleet`] (every agent's vehicle as the plant's `Remote`, which `vehicle-plant` hands
-//! to the plant's loop).
+//! And the shell: [`link`] (one vehicle's connection: a receiver and a sender thread, the
+//! fleet's `Driver` of a MAVLink vehicle; `crate::fleet` flies every agent's).
 
 pub mod command;
 pub mod fence;
-pub mod fleet;
 pub mod link;
 pub mod mode;
 pub mod sequence;
 pub mod setpoint;
-
-pub use fleet::{FleetError, FleetOptions, MavFleet};

@@ -168,25 +168,7 @@ pub struct Inbox {
     pub acks: Vec<COMMAND_ACK_DATA>,
 }
 
-/// What the swarm wants of the vehicle at this step.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Demand {
-    /// go through the sequence up to the start (world frame)
-    TakeOff(Vector3<f64>),
-    /// fly `setpoint`, or hold where it is when `hold` (its agent is given up)
-    Fly {
-        /// the swarm's setpoint of this tick
-        setpoint: Setpoint,
-        /// the plant gave up its agent
-        hold: bool,
-    },
-    /// the formation's run is over: land and disarm
-    Land,
-    /// Ctrl-C: hold where it is, land after `command_timeout`
-    Stop,
-    /// the swarm stopped on an error: land now (disarm a vehicle still on the ground)
-    Abort,
-}
+pub use crate::Demand;
 
 /// What the shell is to do.
 #[derive(Debug, Clone, PartialEq)]
@@ -509,7 +491,7 @@ impl Sequence {
         match demand {
             Demand::Land => self.begin_land(now, "the formation's run is over"),
             Demand::Abort => self.begin_land(now, "the swarm stopped"),
-            Demand::Stop => self.begin_stop(now),
+            Demand::Stop | Demand::Kill => self.begin_stop(now),
             Demand::TakeOff(start) => self.check_start(now, start),
             Demand::Fly { .. } => {}
         }
@@ -1083,7 +1065,7 @@ impl Sequence {
     fn advance_flying(&mut self, now: f64, demand: &Demand) {
         match demand {
             Demand::Fly { setpoint, hold } => self.fly(now, Some(*setpoint), *hold),
-            Demand::Stop | Demand::TakeOff(_) => self.fly(now, None, false),
+            Demand::Stop | Demand::Kill | Demand::TakeOff(_) => self.fly(now, None, false),
             Demand::Land | Demand::Abort => {}
         }
     }

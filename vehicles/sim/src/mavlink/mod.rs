@@ -120,6 +120,14 @@ pub fn served(swarm: &Swarm, base: u16, only: Option<&[usize]>) -> Result<Vec<Se
         }
         None => (0..=last).collect(),
     };
+    // in a file with vehicles, the agents whose vehicle is a MAVLink one (the others are
+    // Crazyflies, served by `crate::crazyflie`); in a file without, every agent
+    let mavlink_agent = |agent: &usize| match (&swarm.mavlink, &swarm.crazyflie) {
+        (Some(m), _) => m.vehicles[*agent].is_some(),
+        (None, Some(_)) => false,
+        (None, None) => true,
+    };
+    let agents: Vec<usize> = agents.into_iter().filter(mavlink_agent).collect();
     agents
         .into_iter()
         .map(|agent| {
@@ -133,11 +141,12 @@ pub fn served(swarm: &Swarm, base: u16, only: Option<&[usize]>) -> Result<Vec<Se
                 })
             };
             let x = swarm.initial_state(agent);
-            let (firmware, origin) = match &swarm.mavlink {
-                Some(m) => {
-                    let v = &m.vehicles[agent];
-                    (Firmware::from(v.autopilot), Vector3::from(v.origin))
-                }
+            let (firmware, origin) = match swarm
+                .mavlink
+                .as_ref()
+                .and_then(|m| m.vehicles[agent].as_ref())
+            {
+                Some(v) => (Firmware::from(v.autopilot), Vector3::from(v.origin)),
                 None => (Firmware::Px4, Vector3::zeros()),
             };
             Ok(Served {
