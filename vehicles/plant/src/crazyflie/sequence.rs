@@ -1657,4 +1657,35 @@ mod tests {
         r.step(Demand::Kill);
         assert!(r.cf.estopped && r.seq.is_down());
     }
+
+    #[test]
+    fn a_given_up_agent_holds_its_vehicle_which_flies_on_when_it_is_back_or_lands() {
+        let lost = |p: Vector3<f64>| Demand::Fly {
+            setpoint: Setpoint::full(p, Vector3::zeros(), Vector3::zeros()),
+            hold: true,
+        };
+        let mut r = Run::new(config());
+        r.fly_to_start();
+        r.until(0.5, fly(Vector3::new(1.5, 1.0, 1.0)), |_| false);
+        // given up for 1 s (less than command_timeout): held where it was, then on again
+        r.until(1.0, lost(Vector3::new(2.0, 1.0, 1.0)), |_| false);
+        assert!((r.seq.state().unwrap().p.x - 1.5).abs() < 1e-3, "held");
+        r.until(0.2, fly(Vector3::new(1.7, 1.0, 1.0)), |_| false);
+        assert!((r.seq.state().unwrap().p.x - 1.7).abs() < 1e-3, "flies on");
+        let n = r.names();
+        assert_eq!(n[n.len() - 2..], ["hold", "resume"], "{n:?}");
+        // given up for good: landed after command_timeout, where it held
+        let t0 = r.t;
+        assert!(r.until(5.0, lost(Vector3::new(2.0, 1.0, 1.0)), |r| r
+            .names()
+            .contains(&"land")));
+        assert!(r.t - t0 >= 2.0 - 2.0 * DT, "{}", r.t - t0);
+        assert!(r.until(20.0, lost(Vector3::new(2.0, 1.0, 1.0)), |r| r.seq.is_down()));
+        assert!(
+            // the full-state packet's millimetre: 0.7 went out as 699 mm
+            (r.cf.p.x - 0.7).abs() < 2e-3 && r.cf.p.z < LANDED_HEIGHT,
+            "{}",
+            r.cf.p
+        );
+    }
 }
