@@ -115,6 +115,11 @@ pub struct FleetOptions {
     /// time gives that vehicle up. Without it nothing can give a vehicle up, so a
     /// vehicle whose landing or disarm ran out of time is given up at once.
     pub stop: Option<&'static AtomicUsize>,
+    /// how many of those were SIGINT (a Ctrl-C): a second Ctrl-C is the emergency stop
+    /// where a family has one. A SIGTERM never is: it is how a script ends a run
+    /// (`scripts/swarm.sh`'s cleanup after the terminal's Ctrl-C), not an operator's
+    /// second word. Without it, every signal counts.
+    pub interrupts: Option<&'static AtomicUsize>,
     /// print each event on stderr
     pub print: bool,
 }
@@ -254,12 +259,17 @@ impl Fleet {
         self.signals().is_some_and(|n| n > 0)
     }
 
-    /// How many stop requests came: the signals, those within [`SAME_REQUEST`] of the one
-    /// before counted as one. A Ctrl-C at the terminal under `scripts/swarm.sh` is a
-    /// SIGINT to the whole process group and, from the script's cleanup a moment later, a
-    /// SIGTERM: one request, not two.
+    /// How many stop requests came: the SIGINTs ([`FleetOptions::interrupts`]; every
+    /// signal without it), those within [`SAME_REQUEST`] of the one before counted as one.
+    /// A Ctrl-C at the terminal under `scripts/swarm.sh` is a SIGINT to the whole process
+    /// group and, from the script's cleanup a moment later, a SIGTERM: one request, which
+    /// a loaded machine must not make two by delaying the SIGTERM.
     fn requests(&mut self) -> usize {
-        let n = self.signals().unwrap_or(0);
+        let n = self
+            .opts
+            .interrupts
+            .or(self.opts.stop)
+            .map_or(0, |s| s.load(Ordering::Relaxed));
         if n > self.signals_seen {
             let now = Instant::now();
             if self

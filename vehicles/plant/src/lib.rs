@@ -20,8 +20,16 @@ pub mod mavlink;
 
 pub use fleet::{Driver, Fleet, FleetError, FleetOptions};
 
+use std::sync::{Mutex, MutexGuard};
+
 use nalgebra::Vector3;
 use vehicle::Setpoint;
+
+/// The data behind a link's mutex, also after a thread panicked holding it: the threads
+/// of a link share plain data, which a panic leaves whole.
+pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
 
 /// What the swarm wants of a vehicle at this step, whatever its family.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -45,8 +45,14 @@ static STOP: AtomicUsize = AtomicUsize::new(0);
 /// The handlers that were in place before ours (iceoryx2's), called after ours.
 static PREVIOUS: [AtomicUsize; 2] = [AtomicUsize::new(0), AtomicUsize::new(0)];
 
+/// How many of them were SIGINT: a second Ctrl-C stops a Crazyflie's motors.
+static INTERRUPTS: AtomicUsize = AtomicUsize::new(0);
+
 extern "C" fn on_stop(sig: libc::c_int) {
     STOP.fetch_add(1, Ordering::SeqCst);
+    if sig == libc::SIGINT {
+        INTERRUPTS.fetch_add(1, Ordering::SeqCst);
+    }
     let prev = PREVIOUS[usize::from(sig != libc::SIGINT)].load(Ordering::SeqCst);
     if prev != 0 && prev != libc::SIG_DFL && prev != libc::SIG_IGN {
         // SAFETY: `prev` is the one-argument handler sigaction reported in place (those
@@ -126,6 +132,7 @@ impl StandIn for Vehicles {
             FleetOptions {
                 connect_timeout: args.startup_timeout.as_secs_f64(),
                 stop: Some(&STOP),
+                interrupts: Some(&INTERRUPTS),
                 print: true,
             },
         )?));

@@ -312,6 +312,7 @@ fn options() -> FleetOptions {
     FleetOptions {
         connect_timeout: 10.0,
         stop: None,
+        interrupts: None,
         print: true,
     }
 }

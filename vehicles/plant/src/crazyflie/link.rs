@@ -16,7 +16,7 @@
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -28,6 +28,7 @@ use topology::{CfLink as LinkKind, Fence};
 use crate::crazyflie::radio::{self, RadioPort, RadioSender};
 use crate::crazyflie::sequence::{Action, CfError, CfSequence};
 use crate::fleet::{Driver, DriverError};
+use crate::lock;
 use crate::Demand;
 
 /// How long the receiver blocks on the socket before it looks whether it is to stop.
@@ -81,11 +82,6 @@ struct Shared {
     sent: AtomicU64,
     refused: AtomicU64,
     stop: AtomicBool,
-}
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    // a thread that panicked holding one of these left plain data behind
-    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 /// Where a link's packets go: a UDP socket, or a radio or USB link's port.

@@ -54,7 +54,7 @@ use plant_sim::summary::VehicleEvent;
 use topology::Fence;
 use vehicle::{Setpoint, State};
 
-use crate::crazyflie::connect::{self, Connect, ConnectError, BATTERY_BLOCK, STATE_BLOCK};
+use crate::crazyflie::connect::{self, Connect, BATTERY_BLOCK, STATE_BLOCK};
 pub use crate::Demand;
 
 /// A vehicle from which nothing at all came for this long is silent, s.
@@ -830,10 +830,6 @@ impl CfSequence {
     fn connecting(&mut self, now: f64, since: f64, heard: bool, inbox: &[Packet]) {
         let heard = heard || !inbox.is_empty();
         match self.connect.step(now, inbox) {
-            Err(ConnectError::OldFirmware(v)) => {
-                self.fail(now, "connect", ConnectError::OldFirmware(v).to_string());
-                return;
-            }
             Err(e) => {
                 self.fail(now, "connect", e.to_string());
                 return;

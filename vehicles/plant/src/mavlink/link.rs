@@ -20,7 +20,7 @@
 //! `udpout:` addresses send the heartbeat from the start.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -30,6 +30,7 @@ use mavlink::dialects::common::{
 use mavlink::{Connectable, ConnectionAddress, MavConnection, MavHeader, MavlinkVersion};
 use topology::Fence;
 
+use crate::lock;
 use crate::mavlink::command::Command;
 use plant_sim::summary::VehicleEvent;
 
@@ -97,11 +98,6 @@ struct Shared {
     /// setpoints the sender refused as outside the fence (never expected)
     refused: AtomicU64,
     stop: AtomicBool,
-}
-
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    // a thread that panicked holding one of these left plain data behind
-    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 /// One vehicle's connection and its flight sequence.

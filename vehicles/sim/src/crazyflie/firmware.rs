@@ -719,16 +719,11 @@ impl Firmware {
                 if self.planner != PlannerState::Idle {
                     1
                 } else {
-                    let yaw1 = if use_current_yaw {
-                        self.hl.yaw
-                    } else {
-                        f64::from(yaw)
-                    };
-                    let goal = Vector3::new(self.hl.p.x, self.hl.p.y, f64::from(height));
-                    self.plan(
-                        End::rest(self.hl.p, self.hl.yaw),
-                        End::rest(goal, yaw1),
-                        f64::from(duration),
+                    self.plan_vertical(
+                        height,
+                        yaw,
+                        use_current_yaw,
+                        duration,
                         PlannerState::Flying,
                     );
                     self.log
@@ -747,16 +742,11 @@ impl Firmware {
                 if self.planner == PlannerState::Landing {
                     1
                 } else {
-                    let yaw1 = if use_current_yaw {
-                        self.hl.yaw
-                    } else {
-                        f64::from(yaw)
-                    };
-                    let goal = Vector3::new(self.hl.p.x, self.hl.p.y, f64::from(height));
-                    self.plan(
-                        End::rest(self.hl.p, self.hl.yaw),
-                        End::rest(goal, yaw1),
-                        f64::from(duration),
+                    self.plan_vertical(
+                        height,
+                        yaw,
+                        use_current_yaw,
+                        duration,
                         PlannerState::Landing,
                     );
                     self.log
@@ -828,6 +818,31 @@ impl Firmware {
     fn plan(&mut self, from: End, to: End, duration: f64, state: PlannerState) {
         self.traj = Some(Trajectory::plan(self.now, from, to, duration));
         self.planner = state;
+    }
+
+    /// The take-off's and the landing's plan (`plan_takeoff`, `plan_land`): from where the
+    /// planner is, at rest, straight up or down to `height` over `duration`, turning to
+    /// `yaw` unless `use_current_yaw`.
+    fn plan_vertical(
+        &mut self,
+        height: f32,
+        yaw: f32,
+        use_current_yaw: bool,
+        duration: f32,
+        state: PlannerState,
+    ) {
+        let yaw1 = if use_current_yaw {
+            self.hl.yaw
+        } else {
+            f64::from(yaw)
+        };
+        let goal = Vector3::new(self.hl.p.x, self.hl.p.y, f64::from(height));
+        self.plan(
+            End::rest(self.hl.p, self.hl.yaw),
+            End::rest(goal, yaw1),
+            f64::from(duration),
+            state,
+        );
     }
 
     /// `log.c`: the TOC (v2), and the control commands, each answered `[cmd, block,
