@@ -14,7 +14,11 @@
 #   default runs/<name>-<date>-netns.
 # --cut HOST:AT:FOR: AT seconds after the start, takes HOST's link down (ip link set
 #   down on the bridge's side of its veth) for FOR seconds, then brings it back: a cut
-#   link, for a real-time run.
+#   link, for a real-time run. AT as @S: once the plant has flown S simulated seconds
+#   (S a multiple of 5: the plant logs its time every 5 s).
+# SWARM_NETNS_TAG=TAG (up to 8 letters and digits): the prefix of the namespaces' names,
+#   TAG-<host> (default fs<pid>), so that a caller can remove them if this script is
+#   killed before its own cleanup.
 # --graph-of HOST=FILE: host HOST runs FILE instead of GRAPH (a host whose copy of the
 #   file differs, as a mistake in a deployment would make it; the other bridges refuse it).
 # Everything it made (namespaces, links, processes) is removed at exit, also on failure.
@@ -57,12 +61,18 @@ mapfile -t hosts < <("$bin/topology" hosts "$graph")
 for h in "${!graph_of[@]}"; do
   grep -q "^$h " < <(printf '%s\n' "${hosts[@]}") || { echo "netns-hosts.sh: --graph-of $h=...: $graph has no host $h (it has ${hosts[*]%% *})" >&2; exit 2; }
 done
+plant_host=""
+for line in "${hosts[@]}"; do
+  h=${line%% *}
+  [ -n "$(grep -x plant <<< "$("$bin/topology" members "$graph" --host "$h")")" ] && plant_host=$h
+done
 [ -n "$out" ] || out="$here/runs/$name-$(date +%Y%m%d-%H%M%S)-netns"
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
 
 # names of our own: this script's pid, so that two runs never share a namespace or link
-tag="fs$$"
+tag=${SWARM_NETNS_TAG:-fs$$}
+[[ $tag =~ ^[A-Za-z0-9]{1,8}$ ]] || { echo "netns-hosts.sh: SWARM_NETNS_TAG=$tag: give up to 8 letters and digits" >&2; exit 2; }
 sw="$tag-sw"
 pids=()
 made=()
@@ -115,18 +125,25 @@ echo "netns-hosts.sh: swarm $name over ${#hosts[@]} namespace hosts (${hosts[*]%
 
 if [ -n "$cut" ]; then
   IFS=: read -r ch at for <<< "$cut"
+  [[ $at =~ ^@?[0-9]+(\.[0-9]+)?$ && $for =~ ^[0-9]+(\.[0-9]+)?$ ]] || { echo "netns-hosts.sh: --cut $cut: give HOST:AT:FOR, AT and FOR in seconds (AT as @S for the plant's simulated time S)" >&2; exit 2; }
   ci=-1; i=0
   for line in "${hosts[@]}"; do [ "${line%% *}" = "$ch" ] && ci=$i; i=$((i + 1)); done
   [ "$ci" -ge 0 ] || { echo "netns-hosts.sh: --cut $cut: no host $ch" >&2; exit 2; }
+  plant_log="$out/$plant_host/plant-sim.log"
   (
-    sleep "$at"
+    if [[ $at == @* ]]; then
+      # the plant's own word on its simulated time; polled, as the log has no other signal
+      until grep -q "sim time ${at#@} s" "$plant_log" 2> /dev/null; do sleep 0.02; done
+    else
+      sleep "$at"
+    fi
     ip -n "$sw" link set "v$$s$ci" down
-    echo "netns-hosts.sh: cut host $ch's link at +${at} s" >&2
+    echo "netns-hosts.sh: cut host $ch's link at ${at/#@/sim time } s" >&2
     sleep "$for"
     ip -n "$sw" link set "v$$s$ci" up
     # the wall clock too (UTC, as the processes' logs have it): how long the repair took
     back=$(date -u +%H:%M:%S.%6N)
-    echo "netns-hosts.sh: host $ch's link is back at +$(awk -v a="$at" -v f="$for" 'BEGIN{print a+f}') s ($back UTC)" >&2
+    echo "netns-hosts.sh: host $ch's link is back at $for s after the cut ($back UTC)" >&2
   ) &
   pids+=("$!")
 fi
@@ -141,11 +158,6 @@ for line in "${hosts[@]}"; do
     status=$rc
   fi
   i=$((i + 1))
-done
-plant_host=""
-for line in "${hosts[@]}"; do
-  h=${line%% *}
-  [ -n "$(grep -x plant <<< "$("$bin/topology" members "$graph" --host "$h")")" ] && plant_host=$h
 done
 cat "$out/$plant_host/swarm.out"
 echo "netns-hosts.sh: the run is in $out/$plant_host" >&2

@@ -119,6 +119,17 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         }
     }
 
+    /// Puts `gamma_hat_i` and (adaptive protocol) `alpha_i` in place: the plant flying a
+    /// lost follower's law (`dead_follower = "law"`) takes the internal states that
+    /// follower last reported, since no one else has them. `alpha` is ignored by the
+    /// static protocol.
+    pub fn set_internal(&mut self, gamma_hat: f64, alpha: Option<f64>) {
+        self.gamma_hat = gamma_hat;
+        if let (Law::Adaptive, Some(a)) = (self.law, alpha) {
+            self.alpha = a;
+        }
+    }
+
     /// Replaces `mu2` (a new graph epoch recomputes "auto").
     pub fn set_mu2(&mut self, mu2: f64) {
         if let Law::Static { .. } = self.law {

@@ -18,10 +18,12 @@ pub mod record;
 pub mod reference;
 pub mod run;
 pub mod samples;
+pub mod separation;
 pub mod shell;
 pub mod study;
 pub mod summarize;
 pub mod summary;
+pub mod takeover;
 pub mod telemetry;
 pub mod vehicles;
 

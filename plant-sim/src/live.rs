@@ -459,6 +459,12 @@ const FIXED: &[Fixed] = &[
         key: "",
         changed: |o, n| named(o.faults != n.faults, "[faults]"),
     },
+    // the conflicts of a run are counted against one radius
+    Fixed {
+        table: Some("safety"),
+        key: "",
+        changed: |o, n| named(o.safety != n.safety, "[safety]"),
+    },
     Fixed {
         table: Some("realtime"),
         key: "parent_wait",

@@ -20,11 +20,12 @@ use wire::CommandMsg;
 
 use crate::fleet::Fleet;
 use crate::plant::Plant;
+use crate::separation::Separation;
 use crate::summary::{
-    EpochRecord, FollowerSummary, HostReport, RealtimeReport, RejectedEdit, Summary,
+    EpochRecord, FollowerSummary, HostReport, RealtimeReport, RejectedEdit, Summary, TakenOver,
     TelemetryReport, TickWall, GAMMA_TOL, PLANT_RECEIVER,
 };
-use crate::vehicles::{FlightError, VehicleRecord};
+use crate::vehicles::{positions, FlightError, VehicleRecord};
 
 /// The trajectory reaches the disk at least this often, and always in whole ticks, so
 /// that a plant killed mid-run leaves a `trajectory.csv` that parses to its last write.
@@ -56,6 +57,8 @@ pub struct RunFacts {
     pub rejected_edits: Vec<RejectedEdit>,
     /// fault events
     pub faults: Vec<FaultEvent>,
+    /// the followers the plant flew (`dead_follower = "law"`)
+    pub taken_over: Vec<TakenOver>,
     /// the real-time report
     pub realtime: Option<RealtimeReport>,
     /// where the processes ran
@@ -79,6 +82,7 @@ impl RunFacts {
             epochs: Vec::new(),
             rejected_edits: Vec::new(),
             faults: Vec::new(),
+            taken_over: Vec::new(),
             realtime: None,
             placement: None,
             telemetry: None,
@@ -212,6 +216,10 @@ pub struct Recorder<const D: usize, const N: usize> {
     prev_k: u64,
     /// `vehicles.csv` and the vehicles' book, under `model = "quadrotor"`
     vehicles: Option<VehicleRecord<D, N>>,
+    /// how close the vehicles came, every tick flown
+    separation: Separation,
+    /// the positions of the tick folded in, the separation's input
+    positions: Vec<[f64; 3]>,
 }
 
 impl<const D: usize, const N: usize> Recorder<D, N> {
@@ -288,6 +296,8 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             counted: None,
             prev_k: 0,
             vehicles: None,
+            separation: Separation::new(n + 1, swarm.safety.map(|s| 2.0 * s.radius)),
+            positions: Vec::with_capacity(n + 1),
         }
     }
 
@@ -295,7 +305,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
     /// `feedback = "measured"` the agents then start from their vehicles' states.
     pub fn take_off(&mut self, plant: &mut Plant<D, N>) -> Result<(), FlightError> {
         if let (Some(v), Some(f)) = (&mut self.vehicles, &mut plant.fleet) {
-            v.take_off(f)?;
+            v.take_off(f, &mut self.separation)?;
             f.measure(&mut plant.x);
         }
         Ok(())
@@ -314,7 +324,12 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
     ) -> io::Result<()> {
         match (&mut self.vehicles, fleet, ideal) {
             (None, _, _) => Ok(()),
-            (Some(v), Some(f), Some(x)) => v.tick(k, f, x),
+            (Some(v), Some(f), Some(x)) => {
+                // what collides is the vehicle, not its reference
+                self.separation
+                    .observe(topology::tick_time(k, self.dt), &positions(f));
+                v.tick(k, f, x)
+            }
             (Some(_), f, x) => Err(io::Error::other(format!(
                 "tick {k}: the vehicle record has {} and {} (plant-sim opens all three from the graph file)",
                 if f.is_some() { "a fleet" } else { "no fleet" },
@@ -326,7 +341,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
     /// Flies the vehicles' landing after the last tick and records it.
     pub fn land(&mut self, plant: &mut Plant<D, N>) -> Result<(), FlightError> {
         if let (Some(v), Some(f)) = (&mut self.vehicles, &mut plant.fleet) {
-            v.land(f)?;
+            v.land(f, &mut self.separation)?;
         }
         Ok(())
     }
@@ -387,6 +402,17 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             self.counted = Some((from, k));
         }
         self.prev_k = k;
+        if self.vehicles.is_none() {
+            // the double integrators' positions (z = 0 in the plane); the quadrotors'
+            // own come with the fleet, in `vehicles`
+            self.positions.clear();
+            self.positions.extend(
+                x.iter()
+                    .map(|xi| std::array::from_fn(|r| if r < D { xi[r] } else { 0.0 })),
+            );
+            self.separation
+                .observe(topology::tick_time(k, self.dt), &self.positions);
+        }
         self.settle_01.observe(k, max_e, 0.1);
         self.settle_001.observe(k, max_e, 0.01);
         self.settle_gamma.observe(k, max_g, GAMMA_TOL);
@@ -482,6 +508,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             settled_0_1_at: self.settle_01.at(self.last_tick, self.dt),
             settled_0_01_at: self.settle_001.at(self.last_tick, self.dt),
             final_max_error: followers.iter().map(|f| f.final_error).fold(0.0, f64::max),
+            separation: self.separation.report(),
             followers,
             initial_offsets: std::mem::take(&mut self.initial_offsets),
             wall_seconds,
@@ -499,6 +526,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             laws: swarm.laws,
             disturbance: swarm.disturbance,
             faults: facts.faults,
+            taken_over: facts.taken_over,
             realtime: facts.realtime,
             placement: facts.placement,
             telemetry: facts.telemetry,

@@ -30,6 +30,7 @@ use crate::samples::Samples;
 use crate::summary::{
     AgentTiming, HostReport, RealtimeReport, Summary, TickWall, KEPT_UP_PERCENT, PLANT_RECEIVER,
 };
+use crate::takeover::Takeover;
 use crate::telemetry::{EventSources, NoTelemetry, Telemetry, TickView};
 use wire::telemetry::TelemetrySink;
 
@@ -304,6 +305,8 @@ struct PlantLoop<'a, const D: usize, const N: usize, L: PlantLink> {
     tele_failed: bool,
     plant: Plant<D, N>,
     ts: TickState<D>,
+    /// the followers' laws, flown by the plant under `dead_follower = "law"`
+    takeover: Option<Takeover<D, N>>,
     /// each agent's command of this tick (lockstep) or its newest (real time)
     cmds: Vec<Option<CommandMsg>>,
     timing: Timing,
@@ -393,6 +396,7 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             tele_failed: false,
             plant,
             ts: TickState::new(swarm),
+            takeover: Takeover::of(swarm, &topology::analysis::riccati_p(swarm, swarm.epsilon)?),
             cmds: vec![None; n + 1],
             timing: Timing::new(n),
             live: LiveGraph::watch(swarm),
@@ -488,17 +492,25 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
         self.side
             .collect_realtime(k, deadline, &mut self.cmds, &mut self.timing.late)?;
         let m = self.swarm.laws.control_ticks;
-        for (i, cmd) in self.cmds.iter().enumerate() {
+        for i in 0..self.cmds.len() {
+            let cmd = self.cmds[i];
             let due = if i == 0 || m == 1 {
                 Some(k)
             } else {
                 (k + 1).is_multiple_of(m).then(|| k + 1 - m)
             };
             self.timing.note(i, cmd.as_ref(), due);
-            if let Some(c) = cmd {
+            if let Some(c) = &cmd {
                 self.ts.take(i, c);
             }
-            match self.side.input(i) {
+            let input = match (self.side.input(i), &self.takeover) {
+                // a cut host's agent is not given up for seconds: its stale command is
+                // not held that long either
+                (Input::Commanded, Some(t)) if t.stale(i, k, cmd.as_ref()) => Input::Law,
+                (input, _) => input,
+            };
+            match input {
+                Input::Law => self.ts.commanded[i] = self.law_of(i, k),
                 Input::Zero => self.ts.commanded[i] = SVector::zeros(),
                 // from its state now, at its own bound: to rest, then held there
                 Input::Brake => {
@@ -531,9 +543,10 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
                     });
                 }
             })?;
-        for (i, cmd) in self.cmds.iter().enumerate() {
-            match (cmd, self.side.input(i)) {
-                (Some(c), _) => self.ts.take(i, c),
+        for i in 0..self.cmds.len() {
+            match (self.cmds[i], self.side.input(i)) {
+                (Some(c), _) => self.ts.take(i, &c),
+                (None, Input::Law) => self.ts.commanded[i] = self.law_of(i, k),
                 (None, Input::Zero) => self.ts.commanded[i] = SVector::zeros(),
                 // from its state now, at its own bound: to rest, then held there
                 (None, Input::Brake) => {
@@ -548,6 +561,15 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             }
         }
         Ok(())
+    }
+
+    /// Follower `i`'s own law at tick `k`, flown by the plant (`dead_follower = "law"`).
+    fn law_of(&mut self, i: usize, k: u64) -> SVector<f64, D> {
+        match &mut self.takeover {
+            Some(t) => t.command(i, k, &self.plant.x, &self.ts, &self.live.current),
+            // Input::Law comes only from that policy, which makes the takeover
+            None => self.ts.commanded[i],
+        }
     }
 
     /// Tick `k`'s inputs saturated, the tick recorded and published, its faults told.
@@ -658,6 +680,10 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             epochs: std::mem::take(&mut self.live.epochs),
             rejected_edits: std::mem::take(&mut self.live.rejected),
             faults: std::mem::take(&mut side.health.events),
+            taken_over: self
+                .takeover
+                .as_ref()
+                .map_or(Vec::new(), |t| t.report(swarm.dt)),
             realtime: realtime_report,
             placement: self.opts.placement.clone(),
             telemetry: Some(telemetry_report),

@@ -14,6 +14,8 @@ use topology::Mode;
 use wire::faults::FaultEvent;
 use wire::reject::Rejected;
 
+use crate::separation::SeparationReport;
+
 /// `summary.json`: everything a run's record says, written once, at the end, by the one
 /// process that saw every state.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -60,6 +62,10 @@ pub struct Summary {
     pub settled_0_01_at: Option<f64>,
     /// `max_i |e_i|` at the last tick
     pub final_max_error: f64,
+    /// how close any two vehicles came, over every tick flown (take-off and landing
+    /// included), and with `[safety]` each conflict
+    #[serde(default)]
+    pub separation: SeparationReport,
     /// per follower
     pub followers: Vec<FollowerSummary>,
     /// every follower's offset `p_di` at the start, index = id - 1 (those of later graph
@@ -87,6 +93,10 @@ pub struct Summary {
     pub disturbance: topology::Disturbance,
     /// agents that died, went silent, came back, or were cut off from the leader
     pub faults: Vec<FaultEvent>,
+    /// the followers whose law the plant flew in their place (`dead_follower = "law"`),
+    /// absent when it flew none
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub taken_over: Vec<TakenOver>,
     /// missed ticks, late commands and data ages of a real-time run (null otherwise)
     pub realtime: Option<RealtimeReport>,
     /// where the processes ran (null in-process)
@@ -239,6 +249,9 @@ pub fn describe(s: &Summary) -> String {
         s.final_max_error
     )
     .ok();
+    if let Some(line) = s.separation.line() {
+        writeln!(out, "  {line}").ok();
+    }
     for f in &s.followers {
         writeln!(
             out,
@@ -266,6 +279,17 @@ pub fn describe(s: &Summary) -> String {
             e.t,
             e.who(),
             e.event.as_str()
+        )
+        .ok();
+    }
+    for o in &s.taken_over {
+        writeln!(
+            out,
+            "  the plant flew agent-{}'s law for {:.3} s, from t = {:.3} s to {:.3} s",
+            o.agent,
+            o.ticks as f64 * s.dt,
+            o.first_t,
+            o.last_t
         )
         .ok();
     }
@@ -320,6 +344,20 @@ pub struct FollowerSummary {
     pub final_alpha: Option<f64>,
     /// `p_di`, the formation offset in force at the end
     pub offset: Vec<f64>,
+}
+
+/// A follower whose law the plant flew in its place (`[faults] dead_follower = "law"`):
+/// while it was given up, or in real time while its newest command was stale.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct TakenOver {
+    /// agent id
+    pub agent: usize,
+    /// ticks the plant flew it
+    pub ticks: u64,
+    /// the first of them, s
+    pub first_t: f64,
+    /// the last of them, s
+    pub last_t: f64,
 }
 
 /// Wall-clock time of one lockstep tick (publish states to collect every command and

@@ -15,6 +15,7 @@ use nalgebra::{SVector, Vector3};
 use topology::Swarm;
 
 use crate::fleet::{Fleet, FleetError};
+use crate::separation::Separation;
 use crate::summary::{VehicleSummary, VehiclesReport};
 
 /// `vehicles.csv`'s header: the contract scripts and readers rely on.
@@ -116,14 +117,22 @@ impl<const D: usize, const N: usize> VehicleRecord<D, N> {
 
     /// Flies the take-off (before tick 0) and writes its rows, at negative times: the
     /// protocol's `t = 0` is when it ends.
-    pub fn take_off(&mut self, fleet: &mut Fleet) -> Result<(), FlightError> {
+    ///
+    /// Every tick of it goes into `sep`, at the same times.
+    pub fn take_off(&mut self, fleet: &mut Fleet, sep: &mut Separation) -> Result<(), FlightError> {
         let mut kept: Vec<(u64, Fleet)> = Vec::new();
+        let mut seen: Vec<(u64, Vec<[f64; 3]>)> = Vec::new();
         let every = self.record_every;
         let ticks = fleet.take_off(self.dt, |j, f| {
+            seen.push((j, positions(f)));
             if j.is_multiple_of(every) {
                 kept.push((j, f.clone()));
             }
         })?;
+        // the climb's length is known only at its end: its times count back from there
+        for (j, p) in &seen {
+            sep.observe(-((ticks - j) as f64) * self.dt, p);
+        }
         for (j, f) in &kept {
             let t = -((ticks - j) as f64) * self.dt;
             self.rows(t, f)?;
@@ -168,15 +177,18 @@ impl<const D: usize, const N: usize> VehicleRecord<D, N> {
     }
 
     /// Flies the landing (after the last tick) and writes its rows, from `t = duration` on.
-    pub fn land(&mut self, fleet: &mut Fleet) -> Result<(), FlightError> {
+    ///
+    /// Every tick of it goes into `sep`.
+    pub fn land(&mut self, fleet: &mut Fleet, sep: &mut Separation) -> Result<(), FlightError> {
         let mut kept: Vec<(u64, Fleet)> = Vec::new();
         let every = self.record_every;
+        let (end, dt) = (self.last_tick, self.dt);
         let ticks = fleet.land(self.dt, |j, f| {
+            sep.observe((end + j) as f64 * dt, &positions(f));
             if j.is_multiple_of(every) {
                 kept.push((j, f.clone()));
             }
         })?;
-        let end = self.last_tick;
         for (j, f) in &kept {
             self.rows((end + j) as f64 * self.dt, f)?;
         }
@@ -218,4 +230,9 @@ impl<const D: usize, const N: usize> VehicleRecord<D, N> {
                 .collect(),
         })
     }
+}
+
+/// Every vehicle's position, index = agent id, for the separation book.
+pub fn positions(fleet: &Fleet) -> Vec<[f64; 3]> {
+    fleet.states.iter().map(|s| [s.p.x, s.p.y, s.p.z]).collect()
 }

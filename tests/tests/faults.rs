@@ -185,8 +185,10 @@ fn real_time_flies_on_past_a_killed_follower_and_takes_it_back() {
 }
 
 /// A follower that stops answering (SIGSTOP) but whose process lives: its children give it
-/// up after `neighbour_timeout`, the plant after `command_timeout`, the run goes on; when it
-/// continues (SIGCONT) it catches up with the plant's tick and is taken back.
+/// up after `neighbour_timeout`, the plant after `command_timeout`, the run goes on, the
+/// plant flying the follower's own law meanwhile (`dead_follower = "law"`: in lockstep
+/// from the tick it gives it up, never before); when it continues (SIGCONT) it catches up
+/// with the plant's tick and is taken back, and the plant stops flying it.
 #[test]
 fn lockstep_never_hangs_on_a_silent_follower_and_takes_it_back() {
     let name = unique_name("fault-silent");
@@ -195,7 +197,7 @@ fn lockstep_never_hangs_on_a_silent_follower_and_takes_it_back() {
         &dir,
         &name,
         60.0,
-        "\n[faults]\nneighbour_timeout = 0.3\ncommand_timeout = 1.0\n",
+        "\n[faults]\nneighbour_timeout = 0.3\ncommand_timeout = 1.0\ndead_follower = \"law\"\n",
     );
     let out = dir.join("run");
     let mut procs = Procs::new(&g);
@@ -220,8 +222,25 @@ fn lockstep_never_hangs_on_a_silent_follower_and_takes_it_back() {
     let s = summary(&out);
     assert_eq!(s["ticks"], 60_000);
     let f = faults(&s);
-    assert!(at(&f, 2, "silent") < at(&f, 2, "back"), "{f:?}");
+    let (silent, back) = (at(&f, 2, "silent"), at(&f, 2, "back"));
+    assert!(silent < back, "{f:?}");
     assert!(!f.iter().any(|(_, _, e)| e == "dead"), "{f:?}");
+    // the plant flew agent 2 from the tick it gave it up to the tick before its return,
+    // and no one else
+    let taken = s["taken_over"].as_array().expect("taken_over");
+    assert_eq!(taken.len(), 1, "{taken:?}");
+    let t = &taken[0];
+    assert_eq!(t["agent"], 2);
+    assert_eq!(t["first_t"].as_f64(), Some(silent), "{t} {f:?}");
+    assert!(
+        (t["last_t"].as_f64().unwrap() - (back - 0.001)).abs() < 1e-9,
+        "{t} {f:?}"
+    );
+    assert_eq!(
+        t["ticks"].as_u64(),
+        Some(((back - silent) / 0.001).round() as u64),
+        "{t}"
+    );
     assert!(log(&out, "agent-3").contains("neighbour agent-2 silent for"));
     assert!(log(&out, "agent-2").contains("the plant went on without this agent"));
     procs.assert_swarm_released(&name);

@@ -3,7 +3,8 @@
 //! veth pairs and a Linux bridge, so that the Zenoh bridges are the only path between
 //! hosts. The paper's adaptive case split over three hosts flies the single-host
 //! trajectory byte for byte; a cut link is reported, survived and repaired; a host cut
-//! off for 3 s has its followers braked and the formation recovers; a host with a
+//! off for 3 s has its followers flown on their own law by the plant and the formation
+//! holds (scripts/bench-host-cut.sh, one run); a host with a
 //! certificate of another authority is refused. The namespaces are removed even when a
 //! test fails. The tests of this file run one at a time: a real-time swarm must not share
 //! the two cores with another.
@@ -58,13 +59,13 @@ fn single_host_trajectory(dir: &Path, duration: Option<f64>) -> Vec<u8> {
     a
 }
 
-/// Removes the namespaces of a netns-hosts.sh run (named after its pid) if it could not:
-/// a SIGKILLed script runs no trap.
-struct Namespaces(u32);
+/// Removes the namespaces of a netns-hosts.sh run (named `<tag>-<host>`, the tag `fs<pid>`
+/// or the caller's `SWARM_NETNS_TAG`) if it could not: a SIGKILLed script runs no trap.
+struct Namespaces(String);
 
 impl Drop for Namespaces {
     fn drop(&mut self) {
-        let prefix = format!("fs{}-", self.0);
+        let prefix = format!("{}-", self.0);
         let list = Command::new("ip").args(["netns", "list"]).output();
         if let Ok(list) = list {
             for line in String::from_utf8_lossy(&list.stdout).lines() {
@@ -111,7 +112,7 @@ fn netns_hosts_with(
             .stderr(std::fs::File::create(&stderr).unwrap())
             .stdin(Stdio::null()),
     );
-    let _ns = Namespaces(pid);
+    let _ns = Namespaces(format!("fs{pid}"));
     meanwhile(&mut procs, pid);
     let status = procs.wait("netns-hosts", limit);
     Output {
@@ -708,19 +709,6 @@ fn a_dead_bridge_loses_its_host_and_its_members_give_up() {
     }
 }
 
-/// Sets the link `dev` of namespace `ns` `up` or `down` (`ip -n NS link set DEV STATE`).
-fn set_link(ns: &str, dev: &str, state: &str) {
-    let out = Command::new("ip")
-        .args(["-n", ns, "link", "set", dev, state])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "ip -n {ns} link set {dev} {state}: {}",
-        text(&out.stderr)
-    );
-}
-
 /// The largest formation error `|xbar_i - x_0|` of `graph`'s followers in `dir`'s
 /// trajectory.csv between simulated times `from` and `to`, and when (as `summary.json`
 /// measures it: position off its offset and velocity, every follower).
@@ -758,52 +746,56 @@ fn peak_error(dir: &Path, graph: &Path, from: f64, to: f64) -> (f64, f64) {
 }
 
 /// air2 (followers 3 and 4) cut off for 3 s in a real-time run once the formation has
-/// settled: the plant holds its followers' last commands as it does any late command until
-/// it gives them up (`command_timeout`, 2 s), then brakes them to rest under the default
-/// `dead_follower = "brake"`; when the cable is back they rejoin and the formation is back
-/// below 0.1. Under `"hold_last"` the same cut took them some 10 m off and the formation
-/// was still 0.14 off at the end. The cut is netns-hosts.sh's own (the bridge's side of
-/// air2's veth down), acted on at the plant's simulated time; the test prints how long
-/// after air2's return (`host_back`) the formation took.
+/// settled, as `scripts/bench-host-cut.sh --runs 1 --policy law` flies it (docs/faults.md
+/// "A host cut off" has its 16 runs beside `"brake"`): the shipped graph's
+/// `dead_follower = "law"` has the plant fly followers 3 and 4 on their own law from the
+/// moment their commands are 50 ms old until they are back, so the formation is below 0.1
+/// within 10 s of air2's return (under `"brake"` it took 13 to 20 s). What could make it
+/// pass without the takeover is ruled out: the plant must have flown both followers for
+/// the whole cut, and the cut must have been seen (host lost and back, both agents dead
+/// and rejoined).
 #[test]
-fn a_host_cut_off_for_3_s_is_braked_and_the_formation_recovers() {
-    const RECOVERY: f64 = 25.0;
+fn a_host_cut_off_for_3_s_is_flown_on_by_the_plant_and_the_formation_holds() {
+    const RECOVERY: f64 = 10.0;
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let name = unique_name("mhbrake");
+    let name = unique_name("mhlaw");
     let dir = TempDir::new(&name);
-    let graph = three_hosts(&dir, &name, Some(45.0));
-    let out = dir.join("hosts");
-    let plant_log = out.join("ground/plant-sim.log");
-    let mut cut_for = Duration::ZERO;
-    let run = netns_hosts_with(
-        &graph,
-        &out,
-        &["--", "--realtime"],
-        Duration::from_secs(300),
-        |_, pid| {
-            // the formation is below 0.1 from about 12 s; netns-hosts.sh names the
-            // bridge's side of host i's veth v<pid>s<i>, and air2 is the third host
-            await_text(&plant_log, "sim time 15 s", Duration::from_secs(120));
-            let (sw, dev) = (format!("fs{pid}-sw"), format!("v{pid}s2"));
-            let cut = std::time::Instant::now();
-            set_link(&sw, &dev, "down");
-            // the length of the cut, not a wait for anything
-            std::thread::sleep(Duration::from_secs(3));
-            set_link(&sw, &dev, "up");
-            cut_for = cut.elapsed();
-        },
+    let out = dir.join("bench");
+    let tag = format!("ft{:06}", std::process::id() % 1_000_000);
+    let _ns = Namespaces(tag.clone());
+    // the script names its graph out/<policy>-<run>/graph.toml: what it starts is ours
+    let mut procs = Procs::new(&out.join("law-1/graph.toml"));
+    let stderr = dir.join("bench.err");
+    procs.spawn(
+        "bench-host-cut",
+        Command::new(root().join("scripts/bench-host-cut.sh"))
+            // 30 s: the formation must hold for 10 s after air2's return at about 18 s
+            .args([
+                "--runs",
+                "1",
+                "--policy",
+                "law",
+                "--duration",
+                "30",
+                "--out",
+            ])
+            .arg(&out)
+            .env("SWARM_NO_BUILD", "1")
+            .env("SWARM_NETNS_TAG", &tag)
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&stderr).unwrap())
+            .stdin(Stdio::null()),
     );
-    assert!(
-        run.status.success(),
-        "the run with air2 cut off failed:\n{}\n{}",
-        text(&run.stdout),
-        text(&run.stderr)
-    );
-    let ground = out.join("ground");
+    let status = procs.wait("bench-host-cut", Duration::from_secs(300));
+    let said = std::fs::read_to_string(&stderr).unwrap_or_default();
+    assert!(status.success(), "bench-host-cut.sh failed:\n{said}");
+    let results = std::fs::read_to_string(out.join("results.jsonl")).unwrap();
+    let r: serde_json::Value = serde_json::from_str(results.trim()).expect("one JSON line");
+    let ground = out.join("law-1/hosts/ground");
     let s = summary(&ground);
     assert_eq!(s["complete"], true, "{s}");
     assert_eq!(s["mode"], "realtime");
-    assert_eq!(s["fault_policy"]["dead_follower"], "brake");
+    assert_eq!(s["fault_policy"]["dead_follower"], "law");
     let faults = s["faults"].as_array().unwrap();
     let at = |event: &str, who: &dyn Fn(&serde_json::Value) -> bool| {
         faults
@@ -815,17 +807,51 @@ fn a_host_cut_off_for_3_s_is_braked_and_the_formation_recovers() {
     let lost = at("host_lost", &air2).unwrap_or_else(|| panic!("no host_lost of air2: {faults:?}"));
     let back = at("host_back", &air2).unwrap_or_else(|| panic!("no host_back of air2: {faults:?}"));
     assert!(15.0 <= lost && lost < back, "{faults:?}");
-    let mut rejoined = Vec::new();
+    assert_eq!(
+        (r["lost"].as_f64(), r["back"].as_f64()),
+        (Some(lost), Some(back))
+    );
+    let taken = s["taken_over"]
+        .as_array()
+        .expect("taken_over in summary.json");
     for agent in [3, 4] {
         let me = |f: &serde_json::Value| f["agent"] == agent;
         let dead = at("dead", &me).unwrap_or_else(|| panic!("agent {agent} not dead: {faults:?}"));
-        let r = at("rejoined", &me)
+        let rejoined = at("rejoined", &me)
             .unwrap_or_else(|| panic!("agent {agent} never rejoined: {faults:?}"));
-        assert!(dead < r, "{faults:?}");
-        rejoined.push(r);
+        assert!(dead < rejoined, "{faults:?}");
+        let t = taken
+            .iter()
+            .find(|t| t["agent"] == agent)
+            .unwrap_or_else(|| panic!("the plant never flew agent {agent}: {taken:?}"));
+        let (first, last) = (
+            t["first_t"].as_f64().unwrap(),
+            t["last_t"].as_f64().unwrap(),
+        );
+        // from 50 ms after its last command (2 s before it went silent) to its return
+        let silent = at("silent", &me).unwrap_or(dead);
+        let timeout = s["fault_policy"]["command_timeout"].as_f64().unwrap();
+        assert!(
+            first <= silent - timeout + 0.1 && last >= rejoined - 0.1,
+            "agent {agent}: flown by the plant from {first} to {last} s, last heard at {} s, rejoined at {rejoined} s",
+            silent - timeout
+        );
+        assert!(
+            t["ticks"].as_f64().unwrap() * 0.001 >= last - first - 0.1,
+            "{t}"
+        );
     }
+    // only air2's followers were flown by the plant (real time may hold one a moment more)
+    assert!(
+        taken
+            .iter()
+            .all(|t| [3, 4].contains(&t["agent"].as_u64().unwrap())
+                || t["ticks"].as_u64().unwrap() < 200),
+        "{taken:?}"
+    );
     let end = s["duration"].as_f64().unwrap();
-    let (peak, peak_at) = peak_error(&ground, &graph, 15.0, end);
+    let graph = out.join("law-1/graph.toml");
+    let (peak, peak_at) = peak_error(&ground, &graph, lost, end);
     let settled = s["settled_0_1_at"].as_f64().unwrap_or_else(|| {
         panic!(
             "the formation never came back below 0.1 (final max error {}, peak {peak:.3} at {peak_at} s; air2 lost at {lost} s, back at {back} s)",
@@ -833,19 +859,13 @@ fn a_host_cut_off_for_3_s_is_braked_and_the_formation_recovers() {
         )
     });
     let recovery = (settled - back).max(0.0);
+    assert_eq!(r["recovery_s"].as_f64(), Some(recovery), "{r}");
     eprintln!(
-        "air2 cut for {:.3} s from sim time 15 s: lost at {lost} s, back at {back} s, followers 3 and 4 rejoined at {rejoined:?} s; peak error {peak:.3} at {peak_at} s; max error < 0.1 from {settled} s: {recovery:.3} s after the return (final max error {:.3e})",
-        cut_for.as_secs_f64(),
-        s["final_max_error"].as_f64().unwrap()
+        "air2 cut: lost at {lost} s, back at {back} s; peak error {peak:.3} at {peak_at} s after the loss; max error < 0.1 from {settled} s: {recovery:.3} s after the return\n{said}"
     );
-    assert!(
-        settled > lost,
-        "the cut never took the formation above 0.1 (peak {peak:.3}): it tested nothing"
-    );
-    // the bound of a rejoin in real time (docs/faults.md "Rejoining"); the target is 10 s
     assert!(
         recovery <= RECOVERY,
-        "the formation took {recovery:.3} s after air2's return to be back below 0.1, more than {RECOVERY} s"
+        "the formation took {recovery:.3} s after air2's return to be back below 0.1, more than {RECOVERY} s (peak {peak:.3} at {peak_at} s)"
     );
 }
 

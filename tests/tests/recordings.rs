@@ -2,7 +2,7 @@
 //! in which a follower is killed and rejoins, and of a quadrotor flight, checked with the
 //! field's own readers (the Python rerun-sdk, rosbags, mcap; `tests/readers/check_run.py`),
 //! a stalled observer that the plant flies past, and `scripts/view.sh` attached to a running
-//! swarm. Every swarm has its own name; every process is reaped.
+//! swarm; the separation of summary.json against SciPy's scan of the recorded states. Every swarm has its own name; every process is reaped.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -26,6 +26,74 @@ fn check_run(out: &Path, expect: &[&str]) -> serde_json::Value {
         String::from_utf8_lossy(&run.stderr)
     );
     serde_json::from_str(&stdout).expect("check_run prints JSON")
+}
+
+/// `tests/readers/separation_scan.py` on a run directory: SciPy's pdist over every
+/// recorded tick against summary.json's `separation` (`exact`: the run recorded every
+/// tick, so the two must be the same numbers).
+fn separation_scan(out: &Path, exact: bool) -> serde_json::Value {
+    let mut cmd = Command::new(python());
+    cmd.arg(root().join("tests/readers/separation_scan.py"))
+        .arg(out);
+    if exact {
+        cmd.arg("--exact");
+    }
+    let run = cmd.output().unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "the scan disagrees with summary.json's separation:\n{}\n{stdout}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    serde_json::from_str(&stdout).expect("separation_scan prints JSON")
+}
+
+/// The paper's adaptive flight (offsets 1 m and 0.6 m apart) with `[safety] radius =
+/// 0.4`, every tick recorded, in process: as double integrators and as Crazyflies (whose
+/// take-off and landing count too). The closest pair, its time and every conflict (closer
+/// than 0.8 m) in summary.json are SciPy's scan of the recorded states, to 1e-12; the
+/// formation's neighbours at 0.6 m are in conflict for good, so the scan has something
+/// to find.
+#[test]
+fn the_separation_of_a_run_is_a_scan_of_its_states() {
+    for (file, secs) in [
+        ("paper-adaptive-flight.toml", 20.0),
+        ("paper-adaptive-flight-cf.toml", 4.0),
+    ] {
+        let name = unique_name("separation");
+        let dir = TempDir::new(&name);
+        let text = shipped(file).replace("record_every = 10", "record_every = 1")
+            + "\n[safety]\nradius = 0.4\n";
+        let g = write_graph(&dir, &text, &name, Some(secs));
+        let out = dir.join("run");
+        let run = Command::new(bin("plant-sim"))
+            .arg("in-process")
+            .arg(&g)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success(),
+            "{file}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let found = separation_scan(&out, true);
+        let sep = &found["summary"];
+        eprintln!("{file}: {sep}");
+        assert_eq!(sep["conflict_m"], 0.8);
+        let conflicts = sep["conflicts"].as_array().unwrap();
+        assert!(!conflicts.is_empty(), "{file}: no conflict to check: {sep}");
+        // still in conflict at the end: the formation's own spacing is 0.6 m
+        assert!(conflicts.iter().any(|c| c["until"].is_null()), "{sep}");
+        assert!(sep["min_m"].as_f64().unwrap() < 0.8, "{sep}");
+        if file.contains("-cf") {
+            assert_eq!(found["source"], "vehicles.csv");
+        }
+        // the console says it too
+        let said = String::from_utf8_lossy(&run.stdout);
+        assert!(said.contains("  separation: closest "), "{said}");
+    }
 }
 
 /// A user's story: `scripts/swarm.sh --record` of the paper's adaptive case, a follower
@@ -85,6 +153,8 @@ fn a_recorded_run_with_a_killed_follower_opens_in_the_fields_readers() {
     assert_eq!(found["mcap_poses_of"], "trajectory.csv");
     assert_eq!(found["mcap_largest_rotation"], 0.0);
     assert!(found.get("rrd_vehicle_poses").is_none(), "{found}");
+    // the closest pair over every tick is never farther than the recorded ticks' closest
+    separation_scan(&out, false);
     let view = std::fs::read_to_string(out.join("swarm-view.out")).unwrap();
     assert!(view.contains("missed 0 frames and 0 events"), "{view}");
     procs.assert_swarm_released(&name);
@@ -144,6 +214,8 @@ fn a_recorded_quadrotor_flight_carries_each_vehicles_pose() {
     // the vehicles tilt to accelerate: the attitudes compared are not the identity
     let turned = found["mcap_largest_rotation"].as_f64().unwrap();
     assert!(turned > 0.01, "largest |(qx, qy, qz)| {turned}");
+    let scan = separation_scan(&out, false);
+    assert_eq!(scan["source"], "vehicles.csv");
     procs.assert_swarm_released(&name);
 }
 

@@ -61,6 +61,11 @@ const CASES: &[(&str, &str, &str)] = &[
     ),
     ("laws-negative-delta", "13:18", "or a positive width delta"),
     (
+        "safety-radius",
+        "13:10",
+        "safety.radius = 150 m is larger than 50 m",
+    ),
+    (
         "disturbance-negative-delay",
         "13:14",
         "must be 0 or more ticks",

@@ -93,6 +93,9 @@ pub enum Input {
     /// the input that brings it to rest at its own bound and holds it there
     /// (`topology::math::dynamics::brake`), from the plant's state of it
     Brake,
+    /// the follower's own law, computed by the plant from the states it has
+    /// (`dead_follower = "law"`)
+    Law,
 }
 
 /// The plant's record of who is alive.
@@ -142,6 +145,7 @@ impl Liveness {
                 DeadFollower::Brake => Input::Brake,
                 DeadFollower::HoldLast => Input::HoldLast,
                 DeadFollower::Zero => Input::Zero,
+                DeadFollower::Law => Input::Law,
             },
         }
     }
@@ -321,6 +325,7 @@ mod tests {
             (DeadFollower::Zero, Input::Zero),
             (DeadFollower::HoldLast, Input::HoldLast),
             (DeadFollower::Brake, Input::Brake),
+            (DeadFollower::Law, Input::Law),
         ] {
             s.faults.dead_follower = policy;
             let mut l = Liveness::new(&s);

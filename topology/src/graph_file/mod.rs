@@ -333,6 +333,13 @@ pub enum DeadFollower {
     HoldLast,
     /// Apply zero input: the vehicle coasts at its last velocity.
     Zero,
+    /// The plant flies the follower's own law in its place (eq. 5 or 15) from the states
+    /// of the follower and its in-neighbours, with the `gamma_hat_i` and `alpha_i` the
+    /// agent last reported, until its commands come back: a ground station's fallback,
+    /// which has every vehicle's state anyway. Also taken when a live agent's newest
+    /// command is two control periods and 50 ms old in real time, so that a cut host's
+    /// vehicles never fly one stale sample of a switching input for seconds.
+    Law,
 }
 
 /// What a follower does with a neighbour that is dead or silent past `neighbour_timeout`.
@@ -351,6 +358,7 @@ impl fmt::Display for DeadFollower {
             DeadFollower::Brake => "brake",
             DeadFollower::HoldLast => "hold_last",
             DeadFollower::Zero => "zero",
+            DeadFollower::Law => "law",
         })
     }
 }
@@ -508,6 +516,20 @@ impl Disturbance {
         k.saturating_sub(self.link_delay)
     }
 }
+
+/// The `[safety]` section: how far apart the vehicles must stay. Without it the run still
+/// records how close they came (`summary.json` `separation`); with it, every time two
+/// came closer than `2 * radius` is a conflict.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Safety {
+    /// m, each vehicle's keep-out radius: two vehicles closer than `2 * radius` are in
+    /// conflict
+    pub radius: f64,
+}
+
+/// The largest keep-out `radius` the file may give, m: a vehicle is not a city block, and
+/// a typo in the unit (centimetres) must not pass as a real radius.
+pub const MAX_SAFETY_RADIUS: f64 = 50.0;
 
 /// The longest `link_delay` the file may ask for, s: longer is no longer a delay but a
 /// broken link (and every follower would keep a second of messages per parent).
@@ -719,6 +741,8 @@ pub struct Swarm {
     pub laws: Laws,
     /// link delay and measurement noise (`[disturbance]`)
     pub disturbance: Disturbance,
+    /// the vehicles' keep-out radius (`[safety]`), if the file gives one
+    pub safety: Option<Safety>,
     /// `mu1` of eq. 4
     pub mu1: f64,
     /// `rho` of eq. 4

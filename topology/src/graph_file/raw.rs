@@ -26,6 +26,7 @@ pub(super) struct RawFile {
     pub(super) realtime: Option<RawRealtime>,
     pub(super) laws: Option<RawLaws>,
     pub(super) disturbance: Option<RawDisturbance>,
+    pub(super) safety: Option<Spanned<RawSafety>>,
     #[serde(rename = "static")]
     pub(super) static_section: Option<Spanned<RawStatic>>,
     pub(super) leader: Spanned<RawLeader>,
@@ -185,6 +186,12 @@ pub(super) struct RawDisturbance {
     pub(super) link_delay: Option<Spanned<i64>>,
     pub(super) position_noise: Option<Spanned<f64>>,
     pub(super) seed: Option<Spanned<i64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawSafety {
+    pub(super) radius: Spanned<f64>,
 }
 
 /// `"auto"` or a number.

@@ -15,6 +15,7 @@ mod leader;
 mod mavlink;
 mod mu2;
 mod observer;
+mod safety;
 mod top;
 mod vehicle;
 
@@ -121,6 +122,7 @@ impl<'a> Validator<'a> {
         let realtime = self.realtime(raw.realtime.as_ref());
         let laws = self.laws(raw.laws.as_ref(), top.dt, &faults);
         let disturbance = self.disturbance(raw.disturbance.as_ref(), top.dt);
+        let safety = raw.safety.as_ref().map(|s| self.safety(s));
         let observer = self.observer(raw.observer.as_ref());
         let (gamma, delta) = self.bounds(&raw);
         let leader = raw.leader.get_ref();
@@ -169,6 +171,7 @@ impl<'a> Validator<'a> {
             realtime,
             laws,
             disturbance,
+            safety,
             mu1: observer.mu1,
             rho: observer.rho,
             seed: observer.seed,
