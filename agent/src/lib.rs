@@ -45,7 +45,15 @@ pub enum Law {
 pub struct Follower<const D: usize, const N: usize> {
     /// agent id, 1..=N
     pub id: usize,
+    /// `p_di` in force, and its rate and the feedforward (`p_di''`, a single
+    /// integrator's `p_di'`) while a `[[formation]]` change moves it
     offset: SVector<f64, D>,
+    offset_v: SVector<f64, D>,
+    feedforward: SVector<f64, D>,
+    /// the file's offset and its changes, which move the frame ([`Follower::frame_at`])
+    initial: Vec<f64>,
+    changes: Vec<topology::math::formation::OffsetChange>,
+    dt: f64,
     p: SMatrix<f64, N, N>,
     btp: SMatrix<f64, D, N>,
     law: Law,
@@ -86,6 +94,11 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         Self {
             id,
             offset: SVector::from_fn(|k, _| spec.offset[k]),
+            offset_v: SVector::zeros(),
+            feedforward: SVector::zeros(),
+            initial: spec.offset.clone(),
+            changes: spec.changes.clone(),
+            dt: swarm.dt,
             p: laws::p_from(p),
             btp: laws::btp_from(p),
             law,
@@ -101,9 +114,38 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         }
     }
 
-    /// `xbar_i` of the follower's own state (eq. 25): what it publishes to its children.
+    /// `xbar_i` of the follower's own state (eq. 25), in the frame of the tick last given
+    /// to [`Follower::frame_at`]: what it publishes to its children. While the offset
+    /// moves, a double integrator's velocity is taken relative to the offset's rate.
     pub fn xbar(&self, x: &SVector<f64, N>) -> SVector<f64, N> {
-        dynamics::xbar(x, &self.offset)
+        let mut xb = dynamics::xbar(x, &self.offset);
+        if N == 2 * D && !self.changes.is_empty() {
+            for k in 0..D {
+                xb[D + k] -= self.offset_v[k];
+            }
+        }
+        xb
+    }
+
+    /// Moves the formation frame to tick `k`: the offset, its rate and the feedforward of
+    /// the follower's `[[formation]]` changes at `t_k` (docs/spec.md "Formation changes").
+    /// Every caller of [`Follower::xbar`] and [`Follower::command`] at tick `k` calls it
+    /// first (publishing comes before the command); without changes it does nothing, so
+    /// the paper's law is computed as before, to the bit.
+    pub fn frame_at(&mut self, k: u64) {
+        if self.changes.is_empty() {
+            return;
+        }
+        let m = topology::math::formation::motion(
+            &self.initial,
+            &self.changes,
+            topology::tick_time(k, self.dt),
+        );
+        self.offset = SVector::from_fn(|r, _| m.p[r]);
+        self.offset_v = SVector::from_fn(|r, _| m.v[r]);
+        // x' = u for a single integrator: its frame moves with p_di'
+        let ff = if N == 2 * D { m.a } else { m.v };
+        self.feedforward = SVector::from_fn(|r, _| ff[r]);
     }
 
     /// `gamma_hat_i(k)`, the follower's estimate of the leader's input bound.
@@ -143,9 +185,19 @@ impl<const D: usize, const N: usize> Follower<D, N> {
     }
 
     /// Step 2 of a tick: `u_i(k)` from the follower's own `x_i(k)` and its neighbours'
-    /// tick-k messages (sorted by id), before saturation. Also fixes the rates that
-    /// [`Follower::advance`] applies.
+    /// tick-k messages (sorted by id), before saturation, plus the feedforward of a moving
+    /// offset. Also fixes the rates that [`Follower::advance`] applies.
     pub fn command(&mut self, x: &SVector<f64, N>, neighbours: &[Neighbour<N>]) -> SVector<f64, D> {
+        let u = self.law(x, neighbours);
+        if self.changes.is_empty() {
+            u
+        } else {
+            u + self.feedforward
+        }
+    }
+
+    /// The paper's law alone (eq. 5 or 15) in the current frame.
+    fn law(&mut self, x: &SVector<f64, N>, neighbours: &[Neighbour<N>]) -> SVector<f64, D> {
         debug_assert!(neighbours.windows(2).all(|w| w[0].id < w[1].id));
         let xb = self.xbar(x);
         let zeta = laws::zeta(&xb, neighbours.iter().map(|n| &n.xbar));
@@ -199,6 +251,7 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         if !self.computes_at(k) {
             return self.held;
         }
+        self.frame_at(k);
         let m = self.laws.control_ticks;
         let end = (k / m + 1) * m;
         let from = self.valid_until.unwrap_or(k).min(k);

@@ -75,6 +75,7 @@ impl<const D: usize, const N: usize> FollowerMember<D, N> {
 impl<const D: usize, const N: usize> Controller for FollowerMember<D, N> {
     fn publish(&mut self, k: u64, x: &[f64; MAX_STATE]) -> NeighbourMsg {
         let own = self.measured(k, x);
+        self.follower.frame_at(k);
         let xb = self.follower.xbar(&own);
         let mut out = [0.0; MAX_STATE];
         out[..N].copy_from_slice(xb.as_slice());

@@ -459,6 +459,32 @@ const FIXED: &[Fixed] = &[
         key: "",
         changed: |o, n| named(o.faults != n.faults, "[faults]"),
     },
+    // a formation on a schedule moves by it: a live edit of its changes, or of an
+    // offset the schedule starts from, would leave the agents' frames and the record's
+    // apart
+    Fixed {
+        table: Some("formation"),
+        key: "",
+        changed: |o, n| {
+            let changes = |s: &Swarm| {
+                s.followers
+                    .iter()
+                    .map(|f| f.changes.clone())
+                    .collect::<Vec<_>>()
+            };
+            let moving = o.followers.iter().any(|f| !f.changes.is_empty());
+            let offsets = |s: &Swarm| {
+                s.followers
+                    .iter()
+                    .map(|f| f.offset.clone())
+                    .collect::<Vec<_>>()
+            };
+            named(
+                changes(o) != changes(n) || (moving && offsets(o) != offsets(n)),
+                "[[formation]], or an offset of a file with [[formation]] changes",
+            )
+        },
+    },
     // the conflicts of a run are counted against one radius
     Fixed {
         table: Some("safety"),
@@ -737,6 +763,48 @@ mod tests {
             "{err}"
         );
         assert!(live.announced.is_none());
+    }
+
+    /// A file with `[[formation]]` moves by its schedule: an edit of a change, or of an
+    /// offset the schedule starts from, is refused at the change's header; the same
+    /// offset edit in a file without changes is an epoch.
+    #[test]
+    fn a_scheduled_formation_refuses_edits_of_its_changes_and_offsets() {
+        let change = "\n[[formation]]\nat = 20.0\nduration = 4.0\noffsets = { 1 = [1.0, 0.0] }\n";
+        let (path, text, _) = watched("formation");
+        let with = format!("{text}{change}");
+        std::fs::write(&path, &with).unwrap();
+        let mut live = LiveGraph::watch(&Swarm::load(&path).unwrap());
+        for (i, edited) in [
+            with.replace("at = 20.0", "at = 25.0"),
+            with.replace(
+                "id = 1\np = [-1.8, 3.5]",
+                "id = 1\np = [-1.8, 3.5]\noffset = [0.2, 0.0]",
+            ),
+        ]
+        .iter()
+        .enumerate()
+        {
+            assert_ne!(edited, &with);
+            std::fs::write(&path, edited).unwrap();
+            assert_eq!(live.read_edit(10 + i as u64, 2), None);
+            let err = &live.rejected[i].error;
+            assert!(
+                err.contains(
+                    "[[formation]], or an offset of a file with [[formation]] changes cannot"
+                ),
+                "{err}"
+            );
+        }
+        // without [[formation]], an offset edit flies
+        let (path, text, mut live) = watched("formation-none");
+        let edited = text.replace(
+            "id = 1\np = [-1.8, 3.5]",
+            "id = 1\np = [-1.8, 3.5]\noffset = [0.2, 0.0]",
+        );
+        assert_ne!(edited, text);
+        std::fs::write(&path, edited).unwrap();
+        assert!(live.read_edit(10, 2).is_some(), "{:?}", live.rejected);
     }
 
     #[test]

@@ -196,6 +196,12 @@ pub struct Recorder<const D: usize, const N: usize> {
     gamma: f64,
     delta: f64,
     offsets: Vec<SVector<f64, D>>,
+    /// per follower, the rate of its offset while a `[[formation]]` change moves it
+    offset_rates: Vec<SVector<f64, D>>,
+    /// per follower (index = id), the changes of its offset
+    changes: Vec<Vec<topology::math::formation::OffsetChange>>,
+    /// the offsets the changes put in force at the tick folded in last ([`Recorder::moving`])
+    moving: Vec<Option<SVector<f64, D>>>,
     initial_offsets: Vec<Vec<f64>>,
     /// decimals of dt, those of every time written
     time_decimals: usize,
@@ -282,6 +288,11 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             gamma: swarm.leader.gamma,
             delta: swarm.delta,
             offsets,
+            offset_rates: vec![SVector::zeros(); n + 1],
+            moving: vec![None; n + 1],
+            changes: std::iter::once(Vec::new())
+                .chain(swarm.followers.iter().map(|f| f.changes.clone()))
+                .collect(),
             initial_offsets: swarm.followers.iter().map(|f| f.offset.clone()).collect(),
             time_decimals: topology::dt_decimals(swarm.dt),
             settle_01: Settle::default(),
@@ -346,6 +357,12 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         Ok(())
     }
 
+    /// The offsets `p_di(k)` of the tick folded in last of the followers whose
+    /// `[[formation]]` changes move them, None for the others, index = agent id.
+    pub fn moving(&self) -> &[Option<SVector<f64, D>>] {
+        &self.moving
+    }
+
     /// `|e_i|` of the tick folded in last, index = agent id (0 for the leader).
     pub fn errors(&self) -> &[f64] {
         &self.final_errors
@@ -377,7 +394,23 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
         let mut max_e: f64 = 0.0;
         let mut max_g: f64 = 0.0;
         for (i, xi) in x.iter().enumerate().skip(1) {
-            let xb = dynamics::xbar(xi, &self.offsets[i]);
+            if !self.changes[i].is_empty() {
+                let m = topology::math::formation::motion(
+                    &self.initial_offsets[i - 1],
+                    &self.changes[i],
+                    topology::tick_time(k, self.dt),
+                );
+                self.offsets[i] = SVector::from_fn(|r, _| m.p[r]);
+                self.offset_rates[i] = SVector::from_fn(|r, _| m.v[r]);
+                self.moving[i] = Some(self.offsets[i]);
+            }
+            let mut xb = dynamics::xbar(xi, &self.offsets[i]);
+            if N == 2 * D && !self.changes[i].is_empty() {
+                // the moving frame's velocity (docs/spec.md "Formation changes")
+                for r in 0..D {
+                    xb[D + r] -= self.offset_rates[i][r];
+                }
+            }
             let e = (xb - x0).norm();
             self.final_errors[i] = e;
             max_e = max_e.max(e);

@@ -112,7 +112,8 @@ impl<const D: usize, const N: usize> InProcess<D, N> {
         }
         // 1. everyone publishes xbar_i(k), gamma_i(k); the leader x_0(k) and gamma
         self.msgs[0].xbar = self.seen[0];
-        for f in &self.followers {
+        for f in &mut self.followers {
+            f.frame_at(k);
             self.msgs[f.id] = Neighbour {
                 id: f.id,
                 xbar: f.xbar(&self.seen[f.id]),

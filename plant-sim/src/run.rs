@@ -753,6 +753,7 @@ fn tick_view<'a, const D: usize, const N: usize, L: PlantLink>(
         epoch: live.epoch(),
         health: &side.health,
         errors: rec.errors(),
+        moving: rec.moving(),
         events: EventSources {
             faults: &side.health.events,
             epochs: &live.epochs,

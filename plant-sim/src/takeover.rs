@@ -18,7 +18,6 @@
 //! goes on from those same values, so the hand-over back is seamless.
 
 use nalgebra::{DMatrix, SVector};
-use topology::math::dynamics;
 use topology::Swarm;
 use wire::CommandMsg;
 
@@ -82,7 +81,16 @@ impl<const D: usize, const N: usize> Takeover<D, N> {
                 .follower(j)
                 .map_or(SVector::zeros(), |f| SVector::from_fn(|r, _| f.offset[r]))
         };
+        // each follower's frame at tick k: its epoch's offset, moved by its changes
+        for j in epoch.graph.in_neighbours(i).into_iter().chain([i]) {
+            if j > 0 {
+                let law = &mut self.laws[j - 1];
+                law.set_offset(offset(j));
+                law.frame_at(k);
+            }
+        }
         // in increasing id, as every mode sums them; the leader as it is
+        let laws = &self.laws;
         let neighbours: Vec<agent::Neighbour<N>> = epoch
             .graph
             .in_neighbours(i)
@@ -92,13 +100,12 @@ impl<const D: usize, const N: usize> Takeover<D, N> {
                 xbar: if j == 0 {
                     x[0]
                 } else {
-                    dynamics::xbar(&x[j], &offset(j))
+                    laws[j - 1].xbar(&x[j])
                 },
                 gamma: ts.gamma_hat[j],
             })
             .collect();
         let law = &mut self.laws[i - 1];
-        law.set_offset(offset(i));
         if let Some(mu2) = epoch.mu2_value() {
             law.set_mu2(mu2);
         }

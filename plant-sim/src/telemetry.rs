@@ -65,6 +65,9 @@ pub struct TickView<'a, const D: usize, const N: usize> {
     pub health: &'a Liveness,
     /// `|e_i(k)|` as the record has it ([`crate::record::Recorder::errors`])
     pub errors: &'a [f64],
+    /// the followers' offsets `p_di(k)` whose `[[formation]]` changes move them (None for
+    /// the others, whose offset is the epoch's), index = agent id
+    pub moving: &'a [Option<SVector<f64, D>>],
     /// where the events come from
     pub events: EventSources<'a>,
     /// the vehicles, when `model = "quadrotor"`: each one's state and the setpoint its
@@ -272,6 +275,7 @@ impl<'s> Telemetry<'s> {
             epoch,
             health,
             errors,
+            moving,
             fleet,
             ..
         } = *v;
@@ -292,7 +296,12 @@ impl<'s> Telemetry<'s> {
             a.u_cmd[..D].copy_from_slice(ts.commanded[i].as_slice());
             a.gamma_hat = ts.gamma_hat[i];
             a.alpha = ts.alpha[i].unwrap_or(f64::NAN);
-            a.offset = if i == 0 { [0.0; 3] } else { info.offset };
+            a.offset = match moving.get(i).copied().flatten() {
+                // the target of a moving formation, where it is now
+                Some(p) => std::array::from_fn(|r| if r < D { p[r] } else { 0.0 }),
+                None if i == 0 => [0.0; 3],
+                None => info.offset,
+            };
             a.error = errors[i];
             a.parents = if i == 0 {
                 [0; wire::msg::ID_WORDS]

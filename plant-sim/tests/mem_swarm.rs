@@ -23,11 +23,14 @@ fn shipped_with(name: &str, duration: f64, extra: &str) -> Swarm {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../graphs")
         .join(name);
+    // the run's duration, the first line that sets one (a [[formation]] change has its own)
+    let mut first = true;
     let text = std::fs::read_to_string(&path)
         .unwrap()
         .lines()
         .map(|l| {
-            if l.starts_with("duration = ") {
+            if first && l.starts_with("duration = ") {
+                first = false;
                 format!("duration = {duration}\n")
             } else {
                 format!("{l}\n")
@@ -111,8 +114,16 @@ fn lockstep_over_the_in_memory_link_equals_the_reference_byte_for_byte() {
         ("paper-adaptive.toml", ""),
         ("paper-static.toml", BEYOND),
         ("paper-adaptive.toml", BEYOND),
+        // offsets that move ([[formation]]): the members' frames are the reference's
+        ("formation-swap.toml", ""),
     ] {
-        let swarm = shipped_with(g, 5.0, extra);
+        // the swap is from 30 s to 36 s
+        let secs = if g.starts_with("formation") {
+            40.0
+        } else {
+            5.0
+        };
+        let swarm = shipped_with(g, secs, extra);
         let d = dir(&format!("{}{}", &g[..g.len() - 5], extra.len()));
         let reference = plant_sim::run_in_process(&swarm, &d.join("ip")).unwrap();
         let flown = fly(&swarm, Mode::Lockstep, &d.join("mem"));

@@ -183,6 +183,73 @@ fn three_d_and_single_integrator_runs_converge() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// graphs/formation-swap.toml: followers 1 and 2 swap places from 30 s over 6 s. The law
+/// follows the moving frame with its acceleration fed forward, so the formation error
+/// (against the moving offsets) never again reaches 0.01 once it did, before the swap; at
+/// the end every follower is at its new offset; the two met in the middle, which the
+/// separation tells (nothing keeps them apart). The same as single integrators, whose
+/// feedforward is the offset's rate.
+#[test]
+fn a_formation_change_is_followed_through_its_swap() {
+    let swarm = Swarm::load(graph("formation-swap.toml")).unwrap();
+    let out = tmp("swap");
+    let s = run_in_process(&swarm, &out).unwrap();
+    let settled = s.settled_0_01_at.expect("settles below 0.01");
+    assert!(
+        settled < 30.0,
+        "the swap took the formation above 0.01: below from {settled} s"
+    );
+    let offsets: Vec<Vec<f64>> = s.followers.iter().map(|f| f.offset.clone()).collect();
+    assert_eq!(offsets[0], [0.5, 0.6]);
+    assert_eq!(offsets[1], [-0.5, 0.6]);
+    let (_, rows) = read_csv(&out);
+    let at_end: Vec<&Vec<String>> = rows.iter().filter(|r| r[0] == "60.000").collect();
+    let p = |r: &Vec<String>| [r[2].parse::<f64>().unwrap(), r[3].parse::<f64>().unwrap()];
+    let leader = p(at_end[0]);
+    for (i, r) in at_end.iter().enumerate().skip(1) {
+        let want = &offsets[i - 1];
+        let got = p(r);
+        assert!(
+            (got[0] - leader[0] - want[0]).abs() < 0.01
+                && (got[1] - leader[1] - want[1]).abs() < 0.01,
+            "follower {i} at {got:?}, leader {leader:?}, offset {want:?}"
+        );
+    }
+    let sep = &s.separation;
+    assert_eq!(sep.pair, Some([1, 2]));
+    let t = sep.t.unwrap();
+    assert!(
+        (30.0..36.0).contains(&t) && sep.min_m.unwrap() < 0.01,
+        "{sep:?}"
+    );
+    assert!(
+        sep.conflicts
+            .iter()
+            .any(|c| c.pair == [1, 2] && c.t > 30.0 && c.until.is_some_and(|u| u < 36.0)),
+        "{sep:?}"
+    );
+
+    let single = std::fs::read_to_string(graph("formation-swap.toml"))
+        .unwrap()
+        .replace(
+            "model = \"double-integrator\"",
+            "model = \"single-integrator\"",
+        )
+        .lines()
+        .filter(|l| !l.starts_with("v = "))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let swarm = Swarm::parse(&single, Path::new("single-swap.toml")).unwrap();
+    let s = run_in_process(&swarm, &out).unwrap();
+    let settled = s.settled_0_01_at.expect("settles below 0.01");
+    assert!(
+        settled < 30.0,
+        "single integrators: below 0.01 from {settled} s"
+    );
+    assert_eq!(s.separation.pair, Some([1, 2]));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
 

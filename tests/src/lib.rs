@@ -86,16 +86,18 @@ impl Drop for TempDir {
 }
 
 /// Writes `text` with its (first, top-level) `name = ...` line replaced by `name`, and
-/// `duration` if given. The `name` of `[[host]]` tables stays.
+/// its first `duration = ...` by `duration` if given. The `name` of `[[host]]` tables and
+/// the `duration` of `[[formation]]` changes stay.
 pub fn write_graph(dir: &Path, text: &str, name: &str, duration: Option<f64>) -> PathBuf {
     let mut out = String::new();
-    let mut named = false;
+    let (mut named, mut timed) = (false, false);
     for line in text.lines() {
         if line.starts_with("name = ") && !named {
             named = true;
             out.push_str(&format!("name = \"{name}\"\n"));
-        } else if line.starts_with("duration = ") && duration.is_some() {
-            out.push_str(&format!("duration = {}\n", duration.unwrap()));
+        } else if let (Some(d), true, false) = (duration, line.starts_with("duration = "), timed) {
+            timed = true;
+            out.push_str(&format!("duration = {d}\n"));
         } else {
             out.push_str(line);
             out.push('\n');

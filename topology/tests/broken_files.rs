@@ -66,6 +66,11 @@ const CASES: &[(&str, &str, &str)] = &[
         "safety.radius = 150 m is larger than 50 m",
     ),
     (
+        "formation-overlap",
+        "68:6",
+        "formation change 2 starts at 22 s, before change 1 (at 20 s for 4 s) ends at 24 s",
+    ),
+    (
         "disturbance-negative-delay",
         "13:14",
         "must be 0 or more ticks",

@@ -312,8 +312,10 @@ pub struct FollowerSpec {
     pub p: Vec<f64>,
     /// initial velocity (empty for a single integrator)
     pub v: Vec<f64>,
-    /// `p_di`, the desired offset from the leader (eq. 25)
+    /// `p_di`, the desired offset from the leader (eq. 25), at the start
     pub offset: Vec<f64>,
+    /// the changes of this follower's offset (`[[formation]]`), in time order
+    pub changes: Vec<crate::math::formation::OffsetChange>,
     /// `gamma_i(0)`, given or drawn from the observer seed
     pub gamma0: f64,
     /// `alpha_i(0) > 0` (adaptive protocol)
@@ -397,6 +399,14 @@ impl Default for FaultPolicy {
             silent_neighbour: SilentNeighbour::Drop,
             command_timeout: 2.0,
         }
+    }
+}
+
+impl FollowerSpec {
+    /// `p_di(t)` and its first two derivatives: the offset of the file, moved by its
+    /// `[[formation]]` changes.
+    pub fn offset_motion(&self, t: f64) -> crate::math::formation::OffsetMotion {
+        crate::math::formation::motion(&self.offset, &self.changes, t)
     }
 }
 

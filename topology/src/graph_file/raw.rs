@@ -27,6 +27,8 @@ pub(super) struct RawFile {
     pub(super) laws: Option<RawLaws>,
     pub(super) disturbance: Option<RawDisturbance>,
     pub(super) safety: Option<Spanned<RawSafety>>,
+    #[serde(default)]
+    pub(super) formation: Vec<Spanned<RawFormation>>,
     #[serde(rename = "static")]
     pub(super) static_section: Option<Spanned<RawStatic>>,
     pub(super) leader: Spanned<RawLeader>,
@@ -192,6 +194,16 @@ pub(super) struct RawDisturbance {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawSafety {
     pub(super) radius: Spanned<f64>,
+}
+
+/// One `[[formation]]` change: from `at`, over `duration`, the named followers' offsets
+/// blend to these (keys are follower ids).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFormation {
+    pub(super) at: Spanned<f64>,
+    pub(super) duration: Spanned<f64>,
+    pub(super) offsets: Spanned<std::collections::BTreeMap<String, Spanned<Vec<f64>>>>,
 }
 
 /// `"auto"` or a number.

@@ -5,6 +5,7 @@
 //! neither borrows from the other and both compute the same numbers.
 
 pub mod dynamics;
+pub mod formation;
 pub mod graph;
 pub mod noise;
 pub mod riccati;

@@ -86,6 +86,7 @@ impl Validator<'_> {
                 p,
                 v,
                 offset,
+                changes: Vec::new(),
                 gamma0,
                 alpha0,
             });

@@ -9,6 +9,7 @@ mod edges;
 mod faults;
 mod fleet;
 mod followers;
+mod formation;
 mod hosts;
 mod laws;
 mod leader;
@@ -131,7 +132,8 @@ impl<'a> Validator<'a> {
             None => super::LeaderInput::Zero,
             Some(i) => self.leader_input(i, top.dim, gamma),
         };
-        let (followers, id_spans) = self.followers(&raw, &top, observer.seed)?;
+        let (mut followers, id_spans) = self.followers(&raw, &top, observer.seed)?;
+        self.formation(&raw.formation, &mut followers, &top, gamma, delta);
         let n = raw.follower.len();
         let graph = self.edges(&raw.graph, n, top.protocol, &id_spans, followers.len() == n);
         let mu2 = self.mu2(raw.static_section.as_ref(), top.protocol, &graph);
