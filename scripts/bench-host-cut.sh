@@ -47,7 +47,7 @@ for r in $(seq 1 "$runs"); do
     name="hostcut-$$-$p-$r"
     mkdir -p "$run"
     # the shipped file, its name, length and policy changed
-    sed -e "0,/^name = .*/s//name = \"$name\"/" -e "s/^duration = .*/duration = $duration.0/" \
+    sed -e "0,/^name = .*/s//name = \"$name\"/" -e "0,/^duration = .*/s//duration = $duration.0/" \
         -e "s/^dead_follower = .*/dead_follower = \"$p\"/" \
         "$here/graphs/paper-adaptive-3hosts.toml" > "$run/graph.toml"
     if ! SWARM_NO_BUILD=1 "$here/scripts/netns-hosts.sh" "$run/graph.toml" --out "$run/hosts" \
@@ -89,8 +89,8 @@ PY
 import json, sys
 r = json.loads(sys.stdin.read())
 rec = "never below 0.1" if r["recovery_s"] is None else "%.2f s after the return" % r["recovery_s"]
-print("  %-9s run %2d: cut at %.3f s, back at %s s; peak error %.3f; below 0.1 %s; %.1f %% missed" % (
-    r["policy"], r["run"], r["cut"], r["back"], r["peak_error"], rec, r["missed_percent"]))' >&2
+print("  %-9s run %2d: cut at %s s, back at %s s; peak error %.3f; below 0.1 %s; %.1f %% missed" % (
+    r["policy"], r["run"], "none" if r["cut"] is None else "%.3f" % r["cut"], r["back"], r["peak_error"], rec, r["missed_percent"]))' >&2
   done
 done
 python3 - "$out/results.jsonl" <<'PY'

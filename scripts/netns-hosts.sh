@@ -125,7 +125,7 @@ echo "netns-hosts.sh: swarm $name over ${#hosts[@]} namespace hosts (${hosts[*]%
 
 if [ -n "$cut" ]; then
   IFS=: read -r ch at for <<< "$cut"
-  [[ $at =~ ^@?[0-9]+(\.[0-9]+)?$ && $for =~ ^[0-9]+(\.[0-9]+)?$ ]] || { echo "netns-hosts.sh: --cut $cut: give HOST:AT:FOR, AT and FOR in seconds (AT as @S for the plant's simulated time S)" >&2; exit 2; }
+  [[ $at =~ ^([0-9]+(\.[0-9]+)?|@[0-9]*[05])$ && $for =~ ^[0-9]+(\.[0-9]+)?$ ]] || { echo "netns-hosts.sh: --cut $cut: give HOST:AT:FOR, AT and FOR in seconds (AT as @S for the plant's simulated time S, a multiple of 5)" >&2; exit 2; }
   ci=-1; i=0
   for line in "${hosts[@]}"; do [ "${line%% *}" = "$ch" ] && ci=$i; i=$((i + 1)); done
   [ "$ci" -ge 0 ] || { echo "netns-hosts.sh: --cut $cut: no host $ch" >&2; exit 2; }
@@ -133,7 +133,7 @@ if [ -n "$cut" ]; then
   (
     if [[ $at == @* ]]; then
       # the plant's own word on its simulated time; polled, as the log has no other signal
-      until grep -q "sim time ${at#@} s" "$plant_log" 2> /dev/null; do sleep 0.02; done
+      until grep -qF "sim time ${at#@} s" "$plant_log" 2> /dev/null; do sleep 0.02; done
     else
       sleep "$at"
     fi

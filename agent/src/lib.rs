@@ -343,6 +343,78 @@ mod tests {
         assert_eq!(f.alpha(), twin.alpha());
     }
 
+    /// A follower exactly in the moving formation (its state the leader's plus the
+    /// offset's motion) has `zeta_i = 0`, so its command is the feedforward alone: the
+    /// offset's acceleration for a double integrator, its rate for a single integrator.
+    #[test]
+    fn in_the_moving_formation_the_command_is_the_feedforward() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let path = root.join("graphs/formation-swap.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let s = Swarm::parse(&text, &path).unwrap();
+        let p = topology::analysis::riccati_p(&s, s.epsilon).unwrap();
+        // follower 1 swaps from 30 s over 6 s; a quarter of the way in, it accelerates
+        let k = 31_500u64;
+        let m = s.followers[0].offset_motion(topology::tick_time(k, s.dt));
+        assert!(m.a[0].abs() > 0.01 && m.v[0].abs() > 0.01, "{m:?}");
+        let x0 = Vector4::new(1.0, 2.0, 0.3, -0.2);
+        let leader = Neighbour {
+            id: 0,
+            xbar: x0,
+            gamma: 1.0,
+        };
+        let mut f = Follower::<2, 4>::from_swarm(&s, 1, &p);
+        f.frame_at(k);
+        let x = Vector4::new(
+            x0[0] + m.p[0],
+            x0[1] + m.p[1],
+            x0[2] + m.v[0],
+            x0[3] + m.v[1],
+        );
+        assert!(
+            (f.xbar(&x) - x0).amax() < 1e-15,
+            "the frame moves with the offset"
+        );
+        let u = f.command(&x, &[leader]);
+        assert!(
+            (u - Vector2::new(m.a[0], m.a[1])).amax() < 1e-12,
+            "{u} vs {m:?}"
+        );
+        // before the change the same follower has no feedforward
+        f.frame_at(1000);
+        let at_rest = s.followers[0].offset_motion(1.0);
+        let x = Vector4::new(x0[0] + at_rest.p[0], x0[1] + at_rest.p[1], x0[2], x0[3]);
+        assert!(f.command(&x, &[leader]).amax() < 1e-12);
+        // a single integrator's feedforward is the offset's rate
+        let single = text
+            .replace(
+                "model = \"double-integrator\"",
+                "model = \"single-integrator\"",
+            )
+            .lines()
+            .filter(|l| !l.starts_with("v = "))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let s1 = Swarm::parse(&single, &path).unwrap();
+        let p1 = topology::analysis::riccati_p(&s1, s1.epsilon).unwrap();
+        let mut f1 = Follower::<2, 2>::from_swarm(&s1, 1, &p1);
+        f1.frame_at(k);
+        let x0 = Vector2::new(1.0, 2.0);
+        let x = Vector2::new(x0[0] + m.p[0], x0[1] + m.p[1]);
+        let u = f1.command(
+            &x,
+            &[Neighbour {
+                id: 0,
+                xbar: x0,
+                gamma: 1.0,
+            }],
+        );
+        assert!(
+            (u - Vector2::new(m.v[0], m.v[1])).amax() < 1e-12,
+            "{u} vs {m:?}"
+        );
+    }
+
     #[test]
     fn a_wide_boundary_layer_gives_the_linear_law() {
         let s = swarm("\n[laws]\nboundary_layer = 1e6\n");

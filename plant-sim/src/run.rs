@@ -503,6 +503,11 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             if let Some(c) = &cmd {
                 self.ts.take(i, c);
             }
+        }
+        // every command taken first: a law the plant flies reads its neighbours' newest
+        // gamma_hat, whatever their ids
+        for i in 0..self.cmds.len() {
+            let cmd = self.cmds[i];
             let input = match (self.side.input(i), &self.takeover) {
                 // a cut host's agent is not given up for seconds: its stale command is
                 // not held that long either
@@ -543,9 +548,14 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
                     });
                 }
             })?;
+        for (i, c) in self.cmds.iter().enumerate() {
+            if let Some(c) = c {
+                self.ts.take(i, c);
+            }
+        }
         for i in 0..self.cmds.len() {
             match (self.cmds[i], self.side.input(i)) {
-                (Some(c), _) => self.ts.take(i, &c),
+                (Some(_), _) => {}
                 (None, Input::Law) => self.ts.commanded[i] = self.law_of(i, k),
                 (None, Input::Zero) => self.ts.commanded[i] = SVector::zeros(),
                 // from its state now, at its own bound: to rest, then held there

@@ -92,7 +92,7 @@ impl Separation {
         debug_assert_eq!(p.len(), self.n);
         self.ticks += 1;
         let tick = self.ticks;
-        // insertion sort by x of the last tick's order (NaN last)
+        // insertion sort by x of the last tick's order (total order: NaNs at the ends)
         let order = &mut self.order;
         for a in 1..order.len() {
             let mut b = a;

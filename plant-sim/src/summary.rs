@@ -63,7 +63,8 @@ pub struct Summary {
     /// `max_i |e_i|` at the last tick
     pub final_max_error: f64,
     /// how close any two vehicles came, over every tick flown (take-off and landing
-    /// included), and with `[safety]` each conflict
+    /// included; only the recorded ticks in a summary `plant-sim summarize` rebuilt), and
+    /// with `[safety]` each conflict
     #[serde(default)]
     pub separation: SeparationReport,
     /// per follower

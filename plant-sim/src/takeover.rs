@@ -14,8 +14,11 @@
 //! plant integrates (the agent's own view, without its link delay or position noise),
 //! for the in-neighbours of the graph epoch in force, with the `gamma_hat_i` and
 //! `alpha_i` the agent last reported, held (not integrated): `alpha_i' = |w_i|^2` is
-//! nearly zero in formation, `gamma_hat_i` has converged, and the agent, when it is back,
-//! goes on from those same values, so the hand-over back is seamless.
+//! nearly zero in formation and `gamma_hat_i` has converged. An agent whose process lived
+//! through the gap goes on from nearly those values (its first command after the gap
+//! steps them over the gap with its last rates); a restarted one starts from the file's.
+//! The plant computes the law at every tick, also under a control period `M > 1`, where
+//! the agent would hold it for `M` ticks.
 
 use nalgebra::{DMatrix, SVector};
 use topology::Swarm;
@@ -33,6 +36,8 @@ pub struct Takeover<const D: usize, const N: usize> {
     laws: Vec<agent::Follower<D, N>>,
     /// a live agent's newest command is stale from this many ticks after its own tick
     stale_after: u64,
+    /// `mu2` of the static protocol and the graph it is of
+    mu2: Option<(Vec<topology::Edge>, f64)>,
     /// per follower (index = id): ticks flown by the plant, first and last of them
     ticks: Vec<u64>,
     first: Vec<Option<u64>>,
@@ -54,6 +59,7 @@ impl<const D: usize, const N: usize> Takeover<D, N> {
                 .map(|i| agent::Follower::from_swarm(swarm, i, p))
                 .collect(),
             stale_after,
+            mu2: None,
             ticks: vec![0; n + 1],
             first: vec![None; n + 1],
             last: vec![None; n + 1],
@@ -105,9 +111,18 @@ impl<const D: usize, const N: usize> Takeover<D, N> {
                 gamma: ts.gamma_hat[j],
             })
             .collect();
+        // mu2 "auto" is an eigenvalue problem: once per graph, not per tick
+        if epoch.protocol == topology::Protocol::Static
+            && self
+                .mu2
+                .as_ref()
+                .is_none_or(|(g, _)| g != epoch.graph.edges())
+        {
+            self.mu2 = epoch.mu2_value().map(|m| (epoch.graph.edges().to_vec(), m));
+        }
         let law = &mut self.laws[i - 1];
-        if let Some(mu2) = epoch.mu2_value() {
-            law.set_mu2(mu2);
+        if let Some((_, mu2)) = &self.mu2 {
+            law.set_mu2(*mu2);
         }
         law.set_internal(ts.gamma_hat[i], ts.alpha[i]);
         self.ticks[i] += 1;
@@ -202,6 +217,51 @@ mod tests {
             (r[1].agent, r[1].ticks, r[1].first_t, r[1].last_t),
             (4, 2, 0.017, 0.019)
         );
+    }
+
+    /// With offsets and a formation change under way, each follower's frame is its own
+    /// at that tick: the neighbours' `xbar_j` with their own moving offsets.
+    #[test]
+    fn the_plants_law_moves_every_frame_with_its_own_offset() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let path = root.join("graphs/formation-swap.toml");
+        let text = std::fs::read_to_string(&path).unwrap().replace(
+            "\n[safety]\n",
+            "\n[faults]\ndead_follower = \"law\"\n\n[safety]\n",
+        );
+        let s = Swarm::parse(&text, &path).unwrap();
+        let p = topology::analysis::riccati_p(&s, s.epsilon).unwrap();
+        let mut t = Takeover::<2, 4>::of(&s, &p).unwrap();
+        let x: Vec<Vector4<f64>> = (0..=4)
+            .map(|i| Vector4::new(0.3 * i as f64, 2.5 + 0.1 * i as f64, 0.2, -0.1 * i as f64))
+            .collect();
+        let mut ts = TickState::<2>::new(&s);
+        ts.alpha = vec![None, Some(0.02), Some(0.5), Some(0.03), Some(2.0)];
+        // mid-swap: followers 1 and 2 move, 3 and 4 do not
+        let k = 32_000;
+        let mut agents: Vec<agent::Follower<2, 4>> = (1..=4)
+            .map(|i| {
+                let mut f = agent::Follower::<2, 4>::from_swarm(&s, i, &p);
+                f.set_internal(ts.gamma_hat[i], ts.alpha[i]);
+                f.frame_at(k);
+                f
+            })
+            .collect();
+        // follower 4's parents are 1 and 2, both mid-swap
+        let xb: Vec<Vector4<f64>> = (1..=4).map(|j| agents[j - 1].xbar(&x[j])).collect();
+        let n = |j: usize| agent::Neighbour {
+            id: j,
+            xbar: xb[j - 1],
+            gamma: ts.gamma_hat[j],
+        };
+        let nb = [n(1), n(2)];
+        assert_ne!(nb[0].xbar, x[1], "follower 1's frame moved");
+        let want = agents[3].command(&x[4], &nb);
+        assert_eq!(t.command(4, k, &x, &ts, &s), want);
+        // follower 2 (parent 1), itself moving: its feedforward is in
+        let nb = [n(1)];
+        let want = agents[1].command(&x[2], &nb);
+        assert_eq!(t.command(2, k, &x, &ts, &s), want);
     }
 
     #[test]

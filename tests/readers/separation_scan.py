@@ -72,9 +72,11 @@ def main():
     problems = []
     found = {"source": source, "ticks": len(ticks), "scan_min_m": best[0], "scan_pair": best[1],
              "scan_t": best[2], "summary": sep}
-    if not sep["min_m"] <= best[0] + TOL:
+    if sep["min_m"] is None:
+        problems.append(f"summary.json has no separation, the recorded ticks' closest is {best[0]}")
+    elif not sep["min_m"] <= best[0] + TOL:
         problems.append(f"summary min_m {sep['min_m']} is larger than the recorded ticks' {best[0]}")
-    if exact:
+    if exact and sep["min_m"] is not None:
         if abs(sep["min_m"] - best[0]) > TOL or sep["pair"] != best[1] or abs(sep["t"] - best[2]) > TOL:
             problems.append(f"summary {sep['min_m']} {sep['pair']} at {sep['t']}, scan {best}")
     conflicts = sep["conflicts"]

@@ -338,9 +338,10 @@ pub enum DeadFollower {
     /// The plant flies the follower's own law in its place (eq. 5 or 15) from the states
     /// of the follower and its in-neighbours, with the `gamma_hat_i` and `alpha_i` the
     /// agent last reported, until its commands come back: a ground station's fallback,
-    /// which has every vehicle's state anyway. Also taken when a live agent's newest
-    /// command is two control periods and 50 ms old in real time, so that a cut host's
-    /// vehicles never fly one stale sample of a switching input for seconds.
+    /// which has every vehicle's state anyway. Also taken in real time when a live
+    /// agent's newest command is older than two control periods plus the link delay or
+    /// 50 ms, whichever is longer, so that a cut host's vehicles never fly one stale
+    /// sample of a switching input for seconds.
     Law,
 }
 

@@ -67,13 +67,20 @@ impl Validator<'_> {
                     format!("{what} moves no follower: give offsets = {{ 1 = [...] }}"),
                 );
             }
+            let mut named: Vec<usize> = Vec::new();
             for (key, off) in c.offsets.get_ref() {
                 let ids: Vec<usize> = followers.iter().map(|f| f.id).collect();
-                let Some(f) = key
-                    .parse::<usize>()
-                    .ok()
-                    .and_then(|id| followers.iter_mut().find(|f| f.id == id))
-                else {
+                let id = key.parse::<usize>().ok();
+                // "1" and "01" are two keys to TOML and one follower here
+                if let Some(id) = id.filter(|id| named.contains(id)) {
+                    self.err(
+                        off.span(),
+                        format!("{what}: offsets names follower {id} twice ({key:?}): give each follower once"),
+                    );
+                    continue;
+                }
+                named.extend(id);
+                let Some(f) = id.and_then(|id| followers.iter_mut().find(|f| f.id == id)) else {
                     self.err(
                         off.span(),
                         format!(
@@ -178,6 +185,10 @@ mod tests {
                 "offsets.1 has 1 component(s) but dim = 2",
             ),
             (change("20.0", "4.0", "{}"), "moves no follower"),
+            (
+                change("20.0", "4.0", "{ 1 = [1.0, 0.0], 01 = [2.0, 0.0] }"),
+                "names follower 1 twice (\"1\")",
+            ),
             (
                 change("20.0", "4.0", "{ 1 = [1.0, 0.0] }")
                     + &change("22.0", "4.0", "{ 2 = [1.0, 0.0] }"),
