@@ -8,6 +8,7 @@
 pub mod delay;
 pub mod laws;
 pub mod member;
+pub mod safety;
 
 pub use delay::DelayLine;
 
@@ -70,6 +71,10 @@ pub struct Follower<const D: usize, const N: usize> {
     held: SVector<f64, D>,
     /// the tick up to which `gamma_hat` and `alpha` have been integrated (None: never)
     valid_until: Option<u64>,
+    /// `[safety] filter = "cbf"`: what keeps the input away from the sensed vehicles
+    safety: Option<safety::Cbf<D>>,
+    /// what the filter did with the held command ([`safety::Decision::bits`])
+    safety_bits: u32,
 }
 
 impl<const D: usize, const N: usize> Follower<D, N> {
@@ -111,7 +116,15 @@ impl<const D: usize, const N: usize> Follower<D, N> {
             laws: swarm.laws,
             held: SVector::zeros(),
             valid_until: None,
+            safety: safety::Cbf::of(swarm),
+            safety_bits: 0,
         }
+    }
+
+    /// What the safety filter did with the command [`Follower::tick`] returned last
+    /// ([`wire::msg::CommandMsg::safety`]'s bits; 0 without a filter).
+    pub fn safety_bits(&self) -> u32 {
+        self.safety_bits
     }
 
     /// `xbar_i` of the follower's own state (eq. 25), in the frame of the tick last given
@@ -227,6 +240,24 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         }
     }
 
+    /// `u` through the safety filter, for a follower at `x` that senses `sensed` (and
+    /// [`Follower::safety_bits`] set to what it did); `u` itself without a filter.
+    pub fn filter(
+        &mut self,
+        u: &SVector<f64, D>,
+        x: &SVector<f64, N>,
+        sensed: &[wire::SensedVehicle],
+    ) -> SVector<f64, D> {
+        match &mut self.safety {
+            None => *u,
+            Some(f) => {
+                let d = f.filter(u, x, self.gamma_hat, sensed);
+                self.safety_bits = d.bits();
+                d.u
+            }
+        }
+    }
+
     /// Whether tick `k` is one at which this follower computes a new command: the first
     /// tick of a control period it has not computed in yet. From tick 0 in lockstep that
     /// is `k mod M = 0` (docs/spec.md "Beyond the paper"); a real-time member that missed that
@@ -237,7 +268,8 @@ impl<const D: usize, const N: usize> Follower<D, N> {
 
     /// Steps 2 and 4 of tick `k` under the control period: at a compute tick the command
     /// from `x_i(k)` and the neighbours' messages (already delayed, see [`DelayLine`]),
-    /// then one Euler step of `gamma_hat_i` and `alpha_i` to the end of the period
+    /// through the safety filter when there is one (with the vehicles `sensed` at tick
+    /// `k`), then one Euler step of `gamma_hat_i` and `alpha_i` to the end of the period
     /// (`M dt` in the regular case, longer over ticks a real-time member missed); at the
     /// other ticks the held command, internal states unchanged. With `control_period =
     /// dt` this is [`Follower::command`] and [`Follower::advance`] of `dt` every tick.
@@ -246,6 +278,7 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         k: u64,
         x: &SVector<f64, N>,
         neighbours: &[Neighbour<N>],
+        sensed: &[wire::SensedVehicle],
         dt: f64,
     ) -> SVector<f64, D> {
         if !self.computes_at(k) {
@@ -255,7 +288,8 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         let m = self.laws.control_ticks;
         let end = (k / m + 1) * m;
         let from = self.valid_until.unwrap_or(k).min(k);
-        self.held = self.command(x, neighbours);
+        let u = self.command(x, neighbours);
+        self.held = self.filter(&u, x, sensed);
         self.advance((end - from) as f64 * dt);
         self.valid_until = Some(end);
         self.held
@@ -303,7 +337,7 @@ mod tests {
         let mut u = Vec::new();
         for k in 0..7u64 {
             // the leader moves every tick; only ticks 0, 3 and 6 may see it
-            u.push(f.tick(k, &x, &[leader_at(-1.0 + 0.1 * k as f64)], 0.001));
+            u.push(f.tick(k, &x, &[leader_at(-1.0 + 0.1 * k as f64)], &[], 0.001));
             if k == 0 {
                 // by hand: gamma_hat' = -mu1 pow_rho(gamma_hat - gamma) over 3 dt
                 let rate = -laws::pow_rho(g0 - 1.0, s.rho) * s.mu1;
@@ -337,7 +371,7 @@ mod tests {
             let n = [leader_at(-1.0 + 0.01 * k as f64)];
             let want = twin.command(&x, &n);
             twin.advance(0.001);
-            assert_eq!(f.tick(k, &x, &n, 0.001), want);
+            assert_eq!(f.tick(k, &x, &n, &[], 0.001), want);
         }
         assert_eq!(f.gamma_hat(), twin.gamma_hat());
         assert_eq!(f.alpha(), twin.alpha());

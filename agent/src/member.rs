@@ -116,10 +116,12 @@ impl<const D: usize, const N: usize> Controller for FollowerMember<D, N> {
         let x = self.measured(k, t.x);
         // a compute tick, or the held command; in real time a missed state leaves a gap
         // that the internal states integrate over
-        let u = self.follower.tick(k, &x, &self.inbox, dt);
+        let u = self.follower.tick(k, &x, &self.inbox, t.sensed, dt);
         let mut uu = [0.0; MAX_INPUT];
         uu[..D].copy_from_slice(u.as_slice());
-        CommandMsg::new(self.follower.id, t.k, uu, gamma_hat, alpha)
+        let mut c = CommandMsg::new(self.follower.id, t.k, uu, gamma_hat, alpha);
+        c.safety = self.follower.safety_bits();
+        c
     }
 
     fn apply_epoch(&mut self, info: &EpochInfo, _leader: Option<&LeaderEpoch>) {

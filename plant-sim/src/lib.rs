@@ -10,6 +10,7 @@
 
 #![warn(missing_docs)]
 
+pub mod filter_book;
 pub mod fleet;
 pub mod live;
 pub mod plant;

@@ -7,6 +7,62 @@ use crate::fleet::{Fleet, FleetError};
 use topology::math::dynamics::{sat, zoh_step};
 use topology::Swarm;
 
+/// What every agent senses of the vehicles near it (`[safety] sensing_radius`), from the
+/// states the agents are handed (`x_i`, index = agent id): positions and velocities in
+/// the world frame, no noise (motion capture). Kept by the plant, the one process that
+/// knows every vehicle; each agent gets its own list and nothing else.
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    proximity: wire::sense::Proximity,
+    p: Vec<[f64; 3]>,
+    v: Vec<[f64; 3]>,
+    /// index = agent id: the lists of the last [`Sensors::sense`]
+    pub sensed: Vec<wire::Sensed>,
+}
+
+impl Sensors {
+    /// The sensors of `swarm`, when its `[safety]` gives a sensing radius.
+    pub fn of(swarm: &Swarm) -> Option<Self> {
+        let r = swarm.safety?.sensing_radius?;
+        Some(Self {
+            proximity: wire::sense::Proximity::new(r),
+            p: Vec::new(),
+            v: Vec::new(),
+            sensed: Vec::new(),
+        })
+    }
+
+    /// Every agent's list at the states `x`.
+    pub fn sense<const D: usize, const N: usize>(
+        &mut self,
+        x: &[SVector<f64, N>],
+    ) -> &[wire::Sensed] {
+        let pv = |xi: &SVector<f64, N>, from: usize| -> [f64; 3] {
+            std::array::from_fn(|r| {
+                if r < D && from + r < N {
+                    xi[from + r]
+                } else {
+                    0.0
+                }
+            })
+        };
+        self.p.clear();
+        self.p.extend(x.iter().map(|xi| pv(xi, 0)));
+        self.v.clear();
+        // a single integrator has no velocity state: its relative velocity is 0
+        self.v.extend(
+            x.iter()
+                .map(|xi| if N == 2 * D { pv(xi, D) } else { [0.0; 3] }),
+        );
+        self.sensed.clear();
+        for i in 0..x.len() {
+            let s = self.proximity.sense(i, &self.p, &self.v);
+            self.sensed.push(s);
+        }
+        &self.sensed
+    }
+}
+
 /// All agents' states (index 0 = leader) and their input bounds.
 #[derive(Debug, Clone)]
 pub struct Plant<const D: usize, const N: usize> {

@@ -18,6 +18,7 @@ use wire::faults::FaultEvent;
 use wire::reject::Rejected;
 use wire::CommandMsg;
 
+use crate::filter_book::FilterBook;
 use crate::fleet::Fleet;
 use crate::plant::Plant;
 use crate::separation::Separation;
@@ -105,6 +106,9 @@ pub struct TickState<const D: usize> {
     pub gamma_hat: Vec<f64>,
     /// `alpha_i(k)`, None for the leader and the static protocol
     pub alpha: Vec<Option<f64>>,
+    /// what each follower's safety filter did with `u_i(k)`
+    /// ([`wire::msg::CommandMsg::safety`]; 0 without a filter)
+    pub safety: Vec<u32>,
 }
 
 impl<const D: usize> TickState<D> {
@@ -120,6 +124,7 @@ impl<const D: usize> TickState<D> {
             applied: vec![SVector::zeros(); n + 1],
             gamma_hat,
             alpha: vec![None; n + 1],
+            safety: vec![0; n + 1],
         }
     }
 
@@ -128,6 +133,7 @@ impl<const D: usize> TickState<D> {
         self.commanded[i] = SVector::from_fn(|r, _| c.u[r]);
         self.gamma_hat[i] = c.gamma_hat;
         self.alpha[i] = c.alpha();
+        self.safety[i] = c.safety;
     }
 
     /// Step 3's input: every command saturated with its agent's own bound.
@@ -226,6 +232,8 @@ pub struct Recorder<const D: usize, const N: usize> {
     separation: Separation,
     /// the positions of the tick folded in, the separation's input
     positions: Vec<[f64; 3]>,
+    /// what the safety filters did, with `[safety] filter = "cbf"`
+    filter: Option<FilterBook>,
 }
 
 impl<const D: usize, const N: usize> Recorder<D, N> {
@@ -309,6 +317,10 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             vehicles: None,
             separation: Separation::new(n + 1, swarm.safety.map(|s| 2.0 * s.radius)),
             positions: Vec::with_capacity(n + 1),
+            filter: swarm
+                .safety
+                .is_some_and(|s| s.filter == topology::SafetyFilter::Cbf)
+                .then(|| FilterBook::new(n)),
         }
     }
 
@@ -446,6 +458,9 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             self.separation
                 .observe(topology::tick_time(k, self.dt), &self.positions);
         }
+        if let Some(f) = &mut self.filter {
+            f.observe(topology::tick_time(k, self.dt), &ts.safety);
+        }
         self.settle_01.observe(k, max_e, 0.1);
         self.settle_001.observe(k, max_e, 0.01);
         self.settle_gamma.observe(k, max_g, GAMMA_TOL);
@@ -542,6 +557,7 @@ impl<const D: usize, const N: usize> Recorder<D, N> {
             settled_0_01_at: self.settle_001.at(self.last_tick, self.dt),
             final_max_error: followers.iter().map(|f| f.final_error).fold(0.0, f64::max),
             separation: self.separation.report(),
+            safety_filter: self.filter.as_ref().map(FilterBook::report),
             followers,
             initial_offsets: std::mem::take(&mut self.initial_offsets),
             wall_seconds,

@@ -14,7 +14,7 @@ use topology::math::dynamics::split_pv;
 use topology::math::noise::measured;
 use topology::{Mode, Model};
 
-use crate::plant::Plant;
+use crate::plant::{Plant, Sensors};
 use crate::record::{Recorder, RunFacts, TickState};
 use crate::summary::Summary;
 
@@ -66,6 +66,8 @@ pub struct InProcess<const D: usize, const N: usize> {
     seen: Vec<SVector<f64, N>>,
     dist: topology::Disturbance,
     dt: f64,
+    /// what the agents sense of each other, with `[safety] sensing_radius`
+    sensors: Option<Sensors>,
 }
 
 impl<const D: usize, const N: usize> InProcess<D, N> {
@@ -99,6 +101,7 @@ impl<const D: usize, const N: usize> InProcess<D, N> {
             plant,
             dist,
             dt: swarm.dt,
+            sensors: Sensors::of(swarm),
         })
     }
 
@@ -124,6 +127,10 @@ impl<const D: usize, const N: usize> InProcess<D, N> {
         // neighbours under a link delay; at compute ticks only, under a control period)
         let (p0, v0) = split_pv::<D, N>(&self.seen[0]);
         self.ts.commanded[0] = self.profile.input(t, &p0, &v0);
+        let sensed = match &mut self.sensors {
+            Some(s) => s.sense::<D, N>(&self.plant.x),
+            None => &[],
+        };
         for f in self.followers.iter_mut() {
             let i = f.id;
             self.inbox.clear();
@@ -140,7 +147,9 @@ impl<const D: usize, const N: usize> InProcess<D, N> {
             };
             self.ts.gamma_hat[i] = f.gamma_hat();
             self.ts.alpha[i] = f.alpha();
-            self.ts.commanded[i] = f.tick(k, &self.seen[i], used, self.dt);
+            let near = sensed.get(i).map_or(&[][..], |s| s.vehicles());
+            self.ts.commanded[i] = f.tick(k, &self.seen[i], used, near, self.dt);
+            self.ts.safety[i] = f.safety_bits();
         }
         self.ts.saturate(&self.plant);
         self.plant.command(&self.ts.applied);

@@ -307,6 +307,8 @@ struct PlantLoop<'a, const D: usize, const N: usize, L: PlantLink> {
     ts: TickState<D>,
     /// the followers' laws, flown by the plant under `dead_follower = "law"`
     takeover: Option<Takeover<D, N>>,
+    /// what the agents sense of each other, sent with their states
+    sensors: Option<crate::plant::Sensors>,
     /// each agent's command of this tick (lockstep) or its newest (real time)
     cmds: Vec<Option<CommandMsg>>,
     timing: Timing,
@@ -397,6 +399,7 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             plant,
             ts: TickState::new(swarm),
             takeover: Takeover::of(swarm, &topology::analysis::riccati_p(swarm, swarm.epsilon)?),
+            sensors: crate::plant::Sensors::of(swarm),
             cmds: vec![None; n + 1],
             timing: Timing::new(n),
             live: LiveGraph::watch(swarm),
@@ -462,8 +465,17 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
         self.follow_graph(k)?;
         let followers = !self.realtime || self.swarm.followers_active_at(k);
         let plant = &self.plant;
-        self.side
-            .send_states(k, |i| pad(&plant.x[i]), self.live.infos(), followers)?;
+        let sensed = match &mut self.sensors {
+            Some(s) => s.sense::<D, N>(&plant.x),
+            None => &[],
+        };
+        self.side.send_states(
+            k,
+            |i| pad(&plant.x[i]),
+            sensed,
+            self.live.infos(),
+            followers,
+        )?;
         if self.realtime {
             self.collect_realtime(k, tick_start)
         } else {
@@ -575,8 +587,18 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
 
     /// Follower `i`'s own law at tick `k`, flown by the plant (`dead_follower = "law"`).
     fn law_of(&mut self, i: usize, k: u64) -> SVector<f64, D> {
+        let sensed = self
+            .sensors
+            .as_ref()
+            .and_then(|s| s.sensed.get(i))
+            .map_or(&[][..], |s| s.vehicles());
         match &mut self.takeover {
-            Some(t) => t.command(i, k, &self.plant.x, &self.ts, &self.live.current),
+            Some(t) => {
+                let (u, bits) =
+                    t.command(i, k, &self.plant.x, &self.ts, &self.live.current, sensed);
+                self.ts.safety[i] = bits;
+                u
+            }
             // Input::Law comes only from that policy, which makes the takeover
             None => self.ts.commanded[i],
         }

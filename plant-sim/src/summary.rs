@@ -14,6 +14,7 @@ use topology::Mode;
 use wire::faults::FaultEvent;
 use wire::reject::Rejected;
 
+use crate::filter_book::FilterReport;
 use crate::separation::SeparationReport;
 
 /// `summary.json`: everything a run's record says, written once, at the end, by the one
@@ -67,6 +68,10 @@ pub struct Summary {
     /// with `[safety]` each conflict
     #[serde(default)]
     pub separation: SeparationReport,
+    /// what the followers' safety filters did (`[safety] filter = "cbf"`; absent
+    /// without one)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safety_filter: Option<FilterReport>,
     /// per follower
     pub followers: Vec<FollowerSummary>,
     /// every follower's offset `p_di` at the start, index = id - 1 (those of later graph
@@ -252,6 +257,9 @@ pub fn describe(s: &Summary) -> String {
     .ok();
     if let Some(line) = s.separation.line() {
         writeln!(out, "  {line}").ok();
+    }
+    if let Some(f) = &s.safety_filter {
+        writeln!(out, "  {}", f.line()).ok();
     }
     for f in &s.followers {
         writeln!(

@@ -73,7 +73,9 @@ impl<const D: usize, const N: usize> Takeover<D, N> {
     }
 
     /// Follower `i`'s law at tick `k` (eq. 5 or 15, unsaturated), from the states `x`,
-    /// the internal states of `ts` and the graph and offsets of `epoch`; counted.
+    /// the internal states of `ts` and the graph and offsets of `epoch`, through its
+    /// safety filter (with what it senses, `sensed`) when the file has one; counted. The
+    /// second number is the filter's bits ([`wire::msg::CommandMsg::safety`]).
     pub fn command(
         &mut self,
         i: usize,
@@ -81,7 +83,8 @@ impl<const D: usize, const N: usize> Takeover<D, N> {
         x: &[SVector<f64, N>],
         ts: &TickState<D>,
         epoch: &Swarm,
-    ) -> SVector<f64, D> {
+        sensed: &[wire::SensedVehicle],
+    ) -> (SVector<f64, D>, u32) {
         let offset = |j: usize| -> SVector<f64, D> {
             epoch
                 .follower(j)
@@ -128,7 +131,9 @@ impl<const D: usize, const N: usize> Takeover<D, N> {
         self.ticks[i] += 1;
         self.first[i].get_or_insert(k);
         self.last[i] = Some(k);
-        law.command(&x[i], &neighbours)
+        let u = law.command(&x[i], &neighbours);
+        let u = law.filter(&u, &x[i], sensed);
+        (u, law.safety_bits())
     }
 
     /// The followers the plant flew, for `summary.json`.
@@ -194,7 +199,7 @@ mod tests {
                 },
             ],
         );
-        assert_eq!(t.command(4, 17, &x, &ts, &s), want);
+        assert_eq!(t.command(4, 17, &x, &ts, &s, &[]).0, want);
         // follower 1's only parent is the leader, with its true gamma
         let mut agent1 = agent::Follower::<2, 4>::from_swarm(&s, 1, &p);
         agent1.set_internal(0.9, Some(0.02));
@@ -206,10 +211,10 @@ mod tests {
                 gamma: 1.0,
             }],
         );
-        assert_eq!(t.command(1, 18, &x, &ts, &s), want1);
+        assert_eq!(t.command(1, 18, &x, &ts, &s, &[]).0, want1);
         // a different alpha is a different command: the reported one is used
         ts.alpha[4] = Some(0.01);
-        assert_ne!(t.command(4, 19, &x, &ts, &s), want);
+        assert_ne!(t.command(4, 19, &x, &ts, &s, &[]).0, want);
         let r = t.report(s.dt);
         assert_eq!(r.len(), 2);
         assert_eq!((r[0].agent, r[0].ticks), (1, 1));
@@ -257,11 +262,11 @@ mod tests {
         let nb = [n(1), n(2)];
         assert_ne!(nb[0].xbar, x[1], "follower 1's frame moved");
         let want = agents[3].command(&x[4], &nb);
-        assert_eq!(t.command(4, k, &x, &ts, &s), want);
+        assert_eq!(t.command(4, k, &x, &ts, &s, &[]).0, want);
         // follower 2 (parent 1), itself moving: its feedforward is in
         let nb = [n(1)];
         let want = agents[1].command(&x[2], &nb);
-        assert_eq!(t.command(2, k, &x, &ts, &s), want);
+        assert_eq!(t.command(2, k, &x, &ts, &s, &[]).0, want);
     }
 
     #[test]

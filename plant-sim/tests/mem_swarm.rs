@@ -114,15 +114,12 @@ fn lockstep_over_the_in_memory_link_equals_the_reference_byte_for_byte() {
         ("paper-adaptive.toml", ""),
         ("paper-static.toml", BEYOND),
         ("paper-adaptive.toml", BEYOND),
-        // offsets that move ([[formation]]): the members' frames are the reference's
-        ("formation-swap.toml", ""),
+        // offsets that move ([[formation]]): the members' frames are the reference's;
+        // and the safety filter on what each member senses, active through the swap
+        ("swap-cbf.toml", ""),
     ] {
         // the swap is from 30 s to 36 s
-        let secs = if g.starts_with("formation") {
-            40.0
-        } else {
-            5.0
-        };
+        let secs = if g.starts_with("swap") { 40.0 } else { 5.0 };
         let swarm = shipped_with(g, secs, extra);
         let d = dir(&format!("{}{}", &g[..g.len() - 5], extra.len()));
         let reference = plant_sim::run_in_process(&swarm, &d.join("ip")).unwrap();
@@ -144,6 +141,11 @@ fn lockstep_over_the_in_memory_link_equals_the_reference_byte_for_byte() {
         assert_eq!(flown.mode, Mode::Lockstep);
         assert_eq!(flown.final_max_error, reference.final_max_error);
         assert_eq!(flown.followers, reference.followers);
+        assert_eq!(flown.safety_filter, reference.safety_filter);
+        if let Some(f) = &flown.safety_filter {
+            // the members' filters changed inputs, each from its own sensed list
+            assert!(f.filtered_ticks.iter().sum::<u64>() > 100, "{f:?}");
+        }
         assert_eq!(flown.rejected_samples, 0);
         assert!(flown.realtime.is_none());
         let _ = std::fs::remove_dir_all(&d);

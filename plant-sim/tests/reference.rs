@@ -305,3 +305,79 @@ fn the_record_has_clean_times_a_clean_p_and_plain_words() {
     assert!(!text.contains("(saturated)"));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The safety filter (`[safety] filter = "cbf"`, docs/spec.md "The safety filter") on the
+/// shipped scenarios, in process:
+/// - graphs/swap-cbf.toml: the swap that meets in the middle without it
+///   (formation-swap.toml) passes with no conflict, and the formation is reached again;
+/// - graphs/shrink-cbf.toml: a formation closer than the keep-out distance is infeasible;
+///   with the filter no pair ever comes closer than 2 r and the summary says the
+///   formation was never reached; without it the vehicles fly into each other's keep-out;
+/// - graphs/paper-static-flight-safety.toml: the paper's flight, whose vehicles stay
+///   apart, is the flight without the filter to the byte.
+#[test]
+fn the_safety_filter_keeps_the_vehicles_apart_and_leaves_a_flight_apart_alone() {
+    let conflict = |s: &plant_sim::Summary| s.separation.conflicts.len();
+    let swap = run_in_process(
+        &Swarm::load(graph("swap-cbf.toml")).unwrap(),
+        &tmp("cbf-swap"),
+    )
+    .unwrap();
+    assert_eq!(conflict(&swap), 0, "{:?}", swap.separation);
+    assert!(
+        swap.separation.min_m.unwrap() >= 0.3,
+        "{:?}",
+        swap.separation
+    );
+    let f = swap.safety_filter.clone().expect("the filter's report");
+    assert!(f.filtered_ticks.iter().all(|&t| t > 0), "{f:?}");
+    assert!(swap.settled_0_1_at.is_some() && swap.final_max_error < 0.1);
+
+    let text = std::fs::read_to_string(graph("shrink-cbf.toml")).unwrap();
+    let shrink = run_in_process(
+        &Swarm::parse(&text, Path::new("shrink-cbf.toml")).unwrap(),
+        &tmp("cbf-shrink"),
+    )
+    .unwrap();
+    assert_eq!(conflict(&shrink), 0, "{:?}", shrink.separation);
+    assert!(
+        shrink.settled_0_1_at.is_none(),
+        "{:?}",
+        shrink.settled_0_1_at
+    );
+    assert!(shrink.final_max_error > 0.1);
+    let off = text.replace("filter = \"cbf\"", "filter = \"none\"");
+    let unfiltered = run_in_process(
+        &Swarm::parse(&off, Path::new("shrink-none.toml")).unwrap(),
+        &tmp("cbf-shrink-none"),
+    )
+    .unwrap();
+    assert!(conflict(&unfiltered) > 0, "{:?}", unfiltered.separation);
+    assert!(unfiltered.safety_filter.is_none());
+
+    let (a, b) = (tmp("cbf-static"), tmp("static"));
+    let s = run_in_process(
+        &Swarm::load(graph("paper-static-flight-safety.toml")).unwrap(),
+        &a,
+    )
+    .unwrap();
+    run_in_process(&Swarm::load(graph("paper-static-flight.toml")).unwrap(), &b).unwrap();
+    assert_eq!(
+        s.safety_filter
+            .map(|f| f.filtered_ticks.iter().sum::<u64>()),
+        Some(0)
+    );
+    assert!(
+        std::fs::read(a.join("trajectory.csv")).unwrap()
+            == std::fs::read(b.join("trajectory.csv")).unwrap()
+    );
+    for d in [
+        "cbf-swap",
+        "cbf-shrink",
+        "cbf-shrink-none",
+        "cbf-static",
+        "static",
+    ] {
+        let _ = std::fs::remove_dir_all(tmp(d));
+    }
+}

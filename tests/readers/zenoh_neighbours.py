@@ -18,7 +18,7 @@ import zenoh
 # NeighbourMsg, 72 bytes, little-endian: tick u64, sender u32, flags u16, layout u16,
 # xbar [f64; 6], gamma f64
 NEIGHBOUR = struct.Struct("<QIHH6dd")
-LAYOUT = 1
+LAYOUT = 2
 
 
 def main() -> int:

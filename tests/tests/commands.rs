@@ -556,7 +556,7 @@ fn the_iox2_tools_of_introspection_md_see_a_running_swarm() {
     );
     let details = iox2_says(&["service", "details", &format!("{prefix}cmd/1")]);
     assert!(
-        details.contains("formation::CommandMsg/v1"),
+        details.contains("formation::CommandMsg/v2"),
         "the command's payload type:\n{details}"
     );
 }

@@ -295,7 +295,7 @@ fn three_hosts_fly_the_single_host_trajectory_byte_for_byte() {
     for (m, next) in msgs.iter().zip(msgs.iter().skip(1)) {
         assert_eq!(
             (m["sender"].as_u64(), m["layout"].as_u64()),
-            (Some(1), Some(1)),
+            (Some(1), Some(u64::from(wire::msg::LAYOUT))),
             "{m}"
         );
         assert_eq!(
@@ -332,7 +332,7 @@ fn three_hosts_fly_the_single_host_trajectory_byte_for_byte() {
     for (m, next) in rust.iter().zip(rust.iter().skip(1)) {
         assert_eq!(
             (m["sender"].as_u64(), m["layout"].as_u64()),
-            (Some(1), Some(1)),
+            (Some(1), Some(u64::from(wire::msg::LAYOUT))),
             "{m}"
         );
         assert_eq!(

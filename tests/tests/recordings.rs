@@ -408,3 +408,65 @@ fn screenshot_view_sh_saves_the_viewers_picture() {
     // a drawn window, not a blank one: a blank 1600 x 1000 PNG compresses to a few kB
     assert!(bytes.len() > 50_000, "{} bytes", bytes.len());
 }
+
+/// The safety filter's program (agent::safety) against CVXPY's solution of the same
+/// problem, rebuilt by tests/readers/cbf_qp.py from the physical inputs alone (the
+/// barrier rows of Wang, Ames and Egerstedt, the box, the right-hand rule's target, the
+/// fallback's braking): random scenes in two and three dimensions with 0 to 8 sensed
+/// vehicles, every outcome among them, each filtered answer within 1e-6 of CVXPY's. The
+/// same reader refuses an answer moved by 1e-5, so it can tell.
+#[test]
+fn the_safety_filters_program_is_cvxpys() {
+    let cases = Command::new(bin("bench"))
+        .args(["safety", "--cases", "1500", "--seed", "11"])
+        .output()
+        .unwrap();
+    assert!(
+        cases.status.success(),
+        "{}",
+        String::from_utf8_lossy(&cases.stderr)
+    );
+    let reader = |input: &[u8]| {
+        let mut child = Command::new(python())
+            .arg(root().join("tests/readers/cbf_qp.py"))
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        use std::io::Write as _;
+        child.stdin.take().unwrap().write_all(input).unwrap();
+        child.wait_with_output().unwrap()
+    };
+    let run = reader(&cases.stdout);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "CVXPY disagrees with the filter:\n{}\n{stdout}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let found: serde_json::Value = serde_json::from_str(&stdout).expect("cbf_qp prints JSON");
+    assert_eq!(found["cases"], 1500);
+    for (outcome, at_least) in [("law", 100), ("filtered", 100), ("fallback", 10)] {
+        assert!(
+            found[outcome].as_u64().unwrap() >= at_least,
+            "{outcome}: {found}"
+        );
+    }
+    assert!(found["max_diff"].as_f64().unwrap() <= 1e-6, "{found}");
+    // one filtered answer moved by 1e-5 is refused
+    let text = String::from_utf8(cases.stdout).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.contains("\"outcome\":\"filtered\""))
+        .unwrap();
+    let mut case: serde_json::Value = serde_json::from_str(line).unwrap();
+    let u0 = case["u"][0].as_f64().unwrap();
+    case["u"][0] = serde_json::json!(u0 + 1e-5);
+    let bad = reader(format!("{case}\n").as_bytes());
+    assert!(
+        !bad.status.success(),
+        "a moved answer passed: {}",
+        String::from_utf8_lossy(&bad.stdout)
+    );
+}

@@ -28,8 +28,9 @@ fn lockstep_matches_in_process_byte_for_byte_for_the_paper_cases() {
         ("paper-static-flight.toml", ""),
         ("paper-adaptive-flight.toml", ""),
         ("example-3d.toml", ""),
-        // a formation change while it flies: the offsets move
-        ("formation-swap.toml", ""),
+        // a formation change while it flies, the offsets moving, through the safety
+        // filter (its lists of sensed vehicles in every state message)
+        ("swap-cbf.toml", ""),
         // the paper's flight architecture: Crazyflies tracking the law's references
         ("paper-adaptive-flight-cf.toml", ""),
     ] {

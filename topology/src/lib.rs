@@ -16,7 +16,7 @@ pub use graph_file::{
     dt_decimals, tick_time, Autopilot, CfLink, CfVehicle, ConfigError, CrazyflieSpec, DeadFollower,
     Deployment, Diagnostic, Disturbance, FaultPolicy, Feedback, Fence, FollowerSpec, Host, Laws,
     LeaderInput, MavVehicle, MavlinkSpec, Mode, Model, Mu2, OddRatio, ParentWait, Protocol,
-    RealtimePolicy, Recording, Safety, SilentNeighbour, Swarm, VehicleSpec,
+    RealtimePolicy, Recording, Safety, SafetyFilter, SilentNeighbour, Swarm, VehicleSpec,
 };
 pub use math::graph::{Edge, Graph};
 

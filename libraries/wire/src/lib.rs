@@ -27,10 +27,14 @@ pub mod msg;
 pub mod plant;
 pub mod reject;
 pub mod remote;
+pub mod sense;
 pub mod telemetry;
 
 pub use link::{LinkError, MemberLink, Peer, PeerView, PlantLink};
-pub use msg::{CommandMsg, EpochInfo, LeaderEpoch, NeighbourMsg, StateMsg, MAX_INPUT, MAX_STATE};
+pub use msg::{
+    CommandMsg, EpochInfo, LeaderEpoch, NeighbourMsg, Sensed, SensedVehicle, StateMsg, MAX_INPUT,
+    MAX_SENSED, MAX_STATE,
+};
 
 /// How long a process lets a peer go without a message before it sends a heartbeat: a
 /// waiting peer stays distinguishable from a gone one on links that cannot see processes.

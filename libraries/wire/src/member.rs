@@ -20,8 +20,8 @@ use topology::{FaultPolicy, SilentNeighbour, Swarm};
 
 use crate::link::{LinkError, MemberLink, Peer, PeerView};
 use crate::msg::{
-    finite, plant_id, CommandMsg, EpochInfo, LeaderEpoch, NeighbourMsg, StateMsg, FLAG_HEARTBEAT,
-    FLAG_HELLO, FLAG_STOP, MAX_STATE,
+    finite, plant_id, CommandMsg, EpochInfo, LeaderEpoch, NeighbourMsg, SensedVehicle, StateMsg,
+    FLAG_HEARTBEAT, FLAG_HELLO, FLAG_STOP, MAX_STATE,
 };
 use crate::reject::{check_envelope, Reason, Rejected};
 use crate::{member_name, ProtocolError, HEARTBEAT};
@@ -44,6 +44,9 @@ pub struct Tick<'a> {
     /// just joined; more in real time when it missed a state): the internal states
     /// advance by `gap * dt`
     pub gap: u64,
+    /// the vehicles the member senses near it at tick k, nearest first (empty without
+    /// `[safety] sensing_radius`): what a safety filter keeps the command away from
+    pub sensed: &'a [SensedVehicle],
 }
 
 /// What a member computes: the control law behind the protocol (the leader's input
@@ -88,7 +91,7 @@ pub struct Tick<'a> {
 /// assert_eq!((mine.sender, mine.tick, mine.xbar), (2, 7, x));
 /// // step 2: the command, from the parents' messages of the same tick
 /// let parent = NeighbourMsg::new(1, 7, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0);
-/// let tick = Tick { k: 7, x: &x, parents: &[parent], held: &[], gap: 1 };
+/// let tick = Tick { k: 7, x: &x, parents: &[parent], held: &[], gap: 1, sensed: &[] };
 /// let command = law.command(&tick);
 /// assert_eq!((command.sender, command.tick, command.u[0]), (2, 7, -1.0));
 /// ```
@@ -746,16 +749,18 @@ impl<'m, L: MemberLink, C: Controller + ?Sized> Run<'m, L, C> {
         self.m.link.publish(&msg)
     }
 
-    /// Steps 2 and 4 of tick `k`: the controller's command from the own state and what
-    /// is used of the parents (`take`: lockstep empties the slots it used).
-    fn command(&mut self, k: u64, x: &[f64; MAX_STATE], take: bool) -> CommandMsg {
+    /// Steps 2 and 4 of tick `k`: the controller's command from the own state `s` (and
+    /// what it senses) and what is used of the parents (`take`: lockstep empties the
+    /// slots it used).
+    fn command(&mut self, k: u64, s: &StateMsg, take: bool) -> CommandMsg {
         self.m.gather(take, &mut self.heard, &mut self.held);
         self.ctl.command(&Tick {
             k,
-            x,
+            x: &s.x,
             parents: &self.heard,
             held: &self.held,
             gap: self.last_cmd.map_or(1, |t| k - t),
+            sensed: s.sensed.vehicles(),
         })
     }
 
@@ -831,7 +836,7 @@ struct Lockstep {
     /// the tick being computed
     expected: u64,
     /// its own state, once it came
-    state: Option<[f64; MAX_STATE]>,
+    state: Option<StateMsg>,
     /// when its message went to the children
     published: Option<Instant>,
 }
@@ -860,7 +865,7 @@ impl Schedule for Lockstep {
             self.published = None;
         }
         run.epoch_change(&s)?;
-        self.state = Some(s.x);
+        self.state = Some(s);
         Ok(())
     }
 
@@ -877,8 +882,8 @@ impl Schedule for Lockstep {
         if run.started.is_some() && run.m.link.parents_complete(k) != Some(false) {
             run.m.drain_parents(Some(k), run.epoch_tick)?;
         }
-        if let (Some(x), None) = (&self.state, self.published) {
-            run.publish(k, x)?;
+        if let (Some(s), None) = (&self.state, self.published) {
+            run.publish(k, &s.x)?;
             self.published = Some(run.m.now);
         }
         let Some(since) = self.published else {
@@ -891,8 +896,8 @@ impl Schedule for Lockstep {
                 return Ok(());
             }
         }
-        let x = self.state.take().expect("published implies state");
-        let cmd = run.command(k, &x, true);
+        let s = self.state.take().expect("published implies state");
+        let cmd = run.command(k, &s, true);
         run.send_command(k, cmd)?;
         self.expected += 1;
         self.published = None;
@@ -963,7 +968,7 @@ impl Schedule for Realtime {
         if !(run.m.all_in(k) || run.m.now >= arrived + self.budget) {
             return Ok(());
         }
-        let mut cmd = run.command(k, &s.x, false);
+        let mut cmd = run.command(k, &s, false);
         // the age of the oldest message behind the command, held ones aside (they are
         // predicted, not late)
         let oldest = run

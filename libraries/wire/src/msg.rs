@@ -17,12 +17,17 @@ compile_error!("the wire contract is little-endian: payload bytes are sent as th
 
 /// Version of the byte layout of every payload here. Bump it on any change of a field,
 /// its order or its meaning.
-pub const LAYOUT: u16 = 1;
+pub const LAYOUT: u16 = 2;
 
 /// Largest state dimension carried (3-D double integrator).
 pub const MAX_STATE: usize = 6;
 /// Largest input dimension carried.
 pub const MAX_INPUT: usize = 3;
+/// Most vehicles one agent is told of by its proximity sensing ([`Sensed`]): the nearest
+/// within `[safety] sensing_radius`. Eight covers a vehicle's neighbourhood in any
+/// formation flown here (a square grid has eight nearest cells) and is the list the
+/// benchmark's worst case measures; a larger swarm packed tighter sees its eight nearest.
+pub const MAX_SENSED: usize = 8;
 /// Words of an agent-id bitmap: one bit per agent id below [`MAX_AGENTS`].
 pub const ID_WORDS: usize = MAX_AGENTS / 64;
 
@@ -132,6 +137,45 @@ pub struct StateMsg {
     pub x: [f64; MAX_STATE],
     /// the newest epoch announced to this agent
     pub epoch: EpochInfo,
+    /// what the agent senses of nearby vehicles at tick k
+    pub sensed: Sensed,
+}
+
+/// One vehicle an agent senses: what onboard sensing or motion capture gives of a nearby
+/// vehicle, relative to the agent's own, in the world frame (not the formation frame).
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+#[repr(C)]
+pub struct SensedVehicle {
+    /// the vehicle's agent id (0 = the leader, which never yields to anyone)
+    pub id: u32,
+    /// reserved, zero
+    pub reserved: u32,
+    /// `p_j - p_i`, m, first `d` entries used
+    pub dp: [f64; MAX_INPUT],
+    /// `v_j - v_i`, m/s, first `d` entries used (zero for single integrators)
+    pub dv: [f64; MAX_INPUT],
+}
+
+/// Plant -> agent i, with its own state: the vehicles within its sensing radius, nearest
+/// first (ties by id), at most [`MAX_SENSED`]. Empty without `[safety] sensing_radius`.
+/// Nothing here travels between agents, and an agent learns nothing of a vehicle outside
+/// its range, not even that it exists.
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+#[repr(C)]
+pub struct Sensed {
+    /// entries of `near` in use
+    pub count: u32,
+    /// reserved, zero
+    pub reserved: u32,
+    /// the vehicles, `count` of them first
+    pub near: [SensedVehicle; MAX_SENSED],
+}
+
+impl Sensed {
+    /// The vehicles in use; an empty slice for a count a forger set past the array.
+    pub fn vehicles(&self) -> &[SensedVehicle] {
+        self.near.get(..self.count as usize).unwrap_or(&[])
+    }
 }
 
 /// Agent j -> its children: what eq. 4 and eq. 25 need of a neighbour.
@@ -174,9 +218,19 @@ pub struct CommandMsg {
     /// age of the oldest neighbour message behind this command when it was sent, in
     /// microseconds from the start of the tick that message belongs to (real time)
     pub age_us: u32,
-    /// reserved, zero
-    pub reserved: u32,
+    /// [`SAFETY_FILTERED`], [`SAFETY_FALLBACK`] and the count of barrier constraints
+    /// binding at the input sent ([`SAFETY_ACTIVE`]), for the record; in a
+    /// [`FLAG_REPORT`] signal, the count of malformed messages
+    pub safety: u32,
 }
+
+/// [`CommandMsg::safety`]: the safety filter changed the law's input.
+pub const SAFETY_FILTERED: u32 = 1 << 8;
+/// [`CommandMsg::safety`]: the filter's program had no solution; the input is the
+/// fallback (the strongest braking within the box).
+pub const SAFETY_FALLBACK: u32 = 1 << 9;
+/// [`CommandMsg::safety`]: the low byte, barrier constraints binding at the input sent.
+pub const SAFETY_ACTIVE: u32 = 0xff;
 
 impl StateMsg {
     /// A state of tick `k` from the plant of a swarm of `n` followers.
@@ -188,6 +242,7 @@ impl StateMsg {
             layout: LAYOUT,
             x,
             epoch,
+            sensed: Sensed::zeroed(),
         }
     }
 }
@@ -224,7 +279,7 @@ impl CommandMsg {
             gamma_hat,
             alpha: alpha.unwrap_or(0.0),
             age_us: 0,
-            reserved: 0,
+            safety: 0,
         }
     }
 
@@ -281,7 +336,9 @@ mod tests {
         assert_eq!(std::mem::size_of::<NeighbourMsg>(), 72);
         assert_eq!(std::mem::size_of::<CommandMsg>(), 64);
         assert_eq!(std::mem::size_of::<EpochInfo>(), 112);
-        assert_eq!(std::mem::size_of::<StateMsg>(), 176);
+        assert_eq!(std::mem::size_of::<SensedVehicle>(), 56);
+        assert_eq!(std::mem::size_of::<Sensed>(), 456);
+        assert_eq!(std::mem::size_of::<StateMsg>(), 632);
         let m = NeighbourMsg::new(3, 0x0102, [1.5; MAX_STATE], 0.25);
         let b = bytemuck::bytes_of(&m);
         assert_eq!(&b[0..8], &0x0102u64.to_le_bytes());
@@ -291,6 +348,25 @@ mod tests {
         assert_eq!(&b[64..72], &0.25f64.to_le_bytes());
         let back: NeighbourMsg = bytemuck::pod_read_unaligned(b);
         assert_eq!(back, m);
+        // the sensed list of a state at 176, its entries from 184, 56 bytes each
+        let mut st = StateMsg::new(4, 9, [0.0; MAX_STATE], 0, EpochInfo::zeroed());
+        st.sensed.count = 2;
+        st.sensed.near[1] = SensedVehicle {
+            id: 3,
+            reserved: 0,
+            dp: [0.5, -0.25, 0.0],
+            dv: [0.0, 0.0, 2.0],
+        };
+        let b = bytemuck::bytes_of(&st);
+        assert_eq!(&b[176..180], &2u32.to_le_bytes());
+        assert_eq!(&b[184 + 56..184 + 60], &3u32.to_le_bytes());
+        assert_eq!(&b[184 + 56 + 8..184 + 56 + 16], &0.5f64.to_le_bytes());
+        assert_eq!(&b[184 + 56 + 48..184 + 56 + 56], &2.0f64.to_le_bytes());
+        let c = CommandMsg {
+            safety: SAFETY_FILTERED | 2,
+            ..CommandMsg::new(1, 0, [0.0; MAX_INPUT], 0.0, None)
+        };
+        assert_eq!(&bytemuck::bytes_of(&c)[60..64], &(256u32 + 2).to_le_bytes());
     }
 
     #[test]

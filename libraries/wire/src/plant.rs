@@ -11,8 +11,8 @@ use topology::{Graph, Swarm};
 use crate::faults::{Health, Input, Liveness};
 use crate::link::{LinkError, Peer, PeerView, PlantLink};
 use crate::msg::{
-    finite, CommandMsg, EpochInfo, StateMsg, FLAG_HEARTBEAT, FLAG_HELLO, FLAG_REPORT, FLAG_STOP,
-    MAX_STATE,
+    finite, CommandMsg, EpochInfo, Sensed, StateMsg, FLAG_HEARTBEAT, FLAG_HELLO, FLAG_REPORT,
+    FLAG_STOP, MAX_STATE,
 };
 use crate::reject::{check_envelope, Reason, Rejected};
 use crate::{member_name, ProtocolError, HEARTBEAT};
@@ -229,20 +229,25 @@ impl<L: PlantLink> PlantSide<L> {
     }
 
     /// Sends every agent its state of tick `k` (`x(i)`) with its part of the newest
-    /// epoch; the followers only when `followers` (a real-time tick between two of
+    /// epoch and what it senses of nearby vehicles (`sensed[i]`; none when `sensed` is
+    /// empty); the followers only when `followers` (a real-time tick between two of
     /// their control ticks wakes only the leader). Dead agents too: a process that
     /// rejoins learns the tick from it.
     pub fn send_states(
         &mut self,
         k: u64,
         x: impl Fn(usize) -> [f64; MAX_STATE],
+        sensed: &[Sensed],
         infos: &[EpochInfo],
         followers: bool,
     ) -> Result<(), LinkError> {
         let to = if followers { self.n + 1 } else { 1 };
         for (i, info) in infos.iter().enumerate().take(to) {
-            self.link
-                .send_state(i, &StateMsg::new(self.n, k, x(i), 0, *info))?;
+            let mut m = StateMsg::new(self.n, k, x(i), 0, *info);
+            if let Some(s) = sensed.get(i) {
+                m.sensed = *s;
+            }
+            self.link.send_state(i, &m)?;
         }
         self.sent = Instant::now();
         Ok(())

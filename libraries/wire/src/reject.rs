@@ -57,7 +57,7 @@ impl Rejected {
     /// The counts as a report signal of member `sender` at tick `tick`: a command
     /// message with [`FLAG_REPORT`] whose number fields carry the six counts (exact as
     /// f64 up to 2^53): `u` wrong sender, stale and future tick, `gamma_hat` non-finite,
-    /// `alpha` wrong layout, `reserved` malformed (saturating at u32::MAX).
+    /// `alpha` wrong layout, `safety` malformed (saturating at u32::MAX).
     pub fn report(&self, sender: usize, tick: u64) -> CommandMsg {
         let mut m = CommandMsg::signal(sender, tick, FLAG_REPORT);
         m.u[0] = self.wrong_sender as f64;
@@ -65,7 +65,7 @@ impl Rejected {
         m.u[2] = self.future_tick as f64;
         m.gamma_hat = self.non_finite as f64;
         m.alpha = self.wrong_layout as f64;
-        m.reserved = u32::try_from(self.malformed).unwrap_or(u32::MAX);
+        m.safety = u32::try_from(self.malformed).unwrap_or(u32::MAX);
         m
     }
 
@@ -82,7 +82,7 @@ impl Rejected {
             future_tick: count(m.u[2])?,
             non_finite: count(m.gamma_hat)?,
             wrong_layout: count(m.alpha)?,
-            malformed: u64::from(m.reserved),
+            malformed: u64::from(m.safety),
         })
     }
 

@@ -150,7 +150,13 @@ fn fly(
     for k in 0..=last {
         each(k, s, &mut plant, &mut info);
         plant
-            .send_states(k, |i| [i as f64, k as f64, 0.0, 0.0, 0.0, 0.0], &info, true)
+            .send_states(
+                k,
+                |i| [i as f64, k as f64, 0.0, 0.0, 0.0, 0.0],
+                &[],
+                &info,
+                true,
+            )
             .unwrap();
         plant.collect_lockstep(k, &mut cmds, |_, _| {}).unwrap();
     }

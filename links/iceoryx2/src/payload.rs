@@ -19,13 +19,13 @@ pub(crate) trait Named: Pod {
 }
 
 impl Named for StateMsg {
-    const NAME: &'static str = "formation::StateMsg/v1";
+    const NAME: &'static str = "formation::StateMsg/v2";
 }
 impl Named for NeighbourMsg {
-    const NAME: &'static str = "formation::NeighbourMsg/v1";
+    const NAME: &'static str = "formation::NeighbourMsg/v2";
 }
 impl Named for CommandMsg {
-    const NAME: &'static str = "formation::CommandMsg/v1";
+    const NAME: &'static str = "formation::CommandMsg/v2";
 }
 
 // SAFETY: `Shm<T>` is `repr(transparent)` over a `Pod` type: `repr(C)`, no pointers, no

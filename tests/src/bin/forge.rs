@@ -61,19 +61,19 @@ struct State(StateMsg);
 // SAFETY: repr(transparent) over the wire's Pod messages; the names are the contract's.
 unsafe impl ZeroCopySend for Command {
     unsafe fn type_name() -> &'static str {
-        "formation::CommandMsg/v1"
+        "formation::CommandMsg/v2"
     }
 }
 // SAFETY: as above.
 unsafe impl ZeroCopySend for Out {
     unsafe fn type_name() -> &'static str {
-        "formation::NeighbourMsg/v1"
+        "formation::NeighbourMsg/v2"
     }
 }
 // SAFETY: as above.
 unsafe impl ZeroCopySend for State {
     unsafe fn type_name() -> &'static str {
-        "formation::StateMsg/v1"
+        "formation::StateMsg/v2"
     }
 }
 

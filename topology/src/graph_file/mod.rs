@@ -530,13 +530,42 @@ impl Disturbance {
 
 /// The `[safety]` section: how far apart the vehicles must stay. Without it the run still
 /// records how close they came (`summary.json` `separation`); with it, every time two
-/// came closer than `2 * radius` is a conflict.
+/// came closer than `2 * radius` is a conflict, and with `sensing_radius` each agent is
+/// told of the vehicles near it, which `filter = "cbf"` keeps its input away from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Safety {
     /// m, each vehicle's keep-out radius: two vehicles closer than `2 * radius` are in
     /// conflict
     pub radius: f64,
+    /// m, how far an agent senses other vehicles (None: it senses nothing)
+    pub sensing_radius: Option<f64>,
+    /// what each follower does with what it senses
+    pub filter: SafetyFilter,
+    /// the barrier's class-K gain, `gamma` of Wang, Ames and Egerstedt's `h' >= -gamma
+    /// h^3` (renamed here: `gamma` is the paper's leader input bound), 1/(m^2 s)
+    pub barrier_gain: f64,
 }
+
+/// `[safety] filter`: what stands between a follower's law and its vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum SafetyFilter {
+    /// The paper's law, byte for byte.
+    #[default]
+    None,
+    /// The closest input to the law's, within the saturation box, that keeps every
+    /// sensed pair's safety barrier certificate (docs/spec.md "The safety filter").
+    Cbf,
+}
+
+/// The barrier gain when the file gives none: the class-K function `h^3` of Wang, Ames
+/// and Egerstedt with gain 1, which leaves a pair alone until it closes at a speed it
+/// could no longer brake from.
+pub const DEFAULT_BARRIER_GAIN: f64 = 1.0;
+
+/// The largest sensing radius the file may give, m: beyond this no onboard sensor or
+/// motion-capture volume reaches, and a typo in the unit must not pass.
+pub const MAX_SENSING_RADIUS: f64 = 100.0;
 
 /// The largest keep-out `radius` the file may give, m: a vehicle is not a city block, and
 /// a typo in the unit (centimetres) must not pass as a real radius.

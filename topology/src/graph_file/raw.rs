@@ -194,6 +194,9 @@ pub(super) struct RawDisturbance {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawSafety {
     pub(super) radius: Spanned<f64>,
+    pub(super) sensing_radius: Option<Spanned<f64>>,
+    pub(super) filter: Option<Spanned<super::SafetyFilter>>,
+    pub(super) barrier_gain: Option<Spanned<f64>>,
 }
 
 /// One `[[formation]]` change: from `at`, over `duration`, the named followers' offsets

@@ -23,6 +23,7 @@ mod iox_hop;
 mod neighbour;
 mod realtime;
 mod report;
+mod safety;
 mod shm;
 mod socket;
 mod swarm;
@@ -126,6 +127,32 @@ enum Role {
         #[arg(long, default_value_t = 0.01, value_parser = swarm_tests::seconds_flag(0.000001..=1.0))]
         period: f64,
     },
+    /// The safety filter (scripts/bench-safety.sh): its cost per agent per tick with 0,
+    /// 1 and 8 sensed vehicles, and lockstep ticks/s of 32 followers with and without it;
+    /// with `--cases`, random cases and the filter's answers for tests/readers/cbf_qp.py
+    Safety {
+        /// print this many random cases (JSON lines) instead of measuring
+        #[arg(long)]
+        cases: Option<usize>,
+        /// the cases' seed
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// timed filter calls per sensed count
+        #[arg(long, default_value_t = 200_000)]
+        calls: usize,
+        /// lockstep runs of each variant, alternating
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        /// simulated seconds of each lockstep run
+        #[arg(long, default_value_t = 10.0, value_parser = swarm_tests::seconds_flag(0.001..=3600.0))]
+        seconds: f64,
+        /// where the runs go
+        #[arg(long, default_value = "target/bench-safety")]
+        dir: PathBuf,
+        /// the figures, JSON
+        #[arg(long, default_value = "target/bench-safety/safety.json")]
+        out: PathBuf,
+    },
     /// (internal) the echo side of a one-hop ping-pong
     Echo {
         #[arg(long)]
@@ -198,6 +225,20 @@ fn main() -> Result<()> {
             id,
             ticks,
         }) => return wakes::wake_member(name, *n, *seed, *id, *ticks),
+        Some(Role::Safety {
+            cases: Some(count),
+            seed,
+            ..
+        }) => return safety::cases(*count, *seed),
+        Some(Role::Safety {
+            cases: None,
+            calls,
+            rounds,
+            seconds,
+            dir,
+            out,
+            ..
+        }) => return safety::bench(*calls, *rounds, *seconds, dir, out),
         Some(Role::ControlPeriod { n, seconds, period }) => {
             return control_period(*n, *seconds, *period)
         }

@@ -134,6 +134,9 @@ impl<'a> Validator<'a> {
         };
         let (mut followers, id_spans) = self.followers(&raw, &top, observer.seed)?;
         self.formation(&raw.formation, &mut followers, &top, gamma, delta);
+        if let (Some(r), Some(s)) = (&raw.safety, &safety) {
+            self.safety_fits(r, s, top.model, delta, gamma, &v, &followers);
+        }
         let n = raw.follower.len();
         let graph = self.edges(&raw.graph, n, top.protocol, &id_spans, followers.len() == n);
         let mu2 = self.mu2(raw.static_section.as_ref(), top.protocol, &graph);
