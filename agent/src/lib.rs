@@ -75,6 +75,10 @@ pub struct Follower<const D: usize, const N: usize> {
     safety: Option<safety::Cbf<D>>,
     /// what the filter did with the held command ([`safety::Decision::bits`])
     safety_bits: u32,
+    /// `[live] transition`: a new epoch's offset blends in over this long, s
+    transition: Option<f64>,
+    /// the leader's `gamma` of the last command, when the leader is a parent
+    leader_gamma: Option<f64>,
 }
 
 impl<const D: usize, const N: usize> Follower<D, N> {
@@ -118,6 +122,8 @@ impl<const D: usize, const N: usize> Follower<D, N> {
             valid_until: None,
             safety: safety::Cbf::of(swarm),
             safety_bits: 0,
+            transition: swarm.live.transition,
+            leader_gamma: None,
         }
     }
 
@@ -197,6 +203,25 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         self.offset = offset;
     }
 
+    /// A new graph epoch's offset, in force from tick `tick`: with `[live] transition =
+    /// S` the offset blends to it over `S` as a `[[formation]]` change does (its
+    /// acceleration fed forward; one edited mid-blend starts when that blend ends), else
+    /// it is in force at once ([`Follower::set_offset`]).
+    pub fn offset_to(&mut self, offset: SVector<f64, D>, tick: u64) {
+        match self.transition {
+            Some(s) => {
+                topology::math::formation::retarget(
+                    &self.initial,
+                    &mut self.changes,
+                    offset.as_slice(),
+                    topology::tick_time(tick, self.dt),
+                    s,
+                );
+            }
+            None => self.set_offset(offset),
+        }
+    }
+
     /// Step 2 of a tick: `u_i(k)` from the follower's own `x_i(k)` and its neighbours'
     /// tick-k messages (sorted by id), before saturation, plus the feedforward of a moving
     /// offset. Also fixes the rates that [`Follower::advance`] applies.
@@ -212,6 +237,7 @@ impl<const D: usize, const N: usize> Follower<D, N> {
     /// The paper's law alone (eq. 5 or 15) in the current frame.
     fn law(&mut self, x: &SVector<f64, N>, neighbours: &[Neighbour<N>]) -> SVector<f64, D> {
         debug_assert!(neighbours.windows(2).all(|w| w[0].id < w[1].id));
+        self.leader_gamma = neighbours.first().filter(|n| n.id == 0).map(|n| n.gamma);
         let xb = self.xbar(x);
         let zeta = laws::zeta(&xb, neighbours.iter().map(|n| &n.xbar));
         let w = self.btp * zeta;
@@ -251,7 +277,12 @@ impl<const D: usize, const N: usize> Follower<D, N> {
         match &mut self.safety {
             None => *u,
             Some(f) => {
-                let d = f.filter(u, x, self.gamma_hat, sensed);
+                // the leader's bound as this follower knows it: the leader's own when
+                // it hears the leader, its estimate when not (the larger: the safe side)
+                let g0 = self
+                    .leader_gamma
+                    .map_or(self.gamma_hat, |g| g.max(self.gamma_hat));
+                let d = f.filter(u, x, g0, sensed);
                 self.safety_bits = d.bits();
                 d.u
             }

@@ -127,7 +127,7 @@ impl<const D: usize, const N: usize> Controller for FollowerMember<D, N> {
     fn apply_epoch(&mut self, info: &EpochInfo, _leader: Option<&LeaderEpoch>) {
         // the new offset p_di and, for the static protocol, the new graph's mu2
         self.follower
-            .set_offset(SVector::from_fn(|k, _| info.offset[k]));
+            .offset_to(SVector::from_fn(|k, _| info.offset[k]), info.tick);
         self.follower.set_mu2(info.mu2);
         tracing::info!(
             epoch = info.epoch,

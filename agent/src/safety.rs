@@ -14,11 +14,16 @@
 //! - a follower pair splits it, each taking `dp·u_i <= b_ij / 2`, with `A = 2 Delta`
 //!   (either can brake at `Delta` along any direction inside its box);
 //! - the leader never yields and may accelerate at up to `gamma` in each component: the
-//!   follower takes the whole row, robust to that, `dp·u_i <= b_i0 - gamma_hat_i |Δp|_1`,
-//!   with `A = Delta - gamma_hat_i` (its own estimate of gamma: nothing global is used).
+//!   follower takes the whole row, robust to that, `dp·u_i <= b_i0 - g0 |Δp|_1`, with
+//!   `A = Delta - g0`, where `g0` is the leader's bound as the follower knows it: the
+//!   leader's own `gamma` when the leader is its parent (it sends it), else its estimate
+//!   `gamma_hat_i` (eq. 4). Nothing global is used. Before the estimate has converged
+//!   (in finite time) the row is only as robust as the estimate, and it leaves out the
+//!   estimate's rate (`A` moves with it): docs/spec.md "The safety filter" says so.
 //!
-//! A pair already closer than `Ds` and closing has no safe input: the fallback. One that
-//! is closer but not closing gives the row with the barrier's root term at 0.
+//! A pair already closer than `Ds` and closing, or at the same point, has no safe input:
+//! the fallback. One that is closer and opening gives no row; one neither opening nor
+//! closing keeps `b = |Δv|^2`.
 //!
 //! When the law's input (saturated, as the plant will apply it) keeps every row, it is
 //! returned exactly as it came: a run whose vehicles never come near each other is the
@@ -176,7 +181,7 @@ impl<const D: usize> Cbf<D> {
         } else {
             2.0 * self.delta
         };
-        if a.is_nan() || a <= 0.0 || !d.is_finite() || !c.is_finite() {
+        if a.is_nan() || a <= 0.0 || !d.is_finite() || !c.is_finite() || d == 0.0 {
             return Row::Lost;
         }
         let slack = d - self.ds;
@@ -200,8 +205,8 @@ impl<const D: usize> Cbf<D> {
     }
 
     /// The input to send instead of the law's `u` (unsaturated, as the law made it), for
-    /// a follower at state `x` (`[p; v]`, `N = 2 D`) with estimate `gamma_hat` that senses
-    /// `sensed`.
+    /// a follower at state `x` (`[p; v]`, `N = 2 D`) that knows the leader's bound as
+    /// `gamma_hat` (see the module) and senses `sensed`.
     pub fn filter<const N: usize>(
         &mut self,
         u: &SVector<f64, D>,

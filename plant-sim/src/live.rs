@@ -485,6 +485,12 @@ const FIXED: &[Fixed] = &[
             )
         },
     },
+    // every member blends a live edit's offsets over the one transition it started with
+    Fixed {
+        table: Some("live"),
+        key: "",
+        changed: |o, n| named(o.live != n.live, "[live]"),
+    },
     // the conflicts of a run are counted against one radius
     Fixed {
         table: Some("safety"),

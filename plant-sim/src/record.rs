@@ -237,10 +237,28 @@ pub struct Recorder<const D: usize, const N: usize> {
 }
 
 impl<const D: usize, const N: usize> Recorder<D, N> {
-    /// Takes the formation offsets of `swarm` for `e_i` (a new graph epoch).
-    pub fn offsets_from(&mut self, swarm: &Swarm) {
+    /// The conflicts so far (`[safety]`), for the telemetry's events.
+    pub fn conflicts(&self) -> &[crate::separation::Conflict] {
+        self.separation.conflicts()
+    }
+
+    /// Takes the formation offsets of `swarm` for `e_i` (a new graph epoch, in force
+    /// from tick `k`): at once, or with `[live] transition` blended in as the followers
+    /// blend them ([`agent::Follower::offset_to`]).
+    pub fn offsets_from(&mut self, swarm: &Swarm, k: u64) {
         for f in &swarm.followers {
-            self.offsets[f.id] = SVector::from_fn(|k, _| f.offset[k]);
+            match swarm.live.transition {
+                Some(s) => {
+                    topology::math::formation::retarget(
+                        &self.initial_offsets[f.id - 1],
+                        &mut self.changes[f.id],
+                        &f.offset,
+                        topology::tick_time(k, self.dt),
+                        s,
+                    );
+                }
+                None => self.offsets[f.id] = SVector::from_fn(|r, _| f.offset[r]),
+            }
         }
     }
 

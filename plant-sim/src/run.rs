@@ -489,7 +489,10 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
         match self.live.poll(k, self.lead) {
             Change::Announced { leader: Some(e) } => self.side.send_leader_epoch(e.to_bytes())?,
             Change::Switched => {
-                self.rec.offsets_from(&self.live.current);
+                self.rec.offsets_from(&self.live.current, k);
+                if let Some(t) = &mut self.takeover {
+                    t.offsets_from(&self.live.current, k);
+                }
                 self.side.set_graph(&self.live.current.graph, k);
             }
             Change::Announced { leader: None } | Change::None => {}
@@ -528,14 +531,18 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             };
             match input {
                 Input::Law => self.ts.commanded[i] = self.law_of(i, k),
-                Input::Zero => self.ts.commanded[i] = SVector::zeros(),
+                Input::Zero => {
+                    self.ts.commanded[i] = SVector::zeros();
+                    self.ts.safety[i] = 0;
+                }
                 // from its state now, at its own bound: to rest, then held there
                 Input::Brake => {
                     self.ts.commanded[i] = topology::math::dynamics::brake(
                         &self.plant.x[i],
                         self.plant.bounds[i],
                         self.swarm.dt,
-                    )
+                    );
+                    self.ts.safety[i] = 0;
                 }
                 Input::Commanded | Input::HoldLast => {}
             }
@@ -569,14 +576,18 @@ impl<'a, const D: usize, const N: usize, L: PlantLink> PlantLoop<'a, D, N, L> {
             match (self.cmds[i], self.side.input(i)) {
                 (Some(_), _) => {}
                 (None, Input::Law) => self.ts.commanded[i] = self.law_of(i, k),
-                (None, Input::Zero) => self.ts.commanded[i] = SVector::zeros(),
+                (None, Input::Zero) => {
+                    self.ts.commanded[i] = SVector::zeros();
+                    self.ts.safety[i] = 0;
+                }
                 // from its state now, at its own bound: to rest, then held there
                 (None, Input::Brake) => {
                     self.ts.commanded[i] = topology::math::dynamics::brake(
                         &self.plant.x[i],
                         self.plant.bounds[i],
                         self.swarm.dt,
-                    )
+                    );
+                    self.ts.safety[i] = 0;
                 }
                 // held: the last command (and the last gamma_hat, alpha it reported)
                 (None, _) => {}
@@ -790,6 +801,7 @@ fn tick_view<'a, const D: usize, const N: usize, L: PlantLink>(
             faults: &side.health.events,
             epochs: &live.epochs,
             refused: &live.rejected,
+            conflicts: rec.conflicts(),
         },
         fleet: plant.fleet.as_ref(),
     }

@@ -86,6 +86,11 @@ impl Separation {
         }
     }
 
+    /// The conflicts so far, in the order they began (the last ones may still be open).
+    pub fn conflicts(&self) -> &[Conflict] {
+        &self.conflicts
+    }
+
     /// Folds in the positions `p` (index = agent id) of one tick at time `t`. A
     /// non-finite distance (a vehicle that diverged) never counts as the closest.
     pub fn observe(&mut self, t: f64, p: &[[f64; 3]]) {

@@ -66,6 +66,15 @@ impl<const D: usize, const N: usize> Takeover<D, N> {
         })
     }
 
+    /// A new graph epoch in force from tick `k`: each law takes its offset as the agent
+    /// does ([`agent::Follower::offset_to`]), so that under `[live] transition` the
+    /// plant's law blends it too.
+    pub fn offsets_from(&mut self, swarm: &Swarm, k: u64) {
+        for (law, f) in self.laws.iter_mut().zip(&swarm.followers) {
+            law.offset_to(SVector::from_fn(|r, _| f.offset[r]), k);
+        }
+    }
+
     /// Whether follower `i`'s newest command `cmd` is too old at tick `k` to be held (real
     /// time): two control periods (and the link delay) or [`STALE_AFTER_S`], the longer.
     pub fn stale(&self, i: usize, k: u64, cmd: Option<&CommandMsg>) -> bool {

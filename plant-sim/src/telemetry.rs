@@ -12,15 +12,16 @@ use nalgebra::SVector;
 use topology::{Protocol, Swarm};
 use wire::faults::{FaultEvent, FaultKind, Health, Liveness};
 use wire::telemetry::{
-    AgentRecord, EventRecord, Frame, FrameHeader, TelemetrySink, VehicleRecord, EVENT_EDIT_REFUSED,
-    EVENT_EPOCH, EVENT_FAULT, FRAME_ADAPTIVE, FRAME_DOUBLE_INTEGRATOR, FRAME_FINAL,
-    FRAME_UNDIRECTED, FRAME_VEHICLES, HEALTH_ALIVE, HEALTH_DEAD, HEALTH_SILENT, LEVEL_INFO,
-    LEVEL_WARN, MAGIC, RECENT_EVENTS, TELEMETRY_LAYOUT,
+    AgentRecord, EventRecord, Frame, FrameHeader, TelemetrySink, VehicleRecord, EVENT_CONFLICT,
+    EVENT_EDIT_REFUSED, EVENT_EPOCH, EVENT_FAULT, FRAME_ADAPTIVE, FRAME_DOUBLE_INTEGRATOR,
+    FRAME_FINAL, FRAME_UNDIRECTED, FRAME_VEHICLES, HEALTH_ALIVE, HEALTH_DEAD, HEALTH_SILENT,
+    LEVEL_INFO, LEVEL_WARN, MAGIC, RECENT_EVENTS, TELEMETRY_LAYOUT,
 };
 use wire::EpochInfo;
 
 use crate::fleet::Fleet;
 use crate::record::TickState;
+use crate::separation::Conflict;
 use crate::summary::{EpochRecord, RejectedEdit, TelemetryReport};
 
 /// A sink nobody reads: runs without telemetry.
@@ -46,6 +47,8 @@ pub struct EventSources<'a> {
     pub epochs: &'a [EpochRecord],
     /// refused edits so far
     pub refused: &'a [RejectedEdit],
+    /// conflicts so far (`[safety]`), in the order they began
+    pub conflicts: &'a [Conflict],
 }
 
 /// What a tick leaves for the telemetry: the plant's states, the tick's commands, the graph
@@ -86,7 +89,7 @@ pub struct Telemetry<'s> {
     infos: Vec<EpochInfo>,
     infos_epoch: Option<u32>,
     recent: VecDeque<EventRecord>,
-    told: (usize, usize, usize),
+    told: (usize, usize, usize, usize),
     frame: Frame,
     buf: Vec<u8>,
     /// the counts for the summary
@@ -107,6 +110,24 @@ fn fault_text(e: &FaultEvent) -> (u8, String) {
 fn edges_text(edges: &[[usize; 2]]) -> String {
     let v: Vec<String> = edges.iter().map(|[a, b]| format!("{a}->{b}")).collect();
     v.join(" ")
+}
+
+/// A conflict's event: the pair and the keep-out it broke, when it began.
+fn conflict_text(c: &Conflict) -> String {
+    format!(
+        "conflict: {} and {} closer than the keep-out distance at t = {:.3} s",
+        agent_name(c.pair[0]),
+        agent_name(c.pair[1]),
+        c.t
+    )
+}
+
+fn agent_name(i: usize) -> String {
+    if i == 0 {
+        "the leader".into()
+    } else {
+        format!("agent {i}")
+    }
 }
 
 fn epoch_text(e: &EpochRecord) -> String {
@@ -179,7 +200,7 @@ impl<'s> Telemetry<'s> {
             infos: Vec::new(),
             infos_epoch: None,
             recent: VecDeque::with_capacity(RECENT_EVENTS + 1),
-            told: (0, 0, 0),
+            told: (0, 0, 0, 0),
             frame: Frame {
                 header,
                 agents: vec![AgentRecord::zeroed(); n + 1],
@@ -227,7 +248,22 @@ impl<'s> Telemetry<'s> {
                 &format!("graph edit refused: {first}"),
             );
         }
-        self.told = (ev.faults.len(), ev.epochs.len(), ev.refused.len());
+        for c in &ev.conflicts[self.told.3.min(ev.conflicts.len())..] {
+            let tick = (c.t / self.dt).round() as u64;
+            self.push_event(
+                EVENT_CONFLICT,
+                LEVEL_WARN,
+                Some(c.pair[1]),
+                tick,
+                &conflict_text(c),
+            );
+        }
+        self.told = (
+            ev.faults.len(),
+            ev.epochs.len(),
+            ev.refused.len(),
+            ev.conflicts.len(),
+        );
     }
 
     /// Tick `v.k` is over (recorded or not): publishes its frame when it is a recorded

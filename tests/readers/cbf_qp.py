@@ -18,7 +18,7 @@ s = d - Ds, c = dP.dV:
     row   dp . u <= b / 2                              a follower, A = 2 delta
           dp . u <= b - gamma_hat |dP|_1               the leader, A = delta - gamma_hat
 
-Closer than Ds (s <= 0) a pair that is closing (c < 0) has no safe answer, one that is opening
+Closer than Ds (s <= 0) a pair that is closing (c < 0), or at the same point, has no safe answer, one that is opening
 (c > 0) gives no row, and one that is neither keeps b = |dV|^2; A <= 0 has no safe answer
 either. With the box -delta <= u_k <= delta:
 
@@ -118,6 +118,8 @@ def rows(case):
         if a_cap <= 0.0:
             return None, f"sensed id {e['id']}: braking capacity A = {a_cap} <= 0"
         d = math.sqrt(dot(dpos, dpos))
+        if d == 0.0:
+            return None, f"sensed id {e['id']}: at the same point"
         s = d - ds
         c = dot(dpos, dvel)
         vv = dot(dvel, dvel)

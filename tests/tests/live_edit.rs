@@ -1,7 +1,8 @@
 //! Live topology changes: the graph file of a running swarm is edited three times, a valid
 //! change of edges, an invalid edit (a follower made unreachable) and a new formation
 //! shape. The swarm re-forms after each valid change, and the invalid edit changes nothing
-//! but the `rejected_edits` list. In lockstep and in real time.
+//! but the `rejected_edits` list. In lockstep, where the new shape blends in over `[live]
+//! transition`, and in real time, where it jumps.
 
 use std::path::Path;
 use std::time::Duration;
@@ -54,10 +55,19 @@ fn max_errors(dir: &Path, offsets: &[[[f64; 2]; 5]; 3]) -> Vec<(f64, u32, f64)> 
     out
 }
 
-fn edit_three_times(tag: &str, realtime: bool, duration: f64, at: [u32; 3]) {
+fn edit_three_times(
+    tag: &str,
+    realtime: bool,
+    duration: f64,
+    at: [u32; 3],
+    transition: Option<f64>,
+) {
     let name = unique_name(tag);
     let dir = TempDir::new(&name);
-    let original = shipped("paper-adaptive.toml");
+    let mut original = shipped("paper-adaptive.toml");
+    if let Some(s) = transition {
+        original.push_str(&format!("\n[live]\ntransition = {s}\n"));
+    }
     assert!(original.contains(EDGES));
     let graph = write_graph(&dir, &original, &name, Some(duration));
     let text = std::fs::read_to_string(&graph).unwrap();
@@ -169,19 +179,27 @@ fn edit_three_times(tag: &str, realtime: bool, duration: f64, at: [u32; 3]) {
         s["final_max_error"].as_f64().unwrap() < 0.1,
         "not re-formed in the new shape"
     );
-    assert!(s["settled_0_1_at"].as_f64().unwrap() > t2);
+    let settled = s["settled_0_1_at"].as_f64().unwrap();
+    match transition {
+        // the new offsets jump: the formation's error (against them) leaves 0.1 at t2
+        None => assert!(settled > t2, "{settled}"),
+        // they blend in: the followers fly the moving offsets, their error never again
+        // 0.1 after the edge change
+        Some(_) => assert!(settled < t2, "{settled} vs the shape change at {t2}"),
+    }
     // the broken text is still in the file's history only: the run used epoch 2's
     procs.assert_swarm_released(&name);
 }
 
 #[test]
 fn three_edits_of_a_running_lockstep_swarm() {
-    edit_three_times("live-lockstep", false, 100.0, [20, 40, 45]);
+    // the shape change blends in over 4 s ([live] transition)
+    edit_three_times("live-lockstep", false, 100.0, [20, 40, 45], Some(4.0));
 }
 
 #[test]
 fn three_edits_of_a_running_realtime_swarm() {
-    edit_three_times("live-realtime", true, 45.0, [15, 20, 25]);
+    edit_three_times("live-realtime", true, 45.0, [15, 20, 25], None);
 }
 
 /// Broken edits of a running swarm's graph file, made by random mutation (characters

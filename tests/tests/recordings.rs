@@ -99,12 +99,14 @@ fn the_separation_of_a_run_is_a_scan_of_its_states() {
 /// A user's story: `scripts/swarm.sh --record` of the paper's adaptive case, a follower
 /// killed with SIGKILL mid-run and restarted by the supervisor. Both recordings open in
 /// the readers, hold every recorded tick at the trajectory's positions, and tell of the
-/// death and the rejoin.
+/// death and the rejoin, and (with a keep-out radius the formation's 0.6 m neighbours
+/// break) of the conflicts.
 #[test]
 fn a_recorded_run_with_a_killed_follower_opens_in_the_fields_readers() {
     let name = unique_name("rec-kill");
     let dir = TempDir::new(&name);
-    let g = write_graph(&dir, &shipped("paper-adaptive.toml"), &name, Some(30.0));
+    let text = shipped("paper-adaptive.toml") + "\n[safety]\nradius = 0.4\n";
+    let g = write_graph(&dir, &text, &name, Some(30.0));
     let out = dir.join("run");
     std::fs::create_dir_all(&out).unwrap();
     let mut procs = Procs::new(&g);
@@ -145,7 +147,15 @@ fn a_recorded_run_with_a_killed_follower_opens_in_the_fields_readers() {
     let frames = s["telemetry"]["frames"].as_u64().unwrap();
     assert_eq!(frames, 3001, "every 10th tick of 30 s and the last");
     assert_eq!(s["telemetry"]["dropped"], 0);
-    let found = check_run(&out, &["agent-2 dead", "agent-2 rejoined"]);
+    assert!(!s["separation"]["conflicts"].as_array().unwrap().is_empty());
+    let found = check_run(
+        &out,
+        &[
+            "agent-2 dead",
+            "agent-2 rejoined",
+            "conflict: agent 1 and agent 3",
+        ],
+    );
     assert_eq!(found["rrd_frames"], 3001);
     assert_eq!(found["mcap_frames_compared"], 3001);
     // point agents: their poses are trajectory.csv's with the identity orientation (the

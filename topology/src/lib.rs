@@ -15,7 +15,7 @@ pub mod process;
 pub use graph_file::{
     dt_decimals, tick_time, Autopilot, CfLink, CfVehicle, ConfigError, CrazyflieSpec, DeadFollower,
     Deployment, Diagnostic, Disturbance, FaultPolicy, Feedback, Fence, FollowerSpec, Host, Laws,
-    LeaderInput, MavVehicle, MavlinkSpec, Mode, Model, Mu2, OddRatio, ParentWait, Protocol,
+    LeaderInput, Live, MavVehicle, MavlinkSpec, Mode, Model, Mu2, OddRatio, ParentWait, Protocol,
     RealtimePolicy, Recording, Safety, SafetyFilter, SilentNeighbour, Swarm, VehicleSpec,
 };
 pub use math::graph::{Edge, Graph};

@@ -62,6 +62,9 @@ pub const EVENT_FAULT: u16 = 1;
 pub const EVENT_EPOCH: u16 = 2;
 /// [`EventRecord::kind`]: a graph edit was refused.
 pub const EVENT_EDIT_REFUSED: u16 = 3;
+/// [`EventRecord::kind`]: two vehicles came closer than `2 * radius` (`[safety]`; the
+/// conflict of `summary.json` `separation.conflicts`, told when it begins).
+pub const EVENT_CONFLICT: u16 = 4;
 
 /// [`EventRecord::level`], as ROS 2's `rcl_interfaces/msg/Log`: information.
 pub const LEVEL_INFO: u8 = 20;

@@ -479,6 +479,17 @@ impl RealtimePolicy {
     }
 }
 
+/// The `[live]` section: how a live edit of the graph file takes effect.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Live {
+    /// s: a live edit's new offsets blend from the old ones over this long, as a
+    /// `[[formation]]` change does (None: they jump at the epoch's tick)
+    pub transition: Option<f64>,
+}
+
+/// The longest `[live] transition`, s: longer is no transition but a second formation.
+pub const MAX_TRANSITION: f64 = 600.0;
+
 /// The `[laws]` section: where the flown law departs from the paper's ideal one (docs/spec.md
 /// "Beyond the paper"). The defaults are the paper's law at the plant's period.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -779,6 +790,8 @@ pub struct Swarm {
     pub realtime: RealtimePolicy,
     /// boundary layer and control period (`[laws]`)
     pub laws: Laws,
+    /// how live edits take effect (`[live]`)
+    pub live: Live,
     /// link delay and measurement noise (`[disturbance]`)
     pub disturbance: Disturbance,
     /// the vehicles' keep-out radius (`[safety]`), if the file gives one

@@ -25,6 +25,7 @@ pub(super) struct RawFile {
     pub(super) faults: Option<RawFaults>,
     pub(super) realtime: Option<RawRealtime>,
     pub(super) laws: Option<RawLaws>,
+    pub(super) live: Option<RawLive>,
     pub(super) disturbance: Option<RawDisturbance>,
     pub(super) safety: Option<Spanned<RawSafety>>,
     #[serde(default)]
@@ -173,6 +174,12 @@ pub(super) struct RawFaults {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawRealtime {
     pub(super) parent_wait: Option<Spanned<RawAuto>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawLive {
+    pub(super) transition: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]

@@ -78,9 +78,56 @@ pub fn motion(initial: &[f64], changes: &[OffsetChange], t: f64) -> OffsetMotion
     out
 }
 
+/// Where `changes` leave a follower's offset in the end: the last change's, or `initial`.
+pub fn final_offset<'a>(initial: &'a [f64], changes: &'a [OffsetChange]) -> &'a [f64] {
+    changes.last().map_or(initial, |c| &c.to)
+}
+
+/// A live edit's new offset `to`, in force from time `at`, blended over `duration`
+/// (`[live] transition`): a change pushed onto `changes` when `to` differs from where they
+/// end. A change edited while the last one still blends starts when that one ends, so the
+/// offset never jumps and the changes stay in time order, one after the other. Returns
+/// whether a change was pushed.
+pub fn retarget(
+    initial: &[f64],
+    changes: &mut Vec<OffsetChange>,
+    to: &[f64],
+    at: f64,
+    duration: f64,
+) -> bool {
+    let end = changes
+        .last()
+        .map_or(f64::NEG_INFINITY, |c| c.at + c.duration);
+    if final_offset(initial, changes) == to {
+        return false;
+    }
+    changes.push(OffsetChange {
+        at: at.max(end),
+        duration,
+        to: to.to_vec(),
+    });
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_live_retarget_blends_from_where_the_offset_is_and_never_overlaps() {
+        let mut changes = Vec::new();
+        // the same offset: nothing to blend
+        assert!(!retarget(&[1.0, 0.0], &mut changes, &[1.0, 0.0], 5.0, 2.0));
+        assert!(retarget(&[1.0, 0.0], &mut changes, &[0.0, 1.0], 5.0, 2.0));
+        assert_eq!(motion(&[1.0, 0.0], &changes, 5.0).p, [1.0, 0.0, 0.0]);
+        assert_eq!(motion(&[1.0, 0.0], &changes, 7.0).p, [0.0, 1.0, 0.0]);
+        // edited again at 6 s, mid-blend: it starts at 7 s, where the first one ends
+        assert!(retarget(&[1.0, 0.0], &mut changes, &[2.0, 2.0], 6.0, 2.0));
+        assert_eq!(changes[1].at, 7.0);
+        assert_eq!(motion(&[1.0, 0.0], &changes, 7.0).p, [0.0, 1.0, 0.0]);
+        assert_eq!(motion(&[1.0, 0.0], &changes, 9.0).p, [2.0, 2.0, 0.0]);
+        assert_eq!(final_offset(&[1.0, 0.0], &changes), [2.0, 2.0]);
+    }
 
     fn change(at: f64, duration: f64, to: &[f64]) -> OffsetChange {
         OffsetChange {

@@ -14,6 +14,26 @@ impl Validator<'_> {
     /// The law settings; a control period must be a whole number of plant steps, and
     /// shorter than the neighbour timeout (a follower that commands every period also
     /// publishes only that often in real time, and must not look silent).
+    /// `[live] transition`: positive, finite, at least one tick and at most
+    /// [`MAX_TRANSITION`](crate::graph_file::MAX_TRANSITION).
+    pub(in crate::graph_file) fn live(
+        &mut self,
+        raw: Option<&super::super::raw::RawLive>,
+        dt: f64,
+    ) -> crate::graph_file::Live {
+        let transition = raw.and_then(|l| l.transition.as_ref()).map(|t| {
+            let x = self.positive(t, "live.transition");
+            if x.is_finite() && (x > crate::graph_file::MAX_TRANSITION || x < dt) {
+                self.err(
+                    t.span(),
+                    format!("live.transition = {x} s must be between one tick (dt = {dt} s) and {} s: how long a live edit's offsets take to blend to the new ones, such as 4.0", crate::graph_file::MAX_TRANSITION),
+                );
+            }
+            x
+        });
+        crate::graph_file::Live { transition }
+    }
+
     pub(in crate::graph_file) fn laws(
         &mut self,
         raw: Option<&RawLaws>,
@@ -142,6 +162,35 @@ mod tests {
         check(text, false, |v, raw: &RawDisturbance| {
             v.disturbance(Some(raw), 0.001)
         })
+    }
+
+    #[test]
+    fn a_transition_is_a_positive_time_of_at_least_a_tick() {
+        let live = |text: &str| {
+            check(text, false, |v, raw: &super::super::super::raw::RawLive| {
+                v.live(Some(raw), 0.001)
+            })
+        };
+        assert_eq!(live("transition = 4.0").out.transition, Some(4.0));
+        assert_eq!(live("").out.transition, None);
+        for (bad, says) in [
+            (
+                "transition = 0.0",
+                "1:14: live.transition = 0 must be a finite number greater than 0",
+            ),
+            (
+                "transition = -3.0",
+                "must be a finite number greater than 0",
+            ),
+            (
+                "transition = 0.0001",
+                "must be between one tick (dt = 0.001 s) and 600 s",
+            ),
+            ("transition = 900.0", "must be between one tick"),
+        ] {
+            let e = live(bad).errors().join("\n");
+            assert!(e.contains(says), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -122,6 +122,7 @@ impl<'a> Validator<'a> {
         let faults = self.faults(raw.faults.as_ref());
         let realtime = self.realtime(raw.realtime.as_ref());
         let laws = self.laws(raw.laws.as_ref(), top.dt, &faults);
+        let live = self.live(raw.live.as_ref(), top.dt);
         let disturbance = self.disturbance(raw.disturbance.as_ref(), top.dt);
         let safety = raw.safety.as_ref().map(|s| self.safety(s));
         let observer = self.observer(raw.observer.as_ref());
@@ -135,7 +136,7 @@ impl<'a> Validator<'a> {
         let (mut followers, id_spans) = self.followers(&raw, &top, observer.seed)?;
         self.formation(&raw.formation, &mut followers, &top, gamma, delta);
         if let (Some(r), Some(s)) = (&raw.safety, &safety) {
-            self.safety_fits(r, s, top.model, delta, gamma, &v, &followers);
+            self.safety_fits(r, s, top.model, (delta, gamma), &laws, &v, &followers);
         }
         let n = raw.follower.len();
         let graph = self.edges(&raw.graph, n, top.protocol, &id_spans, followers.len() == n);
@@ -175,6 +176,7 @@ impl<'a> Validator<'a> {
             faults,
             realtime,
             laws,
+            live,
             disturbance,
             safety,
             mu1: observer.mu1,

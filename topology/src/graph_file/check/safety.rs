@@ -5,7 +5,7 @@ use toml::Spanned;
 
 use super::super::raw::RawSafety;
 use super::super::{
-    FollowerSpec, Model, Safety, SafetyFilter, DEFAULT_BARRIER_GAIN, MAX_SAFETY_RADIUS,
+    FollowerSpec, Laws, Model, Safety, SafetyFilter, DEFAULT_BARRIER_GAIN, MAX_SAFETY_RADIUS,
     MAX_SENSING_RADIUS,
 };
 use super::Validator;
@@ -73,8 +73,8 @@ impl Validator<'_> {
         raw: &Spanned<RawSafety>,
         safety: &Safety,
         model: Model,
-        delta: f64,
-        gamma: f64,
+        (delta, gamma): (f64, f64),
+        laws: &Laws,
         leader_v: &[f64],
         followers: &[FollowerSpec],
     ) {
@@ -98,6 +98,27 @@ impl Validator<'_> {
                 );
                 return;
             }
+            // a follower away from the leader brakes against it with Delta - gamma_hat_i
+            if let Some(f) = followers
+                .iter()
+                .find(|f| f.gamma0.is_nan() || f.gamma0 < 0.0 || f.gamma0 >= delta)
+            {
+                self.err(
+                    span.clone(),
+                    format!("filter = \"cbf\" needs every follower's gamma0 in [0, Delta = {delta}): follower {} starts its estimate of the leader's bound at {}, which leaves it no braking against the leader (or a row too loose) until the estimate converges; give gamma0 between 0 and {delta}", f.id, f.gamma0),
+                );
+            }
+            if laws.control_ticks > 1 {
+                self.warn(
+                    span,
+                    format!("filter = \"cbf\" with [laws] control_period = {} s: a follower filters at its compute ticks only, and its input is held for {} ticks without a new check of the barriers", laws.control_period, laws.control_ticks),
+                );
+            }
+        } else if let Some(g) = &raw.get_ref().barrier_gain {
+            self.warn(
+                g.span(),
+                "safety.barrier_gain has no effect without filter = \"cbf\"",
+            );
         }
         let (Some(sensing), Some(v)) = (&raw.get_ref().sensing_radius, safety.sensing_radius)
         else {
@@ -120,13 +141,28 @@ impl Validator<'_> {
                 from.clone_from(&c.to);
             }
         }
+        let leader_speed = speed(leader_v);
         let closing = 2.0 * fastest + 2.0 * offset_speed;
-        // both brake at Delta: the barrier turns on at d = 2 r + closing^2 / (2 * 2 Delta)
-        let needed = 2.0 * safety.radius + closing * closing / (4.0 * delta);
+        // two followers both brake at Delta: h = 0 at d = 2 r + closing^2 / (2 * 2 Delta)
+        let pair = 2.0 * safety.radius + closing * closing / (4.0 * delta);
+        // a follower alone brakes against the leader, with Delta - gamma to spare
+        let to_leader = fastest + leader_speed + offset_speed;
+        let leader = (delta > gamma)
+            .then(|| 2.0 * safety.radius + to_leader * to_leader / (2.0 * (delta - gamma)));
+        let (needed, why) = match leader {
+            Some(l) if l > pair => (
+                l,
+                format!("a follower closing on the leader at {to_leader:.3} m/s needs to brake away with Delta - gamma = {} (2 * radius + v^2 / (2 (Delta - gamma)); v is the fastest initial speeds of the two plus the fastest formation change)", delta - gamma),
+            ),
+            _ => (
+                pair,
+                format!("two vehicles closing at {closing:.3} m/s need to brake apart at Delta = {delta} (2 * radius + v^2 / (4 Delta); v is twice the fastest initial speed plus twice the fastest formation change)"),
+            ),
+        };
         if v < needed {
             self.warn(
                 sensing.span(),
-                format!("safety.sensing_radius = {v} m is less than the {needed:.3} m two vehicles closing at {closing:.3} m/s need to brake apart at Delta = {delta} (2 * radius + closing^2 / (4 Delta)); the closing speed is twice the fastest initial speed plus twice the fastest formation change; give sensing_radius = {:.2} or more", (needed * 100.0).ceil() / 100.0),
+                format!("safety.sensing_radius = {v} m is less than the {needed:.3} m {why}; the barrier may bind sooner; give sensing_radius = {:.2} or more", (needed * 100.0).ceil() / 100.0),
             );
         }
     }
@@ -223,6 +259,27 @@ mod tests {
             + cbf;
         let e = crate::Swarm::parse(&single, &path).unwrap_err().to_string();
         assert!(e.contains("a single integrator commands velocity"), "{e}");
+        // an estimate that starts at the box leaves no braking against the leader
+        let high = text.replacen("gamma0 = 0.42", "gamma0 = 3.5", 1) + cbf;
+        let e = crate::Swarm::parse(&high, &path).unwrap_err().to_string();
+        assert!(e.contains("follower 1 starts its estimate"), "{e}");
+        // held inputs are not checked again: a warning
+        let held = parse(&format!("{cbf}\n[laws]\ncontrol_period = 0.005\n")).unwrap();
+        assert!(
+            held.warnings
+                .iter()
+                .any(|d| d.to_string().contains("held for 5 ticks")),
+            "{:?}",
+            held.warnings
+        );
+        let idle = parse("\n[safety]\nradius = 0.15\nbarrier_gain = 2.0\n").unwrap();
+        assert!(
+            idle.warnings
+                .iter()
+                .any(|d| d.to_string().contains("no effect without filter")),
+            "{:?}",
+            idle.warnings
+        );
     }
 
     #[test]
