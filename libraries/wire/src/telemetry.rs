@@ -203,7 +203,7 @@ impl AgentRecord {
     }
 }
 
-/// One event (a fault, an epoch, a refused edit).
+/// One event (a fault, an epoch, a refused edit, a conflict).
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 #[repr(C)]
 pub struct EventRecord {
